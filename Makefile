@@ -1,0 +1,64 @@
+# harvest_view_planning — one-command setup, demo, tests and benchmarks.
+#   make demo    set up what is missing, then run the demo (writes into out/demo)
+#   make test    set up what is missing, then run every test
+#   make bench   set up what is missing, then run the benchmarks (docs/BENCHMARKS.md)
+# `make setup` is idempotent: a second run on a set-up machine only checks and takes seconds.
+SHELL := /bin/bash
+.DEFAULT_GOAL := demo
+
+VENV  := .venv
+WS    := .catkin_ws
+STAMP := .setup
+SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+# Debian bookworm's ROS 1 (ros_comm 1.15) and the libraries built against its numpy.
+APT_PACKAGES := python3-rospy python3-rosbag python3-rostest python3-roslaunch python3-tf2-ros \
+  python3-cv-bridge python3-sensor-msgs python3-geometry-msgs python3-pykdl catkin \
+  ros-message-generation ros-message-runtime python3-genpy python3-genmsg ros-core python3-rosmsg \
+  python3-rostopic python3-rosnode python3-rosservice python3-venv python3-pip python3-opencv \
+  python3-tf2-geometry-msgs ros-std-msgs ros-sensor-msgs ros-geometry-msgs python3-std-msgs \
+  ros-std-srvs python3-std-srvs ros-trajectory-msgs python3-trajectory-msgs \
+  ros-visualization-msgs python3-visualization-msgs python3-message-filters \
+  ros-robot-state-publisher python3-h5py python3-yaml
+
+CATKIN_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg srv/*.srv)
+
+.PHONY: setup apt demo test bench clean
+setup: apt $(STAMP)/venv $(STAMP)/catkin
+
+# Checks with dpkg-query (well under a second); installs only what is missing.
+apt:
+	@missing=$$(dpkg-query -W -f='$${db:Status-Abbrev} $${Package}\n' $(APT_PACKAGES) 2>/dev/null \
+	  | awk '$$1=="ii"{print $$2}' | sort | comm -13 - <(tr ' ' '\n' <<<"$(APT_PACKAGES)" | grep . | sort)); \
+	if [ -n "$$missing" ]; then \
+	  echo "[setup] installing Debian packages:" $$missing; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y --no-install-recommends $$missing; \
+	else echo "[setup] Debian packages: all present"; fi
+
+$(STAMP)/venv: requirements.txt
+	@mkdir -p $(STAMP)
+	@[ -x $(VENV)/bin/python ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	$(VENV)/bin/pip install --disable-pip-version-check -q -r requirements.txt
+	@touch $@
+
+$(STAMP)/catkin: $(STAMP)/venv $(CATKIN_INPUTS)
+	@mkdir -p $(WS)/src
+	@ln -sfn "$(CURDIR)" $(WS)/src/harvest_view_planning
+	# catkin's cmake needs catkin_pkg, which only the venv's python has: build with it activated.
+	source $(VENV)/bin/activate && cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=$(CURDIR)/$(VENV)/bin/python \
+	  -DCATKIN_ENABLE_TESTING=OFF > build.log 2>&1 || { tail -40 build.log; exit 1; }
+	@touch $@
+	@echo "[setup] catkin workspace built in $(WS)"
+
+demo: setup
+	./env.sh hvp demo --out out/demo
+
+test: setup
+	./env.sh python -m pytest test
+
+bench: setup
+	./env.sh hvp bench --write docs/BENCHMARKS.md
+
+clean:
+	rm -rf $(WS) $(STAMP) out

@@ -1,0 +1,202 @@
+"""``hvp``: the project's command line. Each subcommand prints human-readable progress on
+stderr and, with ``--json``, exactly one JSON object on stdout."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import HvpError
+
+
+def _print_json(obj) -> None:
+    sys.stdout.write(json.dumps(obj, indent=None, default=_json_default) + "\n")
+    sys.stdout.flush()
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _info(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------- hvp scene
+def scene_images(sim, out: Path, prefix: str = "") -> dict:
+    """Render the current camera view and write RGB, depth and segmentation PNGs plus a
+    labelled panel; returns the visibility and file names."""
+    from .images import colourize_depth, colourize_segmentation, hstack, label, write_png
+    world = sim.world
+    frame = sim.render(segmentation=True)
+    vis = sim.visibility()
+    kinds = {bid: b.kind for bid, b in zip(world.body_ids, world.scene.bodies)}
+    depth_rgb = colourize_depth(frame.depth)
+    seg_rgb = colourize_segmentation(frame.segmentation, kinds)
+    files = {
+        "rgb": write_png(out / f"{prefix}rgb.png", frame.rgb),
+        "depth": write_png(out / f"{prefix}depth.png", depth_rgb),
+        "segmentation": write_png(out / f"{prefix}segmentation.png", seg_rgb),
+    }
+    scene = world.scene
+    title = (f"{scene.crop.name} seed {scene.seed} {scene.config.occlusion}: visible {vis.visible_fraction:.2f}, "
+             f"in frame {vis.in_frame}, ideal {vis.ideal_view}, {vis.distance_m:.2f} m")
+    panel = hstack([label(frame.rgb, title), label(depth_rgb, "depth (near red, far blue, black = no return)"),
+                    label(seg_rgb, "segmentation: target red, fruit orange, occluders light green")])
+    files["panel"] = write_png(out / f"{prefix}panel.png", panel)
+    return {"visibility": vis, "files": {k: str(v) for k, v in files.items()}, "rgb": frame.rgb}
+
+
+def cmd_scene(args) -> int:
+    from .config import SceneConfig
+    from .sim import Simulator
+    sim = Simulator()
+    try:
+        res = sim.reset(args.seed, SceneConfig(crop=args.crop, occlusion=args.occlusion, clutter=args.clutter),
+                        None if args.viewpoint < 0 else args.viewpoint, args.density)
+        out = Path(args.out)
+        shot = scene_images(sim, out)
+    finally:
+        sim.close()
+    vis = shot["visibility"]
+    result = {**vis.to_dict(), "scene": res.summary(), "camera_position": sim.camera_pose()[:3, 3],
+              "joints": res.joints, "files": shot["files"]}
+    if args.json:
+        _print_json(result)
+    else:
+        _info(f"scene {args.seed} ({args.crop}, {args.occlusion}), viewpoint {args.viewpoint} of {res.n_viewpoints}: "
+              f"visible_fraction {vis.visible_fraction:.3f}, in_frame {vis.in_frame}, ideal_view {vis.ideal_view}, "
+              f"distance {vis.distance_m:.3f} m")
+        _info(f"wrote {', '.join(shot['files'].values())}")
+    return 0
+
+
+# --------------------------------------------------------------------------- hvp fk
+def cmd_fk(args) -> int:
+    from .geometry import transform_to_pose
+    from .robot import BASE_FRAME, CAMERA_FRAME, TOOL_FRAME, default_robot
+    q = np.array(args.joints, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise HvpError(f"joint values must be finite, got {args.joints}")
+    robot = default_robot()
+    lower, upper = robot.limits()
+    bad = [i for i in range(6) if not lower[i] <= q[i] <= upper[i]]
+    if bad:
+        raise HvpError(f"joint {bad[0] + 1} = {q[bad[0]]} rad is outside its limits [{lower[bad[0]]:.4f}, {upper[bad[0]]:.4f}]")
+    out = {}
+    for key, frame in (("tool0", TOOL_FRAME), ("camera", CAMERA_FRAME)):
+        p, quat = transform_to_pose(robot.fk(q, frame, base=BASE_FRAME))
+        out[key] = {"frame": frame, "position": [round(float(v), 6) for v in p],
+                    "orientation_xyzw": [round(float(v), 6) for v in quat]}
+    out["base_frame"] = BASE_FRAME
+    if args.json:
+        _print_json(out)
+    else:
+        for key in ("tool0", "camera"):
+            print(f"{out[key]['frame']:<28s} in {BASE_FRAME}: position {out[key]['position']} m, "
+                  f"orientation (x y z w) {out[key]['orientation_xyzw']}")
+    return 0
+
+
+# --------------------------------------------------------------------------- hvp demo
+def cmd_demo(args) -> int:
+    """Until the planner exists: the simulator, headless, writes the scene of every crop."""
+    from tqdm import tqdm
+
+    from .config import SceneConfig
+    from .crops import CROP_NAMES
+    from .images import hstack, label, vstack, write_png
+    from .sim import Simulator
+    out = Path(args.out)
+    sim = Simulator()
+    rows, results = [], []
+    try:
+        for crop in tqdm(CROP_NAMES, desc="scenes", unit="crop", file=sys.stderr):
+            res = sim.reset(args.seed, SceneConfig(crop=crop, occlusion=args.occlusion), 0)
+            shot = scene_images(sim, out / crop)
+            vis = shot["visibility"]
+            results.append({"crop": crop, **vis.to_dict(), "files": shot["files"], "n_viewpoints": res.n_viewpoints})
+            rows.append(label(shot["rgb"], f"{crop}: visible {vis.visible_fraction:.2f}", scale=0.8))
+    finally:
+        sim.close()
+    sheet = vstack([hstack(rows[i:i + 3]) for i in range(0, len(rows), 3)])
+    import cv2
+    sheet = cv2.resize(sheet, (sheet.shape[1] // 2, sheet.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    sheet_path = write_png(out / "crops.png", sheet)
+    summary = {"out": str(out), "contact_sheet": str(sheet_path), "scenes": results}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    if args.json:
+        _print_json(summary)
+    else:
+        for r in results:
+            _info(f"{r['crop']:<11s} visible_fraction {r['visible_fraction']:.3f}  ideal {r['ideal_view']}  -> {r['files']['panel']}")
+        _info(f"contact sheet of every crop's initial view: {sheet_path}")
+    return 0
+
+
+# --------------------------------------------------------------------------- hvp bench
+def cmd_bench(args) -> int:
+    from .bench import run_benchmarks, write_benchmarks_md
+    results = run_benchmarks(quick=args.quick)
+    if args.write:
+        write_benchmarks_md(Path(args.write), results)
+        _info(f"updated {args.write}")
+    if args.json:
+        _print_json(results)
+    else:
+        for k, v in results.items():
+            _info(f"{k:<34s} {v}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .config import OCCLUSION_LEVELS
+    from .crops import CROP_NAMES
+    p = argparse.ArgumentParser(prog="hvp", description="harvest_view_planning command line")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("scene", help="build a seeded scene and write its initial RGB, depth and segmentation PNGs")
+    s.add_argument("--seed", type=int, required=True, help="scene seed (train < 1000000 <= test)")
+    s.add_argument("--crop", choices=CROP_NAMES, default="pepper")
+    s.add_argument("--occlusion", choices=OCCLUSION_LEVELS, default="medium")
+    s.add_argument("--viewpoint", type=int, default=0, help="occluded initial viewpoint index; -1 = home pose")
+    s.add_argument("--density", type=int, default=None, help="viewpoints on the cap (default from config)")
+    s.add_argument("--clutter", action="store_true", help="add background clutter")
+    s.add_argument("--out", default="out/scene", help="folder for the PNGs")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_scene)
+
+    f = sub.add_parser("fk", help="forward kinematics: tool0 and camera poses in base_link")
+    f.add_argument("joints", nargs=6, type=float, metavar="J", help="six joint positions, rad")
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=cmd_fk)
+
+    d = sub.add_parser("demo", help="run the demo headless and write its pictures")
+    d.add_argument("--out", default="out/demo")
+    d.add_argument("--seed", type=int, default=1000000, help="scene seed (default: the first test scene)")
+    d.add_argument("--occlusion", choices=OCCLUSION_LEVELS, default="medium")
+    d.add_argument("--json", action="store_true")
+    d.set_defaults(func=cmd_demo)
+
+    b = sub.add_parser("bench", help="timing benchmarks (docs/BENCHMARKS.md)")
+    b.add_argument("--write", default=None, help="update this markdown file's generated section")
+    b.add_argument("--quick", action="store_true", help="fewer repetitions (smoke test)")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except HvpError as err:
+        print(f"hvp {args.command}: error: {err}", file=sys.stderr)
+        return 2

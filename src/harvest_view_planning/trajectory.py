@@ -1,0 +1,105 @@
+"""Position control of the arm along a commanded joint trajectory, within velocity limits.
+
+The follower stands in for ros_control's joint trajectory controller: a validated trajectory
+(names, time_from_start, positions) is interpolated linearly from the joints at the moment it
+arrives; each control step moves every joint towards the interpolated set-point by at most its
+velocity limit times the step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import TrajectoryError
+from .robot import ARM_JOINTS
+
+
+@dataclass
+class TrajectoryPoint:
+    time_from_start_s: float
+    positions: np.ndarray  # (6,) ARM_JOINTS order
+
+
+def validate_trajectory(joint_names, points: list[tuple[float, list[float]]], lower: np.ndarray,
+                        upper: np.ndarray) -> list[TrajectoryPoint]:
+    """Check a trajectory command and reorder it to ARM_JOINTS; raise TrajectoryError naming
+    what is wrong. Every arm joint must be named exactly once."""
+    names = list(joint_names)
+    unknown = [n for n in names if n not in ARM_JOINTS]
+    if unknown:
+        raise TrajectoryError(f"unknown joint name(s) {unknown}; the arm's joints are {list(ARM_JOINTS)}")
+    if len(set(names)) != len(names):
+        raise TrajectoryError(f"duplicate joint names in {names}")
+    missing = [n for n in ARM_JOINTS if n not in names]
+    if missing:
+        raise TrajectoryError(f"trajectory must name every arm joint; missing {missing}")
+    if not points:
+        raise TrajectoryError("trajectory has no points")
+    order = [names.index(n) for n in ARM_JOINTS]
+    out: list[TrajectoryPoint] = []
+    last_t = -np.inf
+    for k, (t, pos) in enumerate(points):
+        pos = np.asarray(pos, dtype=float)
+        if pos.shape != (len(names),):
+            raise TrajectoryError(f"point {k} has {pos.size} positions for {len(names)} joints")
+        if not np.isfinite(t) or not np.all(np.isfinite(pos)):
+            raise TrajectoryError(f"point {k} contains NaN or infinite values: t={t}, positions={pos.tolist()}")
+        if t < 0 or t <= last_t:
+            raise TrajectoryError(f"point {k}: time_from_start must be >= 0 and increasing, got {t} after {last_t}")
+        pos = pos[order]
+        bad = np.nonzero((pos < lower - 1e-9) | (pos > upper + 1e-9))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise TrajectoryError(f"point {k}: {ARM_JOINTS[i]} = {pos[i]:.4f} rad is outside its limits "
+                                  f"[{lower[i]:.4f}, {upper[i]:.4f}]")
+        out.append(TrajectoryPoint(float(t), pos))
+        last_t = t
+    return out
+
+
+class TrajectoryFollower:
+    def __init__(self, initial: np.ndarray, velocity_limits: np.ndarray):
+        self.positions = np.asarray(initial, dtype=float).copy()
+        self.velocity_limits = np.asarray(velocity_limits, dtype=float)
+        self._points: list[TrajectoryPoint] = []
+        self._start_positions = self.positions.copy()
+        self._elapsed = 0.0
+
+    @property
+    def active(self) -> bool:
+        return bool(self._points)
+
+    def reset(self, positions: np.ndarray) -> None:
+        self.positions = np.asarray(positions, dtype=float).copy()
+        self._points = []
+
+    def set_trajectory(self, points: list[TrajectoryPoint]) -> None:
+        """Replace the current trajectory (as a new goal pre-empts the old one)."""
+        self._points = list(points)
+        self._start_positions = self.positions.copy()
+        self._elapsed = 0.0
+
+    def setpoint(self, t: float) -> np.ndarray:
+        prev_t, prev_q = 0.0, self._start_positions
+        for p in self._points:
+            if t <= p.time_from_start_s:
+                span = p.time_from_start_s - prev_t
+                a = 1.0 if span <= 0 else (t - prev_t) / span
+                return prev_q + a * (p.positions - prev_q)
+            prev_t, prev_q = p.time_from_start_s, p.positions
+        return prev_q
+
+    def step(self, dt: float) -> np.ndarray:
+        """Advance by ``dt`` seconds; returns the new joint positions."""
+        if not self._points:
+            return self.positions
+        self._elapsed += dt
+        goal = self.setpoint(self._elapsed)
+        delta = np.clip(goal - self.positions, -self.velocity_limits * dt, self.velocity_limits * dt)
+        self.positions = self.positions + delta
+        final = self._points[-1]
+        if self._elapsed >= final.time_from_start_s and np.allclose(self.positions, final.positions, atol=1e-9):
+            self.positions = final.positions.copy()
+            self._points = []
+        return self.positions
