@@ -61,29 +61,32 @@ def fruit_mesh(radius_m: float, length_m: float, profile: str, lobes: int = 0, l
         lobes, lobe_depth: radial ripples r *= 1 + depth * cos(lobes * phi) (pepper, tomato).
         bend_m: sideways bend of the centreline along +x at mid length (banana).
     """
+    # Polar parameterisation (theta from the bottom pole to the top) so that round fruit are
+    # round: z = -cos(theta) L / 2, r = R sin(theta) shaped per profile. Spindle-like fruit
+    # (lemon, banana) use a linear z instead, which gives pointed ends.
     t = np.linspace(0.0, 1.0, n_along)
-    s = np.sin(np.pi * t)
-    if profile in ("sphere", "oblate"):
+    theta = np.pi * t
+    s = np.sin(theta)
+    z = -np.cos(theta) * 0.5 * length_m
+    if profile in ("sphere", "oblate", "dimpled"):
         r = s
-    elif profile == "dimpled":
-        r = s
-    elif profile == "blocky":
-        r = np.clip(np.sin(np.pi * t) ** 0.35, 0, 1) * (0.8 + 0.2 * t)
-    elif profile == "pointed":
-        r = s ** 1.3
-    elif profile == "cone":
-        r = np.sin(np.pi * np.clip(t, 0, 1) ** 0.7 / 1.0) ** 0.8 * np.clip(t * 1.6, 0, 1)
-        r[-1] = 0.0
-    elif profile == "teardrop":
-        r = np.sin(np.pi * t ** 1.6) ** 0.8 * (1.0 - 0.45 * t)
-    elif profile == "elongated":
-        r = np.clip(np.sin(np.pi * t), 0, 1) ** 0.3
+    elif profile == "blocky":  # pepper: square shoulders, tapering to the blossom end
+        r = s ** 0.45 * (0.78 + 0.22 * t)
+    elif profile == "pointed":  # lemon: spindle with nipples at both ends
+        z = (t - 0.5) * length_m
+        r = s ** 1.15
+    elif profile == "cone":  # strawberry: wide under the calyx, pointed tip
+        r = s ** 0.9 * (0.35 + 0.65 * t)
+    elif profile == "teardrop":  # eggplant: bulbous bottom, narrow neck at the stalk
+        r = s ** 0.8 * (1.0 - 0.5 * t ** 1.5)
+    elif profile == "elongated":  # banana
+        z = (t - 0.5) * length_m
+        r = s ** 0.3
     else:
         raise ValueError(f"unknown fruit profile {profile!r}")
     r = np.maximum(r, 0.0)
     r[0] = 0.0
     r[-1] = 0.0
-    z = (t - 0.5) * length_m
     if profile == "dimpled":
         # Pull the top pole down into a dimple where the stalk sits (apple, peach).
         z = z - 0.18 * length_m * np.exp(-(r / 0.45) ** 2) * (t > 0.5)

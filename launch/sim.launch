@@ -1,0 +1,37 @@
+<?xml version="1.0"?>
+<!--
+  The simulated harvest cell: sim_node (PyBullet world standing in for Gazebo) and Debian's
+  robot_state_publisher for tf. Everything runs on simulated time from sim_node's /clock.
+
+    roslaunch harvest_view_planning sim.launch crop:=tomato seed:=1000003
+-->
+<launch>
+  <arg name="crop" default="pepper" doc="pepper, tomato, apple, orange, lemon, banana, strawberry, peach or eggplant"/>
+  <arg name="seed" default="1000000" doc="scene seed; seeds >= 1000000 are the test split"/>
+  <arg name="occlusion" default="medium" doc="light, medium or heavy"/>
+  <arg name="viewpoint" default="0" doc="index of the occluded initial viewpoint; -1 = home pose"/>
+  <arg name="width" default="640" doc="published image width (px)"/>
+  <arg name="height" default="480" doc="published image height (px)"/>
+  <arg name="camera_rate" default="10.0" doc="camera frames per simulated second"/>
+  <arg name="real_time_factor" default="1.0" doc="pace simulated time to this multiple of the wall clock; 0 = as fast as possible"/>
+  <arg name="config" default="$(find harvest_view_planning)/config/sim.yaml" doc="sim_node parameter file"/>
+
+  <param name="/use_sim_time" value="true"/>
+  <param name="robot_description" textfile="$(find harvest_view_planning)/urdf/ur5e_camera.urdf"/>
+
+  <node name="sim_node" pkg="harvest_view_planning" type="sim_node" output="screen" required="true">
+    <rosparam command="load" file="$(arg config)"/>
+    <param name="crop" value="$(arg crop)"/>
+    <param name="seed" value="$(arg seed)"/>
+    <param name="occlusion" value="$(arg occlusion)"/>
+    <param name="viewpoint" value="$(arg viewpoint)"/>
+    <param name="camera/width" value="$(arg width)"/>
+    <param name="camera/height" value="$(arg height)"/>
+    <param name="camera_rate_hz" value="$(arg camera_rate)"/>
+    <param name="real_time_factor" value="$(arg real_time_factor)"/>
+  </node>
+
+  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher">
+    <param name="publish_frequency" value="50.0"/>
+  </node>
+</launch>

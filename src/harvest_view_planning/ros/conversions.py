@@ -1,0 +1,112 @@
+"""Small pure helpers between ROS messages and the core's numpy arrays and dataclasses."""
+from __future__ import annotations
+
+import numpy as np
+import rospy
+from cv_bridge import CvBridge
+from geometry_msgs.msg import Pose, Transform, TransformStamped
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Header
+
+from ..camera import Intrinsics
+from ..geometry import matrix_to_quat, quat_to_matrix, make_transform
+
+_BRIDGE = CvBridge()
+
+
+def header(stamp: rospy.Time, frame_id: str) -> Header:
+    h = Header()
+    h.stamp = stamp
+    h.frame_id = frame_id
+    return h
+
+
+def _image(arr: np.ndarray, encoding: str, stamp: rospy.Time, frame_id: str) -> Image:
+    # Built by hand: cv_bridge's cv2_to_imgmsg calls numpy's deprecated tostring().
+    arr = np.ascontiguousarray(arr)
+    msg = Image(header=header(stamp, frame_id), height=arr.shape[0], width=arr.shape[1], encoding=encoding,
+                is_bigendian=0, step=arr.shape[1] * arr.dtype.itemsize * (arr.shape[2] if arr.ndim == 3 else 1))
+    msg.data = arr.tobytes()
+    return msg
+
+
+def rgb_to_msg(rgb: np.ndarray, stamp: rospy.Time, frame_id: str) -> Image:
+    return _image(rgb.astype(np.uint8, copy=False), "rgb8", stamp, frame_id)
+
+
+def depth_to_msg(depth: np.ndarray, stamp: rospy.Time, frame_id: str) -> Image:
+    """32FC1 metres (REP 118), NaN where there is no return."""
+    return _image(depth.astype("<f4", copy=False), "32FC1", stamp, frame_id)
+
+
+def msg_to_rgb(msg: Image) -> np.ndarray:
+    return _BRIDGE.imgmsg_to_cv2(msg, desired_encoding="rgb8")
+
+
+def msg_to_depth(msg: Image) -> np.ndarray:
+    """Depth in metres as float32; 16UC1 (millimetres, as a real RealSense) is converted."""
+    if msg.encoding == "16UC1":
+        d = _BRIDGE.imgmsg_to_cv2(msg).astype(np.float32) / 1000.0
+        d[d == 0] = np.nan
+        return d
+    return _BRIDGE.imgmsg_to_cv2(msg, desired_encoding="32FC1").astype(np.float32)
+
+
+def camera_info_msg(k: Intrinsics, stamp: rospy.Time, frame_id: str) -> CameraInfo:
+    msg = CameraInfo()
+    msg.header = header(stamp, frame_id)
+    msg.width, msg.height = k.width, k.height
+    msg.distortion_model = "plumb_bob"
+    msg.D = [0.0] * 5
+    msg.K = k.k.reshape(-1).tolist()
+    msg.R = np.eye(3).reshape(-1).tolist()
+    msg.P = k.p.reshape(-1).tolist()
+    return msg
+
+
+def joint_state_msg(names, positions, velocities, stamp: rospy.Time) -> JointState:
+    msg = JointState()
+    msg.header = header(stamp, "")
+    msg.name = list(names)
+    msg.position = [float(v) for v in positions]
+    msg.velocity = [float(v) for v in velocities]
+    return msg
+
+
+def trajectory_from_msg(msg) -> tuple[list[str], list[tuple[float, list[float]]]]:
+    """trajectory_msgs/JointTrajectory -> (joint names, [(time_from_start_s, positions)])."""
+    return list(msg.joint_names), [(p.time_from_start.to_sec(), list(p.positions)) for p in msg.points]
+
+
+def transform_to_msg(t: np.ndarray) -> Transform:
+    msg = Transform()
+    msg.translation.x, msg.translation.y, msg.translation.z = (float(v) for v in t[:3, 3])
+    q = matrix_to_quat(t[:3, :3])
+    msg.rotation.x, msg.rotation.y, msg.rotation.z, msg.rotation.w = (float(v) for v in q)
+    return msg
+
+
+def transform_stamped(t: np.ndarray, stamp: rospy.Time, parent: str, child: str) -> TransformStamped:
+    msg = TransformStamped()
+    msg.header = header(stamp, parent)
+    msg.child_frame_id = child
+    msg.transform = transform_to_msg(t)
+    return msg
+
+
+def msg_to_transform(msg: Transform) -> np.ndarray:
+    q = (msg.rotation.x, msg.rotation.y, msg.rotation.z, msg.rotation.w)
+    return make_transform(quat_to_matrix(q), (msg.translation.x, msg.translation.y, msg.translation.z))
+
+
+def pose_to_msg(t: np.ndarray) -> Pose:
+    msg = Pose()
+    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in t[:3, 3])
+    q = matrix_to_quat(t[:3, :3])
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = (float(v) for v in q)
+    return msg
+
+
+def msg_to_pose(msg: Pose) -> np.ndarray:
+    q = (msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w)
+    return make_transform(quat_to_matrix(q), (msg.position.x, msg.position.y, msg.position.z))

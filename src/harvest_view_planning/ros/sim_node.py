@@ -1,0 +1,227 @@
+"""sim_node: the project's stand-in for Gazebo.
+
+Owns a :class:`~harvest_view_planning.sim.Simulator` and drives it in simulated time: each loop
+iteration advances physics by ``physics_dt_s``, publishes ``/clock``, ``/joint_states`` and, at
+``camera_rate_hz`` of simulated time, the colour and aligned depth images with their
+camera_info, the target's visibility ground truth, a tf frame and a marker for the target.
+Rendering is not free (TinyRenderer on the CPU), so simulated time runs slower than the wall
+clock when frames are large; every node uses ``use_sim_time`` and so stays in step.
+
+Topics (relative names, remap as you like):
+  out  camera/color/image_raw (rgb8), camera/color/camera_info,
+       camera/aligned_depth_to_color/image_raw (32FC1, m), camera/aligned_depth_to_color/camera_info,
+       joint_states, /clock, sim/target_visibility (TargetVisibility), sim/target_marker (Marker)
+  in   arm_controller/command (trajectory_msgs/JointTrajectory)
+Services: sim/reset (ResetScene).
+"""
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import rospy
+import tf2_ros
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker
+
+from harvest_view_planning.msg import TargetVisibility
+from harvest_view_planning.srv import ResetScene, ResetSceneResponse
+
+from ..camera import intrinsics
+from ..config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
+from ..errors import HvpError
+from ..robot import CAMERA_FRAME
+from ..sim import Simulator
+from . import conversions as cv
+from .params import private_params, section
+
+
+@dataclass
+class SimNodeConfig:
+    camera_rate_hz: float = 10.0  # simulated time
+    joint_state_rate_hz: float = 50.0
+    real_time_factor: float = 1.0  # pace simulated time to this multiple of the wall clock; 0 = as fast as possible
+    world_frame: str = "world"
+    camera_frame: str = CAMERA_FRAME
+    target_frame: str = "target_fruit"
+    # Scene at start-up
+    seed: int = 1000000
+    crop: str = "pepper"
+    occlusion: str = "medium"
+    viewpoint: int = 0
+    density: int = 0  # 0 = from the viewpoint config
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self):
+        if not 0.1 <= self.camera_rate_hz <= 100:
+            raise ConfigError(f"camera_rate_hz must be in [0.1, 100], got {self.camera_rate_hz}")
+        if not 1 <= self.joint_state_rate_hz <= 1000:
+            raise ConfigError(f"joint_state_rate_hz must be in [1, 1000], got {self.joint_state_rate_hz}")
+        if self.real_time_factor < 0:
+            raise ConfigError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
+        SceneConfig(crop=self.crop, occlusion=self.occlusion)  # validates both names
+
+    @classmethod
+    def from_params(cls, params: dict) -> "SimNodeConfig":
+        sim = SimConfig(camera=section(params, "camera", CameraConfig),
+                        visibility=section(params, "visibility", VisibilityConfig),
+                        viewpoints=section(params, "viewpoints", ViewpointConfig),
+                        physics_dt_s=float(params.get("physics_dt_s", 0.01)),
+                        home_joints=tuple(params.get("home_joints", SimConfig().home_joints)))
+        keys = ("camera_rate_hz", "joint_state_rate_hz", "real_time_factor", "world_frame", "camera_frame",
+                "target_frame", "seed", "crop", "occlusion", "viewpoint", "density")
+        return cls(sim=sim, **{k: params[k] for k in keys if k in params})
+
+
+class SimNode:
+    def __init__(self, config: SimNodeConfig, sim: Simulator):
+        self.config = config
+        self.sim = sim
+        cam = sim.config.camera
+        self._k = intrinsics(cam.width, cam.height, cam.vfov_deg)
+        self._commands: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
+        self._last_reject = ""
+        self.pub_rgb = rospy.Publisher("camera/color/image_raw", Image, queue_size=2)
+        self.pub_rgb_info = rospy.Publisher("camera/color/camera_info", CameraInfo, queue_size=2)
+        self.pub_depth = rospy.Publisher("camera/aligned_depth_to_color/image_raw", Image, queue_size=2)
+        self.pub_depth_info = rospy.Publisher("camera/aligned_depth_to_color/camera_info", CameraInfo, queue_size=2)
+        self.pub_joints = rospy.Publisher("joint_states", JointState, queue_size=10)
+        self.pub_clock = rospy.Publisher("/clock", Clock, queue_size=10)
+        self.pub_vis = rospy.Publisher("sim/target_visibility", TargetVisibility, queue_size=5)
+        self.pub_marker = rospy.Publisher("sim/target_marker", Marker, queue_size=2, latch=True)
+        self.tf = tf2_ros.TransformBroadcaster()
+        self._reset(config.seed, config.crop, config.occlusion, config.viewpoint, config.density)
+        self.sub_cmd = rospy.Subscriber("arm_controller/command", JointTrajectory, self._on_command, queue_size=5)
+        self.srv_reset = rospy.Service("sim/reset", ResetScene, self._on_reset)
+
+    # ----------------------------------------------------------------- callbacks
+    def _on_command(self, msg: JointTrajectory) -> None:
+        names, points = cv.trajectory_from_msg(msg)
+        self._commands.put((names, points))
+
+    def _on_reset(self, req) -> ResetSceneResponse:
+        crop = req.crop or self.sim.world.scene.config.crop
+        occlusion = req.occlusion or self.sim.world.scene.config.occlusion
+        try:
+            with self._lock:
+                res = self._reset(int(req.seed), crop, occlusion, int(req.viewpoint), int(req.density))
+        except (HvpError, ValueError) as err:
+            rospy.logwarn("sim_node: reset refused: %s", err)
+            return ResetSceneResponse(success=False, message=str(err), joint_positions=list(self.sim.joints),
+                                      visible_fraction=float("nan"))
+        return ResetSceneResponse(success=True, message=str(res.summary()), joint_positions=list(res.joints),
+                                  visible_fraction=res.visibility.visible_fraction)
+
+    def _reset(self, seed: int, crop: str, occlusion: str, viewpoint: int, density: int):
+        scene_cfg = SceneConfig(crop=crop, occlusion=occlusion)
+        res = self.sim.reset(seed, scene_cfg, None if viewpoint < 0 else viewpoint, density or None)
+        # Drop commands meant for the previous scene.
+        while not self._commands.empty():
+            self._commands.get_nowait()
+        rospy.loginfo("sim_node: scene %s", res.summary())
+        self._publish_marker()
+        self._force_frame = True
+        return res
+
+    # ----------------------------------------------------------------- publishing
+    def _stamp(self) -> rospy.Time:
+        return rospy.Time.from_sec(self.sim.time_s)
+
+    def _publish_marker(self) -> None:
+        scene = self.sim.world.scene
+        m = Marker()
+        m.header = cv.header(rospy.Time(0), self.config.world_frame)
+        m.ns, m.id, m.type, m.action = "target", 0, Marker.SPHERE, Marker.ADD
+        m.pose = cv.pose_to_msg(np.eye(4))
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in scene.target_position)
+        d = 2.0 * scene.crop.radius_m + 0.01
+        m.scale.x = m.scale.y = d
+        m.scale.z = scene.crop.length_m + 0.01
+        m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 0.2, 0.2, 0.35
+        self.pub_marker.publish(m)
+
+    def publish_camera(self) -> None:
+        stamp = self._stamp()
+        frame = self.sim.render()
+        vis = self.sim.visibility()
+        fid = self.config.camera_frame
+        self.pub_rgb.publish(cv.rgb_to_msg(frame.rgb, stamp, fid))
+        self.pub_rgb_info.publish(cv.camera_info_msg(self._k, stamp, fid))
+        self.pub_depth.publish(cv.depth_to_msg(frame.depth, stamp, fid))
+        self.pub_depth_info.publish(cv.camera_info_msg(self._k, stamp, fid))
+        scene = self.sim.world.scene
+        msg = TargetVisibility(header=cv.header(stamp, fid), visible_fraction=vis.visible_fraction,
+                               in_frame=vis.in_frame, ideal_view=vis.ideal_view, distance_m=vis.distance_m,
+                               visible_pixels=vis.visible_pixels, unoccluded_pixels=vis.unoccluded_pixels,
+                               crop=scene.crop.name, scene_seed=scene.seed)
+        self.pub_vis.publish(msg)
+        t = np.eye(4)
+        t[:3, 3] = scene.target_position
+        self.tf.sendTransform(cv.transform_stamped(t, stamp, self.config.world_frame, self.config.target_frame))
+
+    def publish_joints(self, velocities: np.ndarray) -> None:
+        self.pub_joints.publish(cv.joint_state_msg(self.sim.joint_names, self.sim.joints, velocities, self._stamp()))
+
+    # ----------------------------------------------------------------- main loop
+    def _apply_commands(self) -> None:
+        while not self._commands.empty():
+            names, points = self._commands.get_nowait()
+            try:
+                self.sim.command(names, points)
+                self._last_reject = ""
+            except HvpError as err:
+                reason = str(err)
+                if reason != self._last_reject:  # log each distinct reason once in a row
+                    rospy.logwarn("sim_node: trajectory rejected, arm holds: %s", reason)
+                self._last_reject = reason
+
+    def spin(self) -> None:
+        cfg = self.config
+        dt = self.sim.config.physics_dt_s
+        cam_period = 1.0 / cfg.camera_rate_hz
+        js_period = 1.0 / cfg.joint_state_rate_hz
+        next_cam = next_js = 0.0
+        wall0, sim0 = time.monotonic(), self.sim.time_s
+        self._force_frame = True
+        while not rospy.is_shutdown():
+            with self._lock:
+                self._apply_commands()
+                q0 = self.sim.joints
+                self.sim.step(dt)
+                vel = (self.sim.joints - q0) / dt
+                self.pub_clock.publish(Clock(clock=self._stamp()))
+                t = self.sim.time_s
+                if t + 1e-9 >= next_js:
+                    self.publish_joints(vel)
+                    next_js = t + js_period
+                if t + 1e-9 >= next_cam or self._force_frame:
+                    self.publish_camera()
+                    next_cam = t + cam_period
+                    if self._force_frame:  # after a reset: re-anchor pacing
+                        wall0, sim0 = time.monotonic(), self.sim.time_s
+                    self._force_frame = False
+            if cfg.real_time_factor > 0:
+                ahead = (self.sim.time_s - sim0) / cfg.real_time_factor - (time.monotonic() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
+            else:
+                time.sleep(0)  # let callbacks run
+
+
+def main() -> None:
+    rospy.init_node("sim_node")
+    try:
+        config = SimNodeConfig.from_params(private_params())
+        node = SimNode(config, Simulator(config.sim))
+    except HvpError as err:
+        rospy.logfatal("sim_node: cannot start: %s", err)
+        raise SystemExit(1)
+    rospy.loginfo("sim_node: running; camera %dx%d at %.1f Hz sim time", config.sim.camera.width,
+                  config.sim.camera.height, config.camera_rate_hz)
+    node.spin()

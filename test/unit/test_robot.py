@@ -1,0 +1,60 @@
+import numpy as np
+import pytest
+
+from harvest_view_planning.errors import UrdfError
+from harvest_view_planning.kinematics import Kinematics
+from harvest_view_planning.robot import (ARM_JOINTS, CAMERA_FRAME, RobotModel, TOOL_FRAME, default_robot, dh_fk)
+
+
+def test_urdf_fk_of_tool0_equals_dh_formula_at_random_joints():
+    robot = default_robot()
+    rng = np.random.default_rng(0)
+    lower, upper = robot.limits()
+    for _ in range(200):
+        q = rng.uniform(lower, upper)
+        np.testing.assert_allclose(robot.fk(q, TOOL_FRAME, base="base"), dh_fk(q), atol=1e-12)
+
+
+def test_base_link_is_dh_base_rotated_by_pi_as_ur_description():
+    robot = default_robot()
+    t = robot.fk(np.zeros(6), "base", base="base_link")
+    np.testing.assert_allclose(t[:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=1e-12)
+
+
+def test_joint_limits_and_velocities_match_the_ur5e():
+    robot = default_robot()
+    lower, upper = robot.limits()
+    np.testing.assert_allclose(upper, [2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi])
+    np.testing.assert_allclose(lower, -upper)
+    np.testing.assert_allclose(robot.velocity_limits(), 3.14)
+
+
+def test_optical_frame_looks_along_tool0_z_with_x_right_y_down():
+    robot = default_robot()
+    t_tool_cam = robot.fk(np.zeros(6), CAMERA_FRAME, base=TOOL_FRAME)
+    np.testing.assert_allclose(t_tool_cam[:3, 2], [0, 0, 1], atol=1e-12)  # optical z = tool z
+    # camera_link is x forward, y left, z up; optical x = -y(camera_link), y = -z(camera_link)
+    t_link_cam = robot.fk(np.zeros(6), CAMERA_FRAME, base="camera_link")
+    np.testing.assert_allclose(t_link_cam[:3, :3], [[0, 0, 1], [-1, 0, 0], [0, -1, 0]], atol=1e-12)
+
+
+def test_kdl_chain_agrees_with_urdf_fk():
+    robot = default_robot()
+    kin = Kinematics(robot)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        q = rng.uniform(-3, 3, 6)
+        np.testing.assert_allclose(kin.fk(q), robot.fk(q, CAMERA_FRAME), atol=1e-12)
+    assert [j.name for j in robot.actuated_joints("base_link", CAMERA_FRAME)] == list(ARM_JOINTS)
+
+
+@pytest.mark.parametrize("xml, match", [
+    ("<robot", "not valid XML"),
+    ("<model/>", "expected <robot>"),
+    ('<robot name="r"><link name="a"/><link name="b"/></robot>', "exactly one root"),
+    ('<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="ball"><parent link="a"/>'
+     '<child link="b"/></joint></robot>', "unsupported type"),
+])
+def test_bad_urdf_is_refused_with_the_reason(xml, match):
+    with pytest.raises(UrdfError, match=match):
+        RobotModel.from_urdf_string(xml)
