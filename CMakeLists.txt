@@ -10,10 +10,12 @@ catkin_python_setup()
 add_message_files(FILES
   ViewAction.msg
   TargetVisibility.msg
+  IkStatus.msg
 )
 
 add_service_files(FILES
   ResetScene.srv
+  SolveIK.srv
 )
 
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
@@ -23,6 +25,7 @@ catkin_package(CATKIN_DEPENDS message_runtime std_msgs geometry_msgs)
 catkin_install_python(PROGRAMS
   scripts/hvp
   scripts/sim_node
+  scripts/ik_node
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

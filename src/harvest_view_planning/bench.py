@@ -49,7 +49,7 @@ def run_benchmarks(quick: bool = False) -> dict:
     results: dict = {}
     sim = Simulator()
     try:
-        steps = tqdm(total=6, desc="bench", unit="part", file=__import__("sys").stderr)
+        steps = tqdm(total=7, desc="bench", unit="part", file=__import__("sys").stderr)
         t0 = time.perf_counter()
         resets = 2 if quick else 5
         for seed in range(resets):
@@ -79,6 +79,16 @@ def run_benchmarks(quick: bool = False) -> dict:
         ms = _timeit(tick, max(3, n // 4))
         results["sim_node_realtime_factor"] = round(100.0 / float(np.median(ms)), 2)
         steps.update()
+        # IK: camera poses reachable within +-0.2 rad of home, solved from home.
+        rng = np.random.default_rng(0)
+        home = np.array(sim.config.home_joints)
+        targets = [sim.kinematics.fk(home + rng.uniform(-0.2, 0.2, 6)) for _ in range(50 if quick else 500)]
+        times = []
+        for t in targets:
+            res = sim.kinematics.ik(t, home)
+            times.append(res.solve_time_s * 1000.0)
+        _stats("ik_solve_ms", np.array(times), results)
+        steps.update()
         steps.close()
     finally:
         sim.close()
@@ -93,6 +103,7 @@ ROWS = [
     ("Render RGB-D at the published size ({published_size})", "render_published_ms", "ms"),
     ("Visibility ground truth ({visibility_size}, two renders)", "visibility_ms", "ms"),
     ("Physics step (arm, 10 ms)", "physics_step_ms", "ms"),
+    ("IK solve, camera pose near the seed (KDL LMA)", "ik_solve_ms", "ms"),
 ]
 
 

@@ -105,6 +105,33 @@ def cmd_fk(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- hvp ik
+def cmd_ik(args) -> int:
+    from .geometry import pose_to_transform
+    from .kinematics import Kinematics
+    from .robot import BASE_FRAME, CAMERA_FRAME
+    from .sim import SimConfig
+    values = np.array(args.pose, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise HvpError(f"pose values must be finite, got {args.pose}")
+    if np.linalg.norm(values[3:]) < 1e-9:
+        raise HvpError("the quaternion (QX QY QZ QW) must not be zero")
+    seed = np.array(args.seed_joints if args.seed_joints else SimConfig().home_joints, dtype=float)
+    res = Kinematics().ik(pose_to_transform(values[:3], values[3:] / np.linalg.norm(values[3:])), seed)
+    out = {"success": res.success, "joints": [float(v) for v in res.joints],
+           "position_error_m": res.position_error_m, "orientation_error_rad": res.orientation_error_rad,
+           "solve_time_s": res.solve_time_s, "reason": res.reason, "frame": CAMERA_FRAME, "base_frame": BASE_FRAME}
+    if args.json:
+        _print_json(out)
+    elif res.success:
+        print(f"joints (rad): {' '.join(f'{v:.6f}' for v in res.joints)}")
+        print(f"residual: {res.position_error_m * 1000:.4f} mm, {np.degrees(res.orientation_error_rad):.5f} deg; "
+              f"solved in {res.solve_time_s * 1000:.2f} ms")
+    else:
+        print(f"no solution: {res.reason} (closest residual {res.position_error_m:.3f} m)")
+    return 0 if res.success else 1
+
+
 # --------------------------------------------------------------------------- hvp demo
 def cmd_demo(args) -> int:
     """Until the planner exists: the simulator, headless, writes the scene of every crop."""
@@ -177,6 +204,12 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("joints", nargs=6, type=float, metavar="J", help="six joint positions, rad")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_fk)
+
+    k = sub.add_parser("ik", help="inverse kinematics: joints for a camera pose in base_link")
+    k.add_argument("pose", nargs=7, type=float, metavar="V", help="X Y Z QX QY QZ QW of camera_color_optical_frame")
+    k.add_argument("--seed-joints", nargs=6, type=float, metavar="J", help="start the search here (default: home)")
+    k.add_argument("--json", action="store_true")
+    k.set_defaults(func=cmd_ik)
 
     d = sub.add_parser("demo", help="run the demo headless and write its pictures")
     d.add_argument("--out", default="out/demo")

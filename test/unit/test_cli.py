@@ -28,3 +28,15 @@ def test_hvp_errors_are_clear(capsys):
     assert "outside its limits" in capsys.readouterr().err
     assert main(["scene", "--seed", "3", "--viewpoint", "500", "--out", "/tmp/hvp-unused"]) == 2
     assert "index 500 does not exist" in capsys.readouterr().err
+
+
+def test_hvp_ik_json_round_trips_with_fk(capsys):
+    assert main(["fk", "-0.6", "-1.9", "2.3", "-0.3", "0.9", "-1.6", "--json"]) == 0
+    cam = json.loads(capsys.readouterr().out)["camera"]
+    assert main(["ik", *map(str, cam["position"] + cam["orientation_xyzw"]), "--seed-joints",
+                 "-0.5", "-1.8", "2.2", "-0.2", "1.0", "-1.5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["success"] and out["position_error_m"] < 1e-4 and len(out["joints"]) == 6
+    assert out["joints"] == pytest.approx([-0.6, -1.9, 2.3, -0.3, 0.9, -1.6], abs=1e-3)
+    assert main(["ik", "3", "0", "0", "0", "0", "0", "1", "--json"]) == 1
+    assert json.loads(capsys.readouterr().out)["success"] is False

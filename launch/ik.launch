@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<!--
+  ik_node: turns ViewAction commands on /view_planner/action into joint trajectories on
+  /arm_controller/command (KDL, standing in for MoveIt). Include it next to sim.launch or a real
+  arm's driver; remap arm_controller/command to the driver's trajectory topic.
+-->
+<launch>
+  <arg name="config" default="$(find harvest_view_planning)/config/ik.yaml" doc="ik_node parameter file (limits, IK solver)"/>
+  <arg name="max_linear_speed" default="0.10" doc="camera speed limit, m/s"/>
+  <arg name="max_angular_speed" default="0.5" doc="camera angular speed limit, rad/s"/>
+  <arg name="command_topic" default="arm_controller/command" doc="where joint trajectories go"/>
+
+  <node name="ik_node" pkg="harvest_view_planning" type="ik_node" output="screen">
+    <rosparam command="load" file="$(arg config)"/>
+    <param name="limits/max_linear_speed_mps" value="$(arg max_linear_speed)"/>
+    <param name="limits/max_angular_speed_rad_s" value="$(arg max_angular_speed)"/>
+    <remap from="arm_controller/command" to="$(arg command_topic)"/>
+  </node>
+</launch>
