@@ -26,6 +26,7 @@ catkin_install_python(PROGRAMS
   scripts/hvp
   scripts/sim_node
   scripts/ik_node
+  scripts/teleop
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

@@ -41,3 +41,4 @@ viewpoints:
   min_radius_m: 0.26
   max_radius_m: 0.36
   max_visible_fraction: 0.6
+  max_solution_angle_deg: 60.0  # an ideal probe view lies within this angle of every initial viewpoint

@@ -148,6 +148,7 @@ class ViewpointConfig:
     min_radius_m: float = 0.26
     max_radius_m: float = 0.36
     max_visible_fraction: float = 0.6  # an initial view must be occluded: visible_fraction below this
+    max_solution_angle_deg: float = 60.0  # ... and an ideal view must exist within this angle of it
 
     def __post_init__(self):
         _check(isinstance(self.density, int) and 1 <= self.density <= 2000,

@@ -81,7 +81,8 @@ class Simulator:
             raise SceneError(f"viewpoint index must be >= 0, got {viewpoint}")
         previous = (self.world.scene, self.viewpoints, self.check, self.follower.positions.copy())
         check = build_scene(self.world, self.kinematics, int(seed), scene_config, self.config)
-        vps = generate_viewpoints(self.world, self.kinematics, self.config.home_joints, self.config.viewpoints, density)
+        vps = generate_viewpoints(self.world, self.kinematics, self.config.home_joints, self.config.viewpoints, density,
+                                  ideal_directions=check.ideal_directions)
         if viewpoint is not None and viewpoint >= len(vps):
             # Put the old scene back: a bad request must not lose the current one.
             old_scene, self.viewpoints, self.check, old_q = previous

@@ -75,8 +75,14 @@ def cap_directions(n: int, axis: np.ndarray, half_angle_deg: float) -> np.ndarra
 
 
 def generate_viewpoints(world: HarvestWorld, kin: Kinematics, home_joints, config: ViewpointConfig | None = None,
-                        density: int | None = None, occluded_only: bool = True) -> list[Viewpoint]:
-    """The scene's initial viewpoints at ``density`` (default: config.density), in lattice order."""
+                        density: int | None = None, occluded_only: bool = True,
+                        ideal_directions: np.ndarray | None = None) -> list[Viewpoint]:
+    """The scene's initial viewpoints at ``density`` (default: config.density), in lattice order.
+
+    With ``ideal_directions`` (from :func:`check_scene`), a viewpoint is kept only if an ideal
+    probe view lies within ``max_solution_angle_deg`` of it: the fruit can be seen whole by a
+    modest move, as in the paper's set-up.
+    """
     config = config or ViewpointConfig()
     scene = world.scene
     if scene is None:
@@ -96,6 +102,9 @@ def generate_viewpoints(world: HarvestWorld, kin: Kinematics, home_joints, confi
             continue
         if not vis.in_frame:
             continue
+        if ideal_directions is not None and (len(ideal_directions) == 0 or np.max(ideal_directions @ d) <
+                                             np.cos(np.radians(config.max_solution_angle_deg))):
+            continue
         res = kin.ik(t_base_world @ pose, home)
         if not res.success:
             continue
@@ -111,6 +120,7 @@ class SceneCheck:
     occluded: int  # reachable probe views with visible_fraction below the initial threshold
     ideal: int  # reachable probe views that are ideal
     probes: int
+    ideal_directions: np.ndarray | None = None  # (ideal, 3) unit vectors target -> ideal probe
 
     @property
     def valid(self) -> bool:
@@ -131,6 +141,7 @@ def check_scene(world: HarvestWorld, kin: Kinematics, home_joints, config: Viewp
     radius = 0.5 * (config.min_radius_m + config.max_radius_m)
     t_base_world = invert_transform(world.robot.fk(np.zeros(6), BASE_FRAME, base="world"))
     occluded = ideal = 0
+    ideal_dirs = []
     for d in dirs:
         pose = look_at(target + radius * d, target)
         vis = world.visibility(pose)
@@ -140,4 +151,6 @@ def check_scene(world: HarvestWorld, kin: Kinematics, home_joints, config: Viewp
             continue
         occluded += vis.visible_fraction < config.max_visible_fraction
         ideal += vis.ideal_view
-    return SceneCheck(scene.attempt, occluded, ideal, PROBE_DENSITY)
+        if vis.ideal_view:
+            ideal_dirs.append(d)
+    return SceneCheck(scene.attempt, occluded, ideal, PROBE_DENSITY, np.array(ideal_dirs).reshape(-1, 3))
