@@ -16,6 +16,7 @@ add_message_files(FILES
 add_service_files(FILES
   ResetScene.srv
   SolveIK.srv
+  StartEpisode.srv
 )
 
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
@@ -27,6 +28,8 @@ catkin_install_python(PROGRAMS
   scripts/sim_node
   scripts/ik_node
   scripts/teleop
+  scripts/recorder_node
+  scripts/expert_node
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

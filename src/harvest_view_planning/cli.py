@@ -12,8 +12,20 @@ import numpy as np
 from .errors import HvpError
 
 
+def _finite(obj):
+    """NaN and infinities are not JSON: write them as null."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def _print_json(obj) -> None:
-    sys.stdout.write(json.dumps(obj, indent=None, default=_json_default) + "\n")
+    obj = json.loads(json.dumps(obj, default=_json_default))
+    sys.stdout.write(json.dumps(_finite(obj), allow_nan=False) + "\n")
     sys.stdout.flush()
 
 
@@ -168,6 +180,65 @@ def cmd_demo(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- hvp collect / dataset
+def cmd_collect(args) -> int:
+    from .collect import CollectSpec, collect
+    spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
+                       density=args.density, out=Path(args.out), bags=args.bags)
+    if args.ros:
+        from .ros.collect_ros import collect_ros
+        summary = collect_ros(spec)
+    else:
+        summary = collect(spec)
+    if args.json:
+        _print_json(summary)
+    else:
+        _info(f"{summary['episodes']} episodes, expert success {summary['success_rate']:.1%}, "
+              f"mean {summary['mean_steps']:.1f} steps, {summary['mean_time_to_ideal_s']:.2f} s to the ideal view; "
+              f"wrote {summary['out']} in {summary['wall_time_s']} s")
+    return 0
+
+
+def cmd_dataset_info(args) -> int:
+    from .dataset import dataset_info
+    info = dataset_info(args.dir)
+    if args.json:
+        _print_json(info)
+    else:
+        _info(f"{info['folder']}: {info['episodes']} episodes ({info['successful']} successful, "
+              f"{info['success_rate']:.1%}), {info['steps']} steps "
+              f"({info['steps_per_episode']['min']}-{info['steps_per_episode']['max']} per episode), "
+              f"images {', '.join(info['image_sizes'])}, crops {', '.join(info['crops'])}")
+        _info(f"action mean {info['action_mean']}\naction std  {info['action_std']}\naction |max| {info['action_abs_max']}")
+    return 0
+
+
+def cmd_dataset_convert(args) -> int:
+    """Bags -> HDF5 episodes; a bad bag is reported by name and the others still converted."""
+    from .dataset import DatasetError, write_episode
+    from .ros.bags import read_episode_bag
+    from .sim import SimConfig
+    cam = SimConfig().camera
+    bags = sorted(Path(args.bags).glob("*.bag"))
+    if not bags:
+        raise HvpError(f"no .bag files in {args.bags}")
+    out = Path(args.out)
+    done, errors = [], []
+    for i, bag in enumerate(bags):
+        try:
+            ep = read_episode_bag(bag)
+            done.append(str(write_episode(out / f"episode_{i:04d}.hdf5", ep, cam.policy_width, cam.policy_height)))
+        except DatasetError as err:
+            errors.append(str(err))
+            _info(f"skipped: {err}")
+    summary = {"converted": len(done), "failed": len(errors), "errors": errors, "out": str(out)}
+    if args.json:
+        _print_json(summary)
+    else:
+        _info(f"converted {len(done)} of {len(bags)} bags into {out}")
+    return 0 if done else 2
+
+
 # --------------------------------------------------------------------------- hvp bench
 def cmd_bench(args) -> int:
     from .bench import run_benchmarks, write_benchmarks_md
@@ -217,6 +288,30 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--occlusion", choices=OCCLUSION_LEVELS, default="medium")
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=cmd_demo)
+
+    c = sub.add_parser("collect", help="scripted-expert demonstrations on the train split")
+    c.add_argument("--episodes", type=int, required=True)
+    c.add_argument("--seed", type=int, default=0, help="first train scene (episode i uses scene seed + i)")
+    c.add_argument("--crop", default="pepper", help="a crop, or 'all' for the nine in turn")
+    c.add_argument("--occlusion", default="mixed", help="light, medium, heavy, or 'mixed' (in turn)")
+    c.add_argument("--density", type=int, default=None, help="initial viewpoints on the cap (default 50)")
+    c.add_argument("--out", required=True, help="dataset folder (episode_NNNN.hdf5)")
+    c.add_argument("--bags", action="store_true", help="also write one rosbag per episode into OUT/bags")
+    c.add_argument("--ros", action="store_true", help="run through the live ROS graph (sim_node, ik_node, recorder)")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_collect)
+
+    ds = sub.add_parser("dataset", help="inspect or convert demonstration data")
+    dsub = ds.add_subparsers(dest="dataset_command", required=True)
+    di = dsub.add_parser("info", help="episodes, steps, success rate and action statistics")
+    di.add_argument("dir")
+    di.add_argument("--json", action="store_true")
+    di.set_defaults(func=cmd_dataset_info)
+    dc = dsub.add_parser("convert", help="recorded bags -> HDF5 training episodes (smoothed actions)")
+    dc.add_argument("bags", help="folder of episode bags")
+    dc.add_argument("--out", required=True)
+    dc.add_argument("--json", action="store_true")
+    dc.set_defaults(func=cmd_dataset_convert)
 
     b = sub.add_parser("bench", help="timing benchmarks (docs/BENCHMARKS.md)")
     b.add_argument("--write", default=None, help="update this markdown file's generated section")

@@ -53,7 +53,7 @@ class Planner(Protocol):
 class RunnerConfig:
     control_rate_hz: float = 10.0
     max_steps: int = 50
-    hold_steps: int = 0  # after the first ideal view, keep stepping (the planner should hold still)
+    hold_steps: int = 0  # > 0: after the first ideal view, go on until the planner has held still this many steps
     stop_on_success: bool = True
     record_images: bool = True
 
@@ -116,10 +116,12 @@ class EpisodeRunner:
         self.config = config or RunnerConfig()
 
     def run(self, planner: Planner, seed: int, scene_config: SceneConfig | None = None, viewpoint: int = 0,
-            density: int | None = None, demonstrator: str | None = None, extra_metadata: dict | None = None) -> Episode:
+            density: int | None = None, demonstrator: str | None = None, extra_metadata: dict | None = None,
+            wrap_viewpoint: bool = False) -> Episode:
         cfg = self.config
         sim = self.sim
-        reset = sim.reset(seed, scene_config, viewpoint, density)
+        reset = sim.reset(seed, scene_config, viewpoint, density, wrap_viewpoint=wrap_viewpoint)
+        viewpoint = reset.viewpoint.index if reset.viewpoint is not None else -1
         planner.reset(sim, reset)
         dt = cfg.period_s
         steps_per_period = max(1, int(round(dt / sim.config.physics_dt_s)))
@@ -133,6 +135,7 @@ class EpisodeRunner:
         last_ok = True
         wall_steps = []
         step = 0
+        held = 0  # consecutive zero commands since the first ideal view
         while True:
             joints = sim.joints
             pose = sim.kinematics.fk(joints)
@@ -142,7 +145,7 @@ class EpisodeRunner:
             if vis.ideal_view and success_step is None:
                 success_step = step
             finished = (step >= cfg.max_steps or planner_stopped
-                        or (success_step is not None and cfg.stop_on_success and step >= success_step + cfg.hold_steps))
+                        or (success_step is not None and cfg.stop_on_success and held >= cfg.hold_steps))
             if finished:
                 self._log(log, obs, pose, joints, np.zeros(6), True, vis, t, cfg.record_images)
                 break
@@ -150,8 +153,9 @@ class EpisodeRunner:
             twist = np.asarray(planner.act(obs), dtype=float)
             compute = time.perf_counter() - w0
             wall_steps.append(compute)
-            if planner.done() and not np.any(twist):
-                planner_stopped = True  # observed once more, then the episode ends
+            if planner.done() and not np.any(twist) and success_step is None:
+                planner_stopped = True  # gave up or thinks it is there: observed once more, then the end
+            held = held + 1 if (success_step is not None and not np.any(twist)) else 0
             plan = self.executor.plan(ViewCommand(twist, dt, step=step, source=planner.name), joints, camera_pose=pose)
             last_ok = plan.success
             if plan.success and plan.reason != "hold":

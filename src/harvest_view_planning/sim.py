@@ -67,10 +67,11 @@ class Simulator:
 
     # ----------------------------------------------------------------- scenes
     def reset(self, seed: int, scene_config: SceneConfig | None = None, viewpoint: int | None = 0,
-              density: int | None = None) -> ResetResult:
+              density: int | None = None, wrap_viewpoint: bool = False) -> ResetResult:
         """Build scene ``seed`` and put the arm at occluded viewpoint ``viewpoint`` (None: home).
 
-        Raises SceneError (the previous scene stays) for bad input.
+        ``wrap_viewpoint`` takes the index modulo the scene's number of viewpoints (for loops over
+        many scenes). Raises SceneError (the previous scene stays) for bad input.
         """
         scene_config = scene_config or self.config.scene
         if not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -83,6 +84,8 @@ class Simulator:
         check = build_scene(self.world, self.kinematics, int(seed), scene_config, self.config)
         vps = generate_viewpoints(self.world, self.kinematics, self.config.home_joints, self.config.viewpoints, density,
                                   ideal_directions=check.ideal_directions)
+        if wrap_viewpoint and viewpoint is not None and vps:
+            viewpoint = viewpoint % len(vps)
         if viewpoint is not None and viewpoint >= len(vps):
             # Put the old scene back: a bad request must not lose the current one.
             old_scene, self.viewpoints, self.check, old_q = previous

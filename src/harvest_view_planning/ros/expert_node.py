@@ -1,0 +1,136 @@
+"""expert_node: the scripted expert as a ROS planner.
+
+The expert needs privileged ground truth, so this node keeps its own copy of the world: on
+``expert/start`` (StartEpisode) it builds the same seeded scene sim_node has (scenes are
+deterministic), then at ``rate_hz`` (simulated time) it mirrors the arm from ``joint_states``,
+asks the same :class:`~harvest_view_planning.expert.ScriptedExpert` as the in-process runner for
+a twist, and publishes it as a ViewAction on ``view_planner/action``. ``view_planner/ik_status``
+tells it when the arm refused a step. Its state (idle, running, done, failed, with the step)
+goes out on ``expert/state`` (std_msgs/String, JSON).
+"""
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+import rospy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from harvest_view_planning.msg import IkStatus, ViewAction
+from harvest_view_planning.srv import StartEpisode, StartEpisodeResponse
+
+from ..config import SceneConfig
+from ..episode import Observation
+from ..errors import HvpError
+from ..expert import ScriptedExpert
+from ..robot import ARM_JOINTS, CAMERA_FRAME
+from ..sim import Simulator
+from . import conversions as cv
+from .params import private_params
+
+
+class ExpertNode:
+    def __init__(self, sim: Simulator, expert: ScriptedExpert, rate_hz: float = 10.0, max_steps: int = 50,
+                 hold_steps: int = 3):
+        self.sim = sim
+        self.expert = expert
+        self.rate_hz = rate_hz
+        self.max_steps = max_steps
+        self.hold_steps = hold_steps
+        self._lock = threading.Lock()
+        self._joints: np.ndarray | None = None
+        self._last_ok = True
+        self.state = "idle"
+        self.step = 0
+        self._held = 0
+        self.pub_action = rospy.Publisher("view_planner/action", ViewAction, queue_size=5)
+        self.pub_state = rospy.Publisher("expert/state", String, queue_size=5, latch=True)
+        rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
+        rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=10)
+        self.srv = rospy.Service("expert/start", StartEpisode, self._on_start)
+        self._publish_state()
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            self._joints = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
+        except ValueError:
+            pass
+
+    def _on_ik(self, msg: IkStatus) -> None:
+        if msg.source == self.expert.name and not msg.success:
+            self._last_ok = False
+
+    def _publish_state(self) -> None:
+        self.pub_state.publish(String(data=json.dumps({"state": self.state, "step": self.step})))
+
+    def _on_start(self, req) -> StartEpisodeResponse:
+        try:
+            with self._lock:
+                reset = self.sim.reset(int(req.seed), SceneConfig(crop=req.crop, occlusion=req.occlusion),
+                                       int(req.viewpoint), int(req.density) or None)
+                if self._joints is not None:
+                    self._mirror()
+                self.expert.reset(self.sim, reset)
+                self.step, self._held, self._last_ok = 0, 0, True
+                self.state = "running"
+        except (HvpError, ValueError) as err:
+            rospy.logwarn("expert_node: start refused: %s", err)
+            return StartEpisodeResponse(success=False, message=str(err))
+        self._publish_state()
+        return StartEpisodeResponse(success=True, message=f"expert running on scene {req.seed}")
+
+    def _mirror(self) -> None:
+        self.sim.follower.reset(self._joints)
+        self.sim.world.set_joints(self._joints)
+
+    def tick(self) -> None:
+        with self._lock:
+            if self.state != "running" or self._joints is None:
+                return
+            self._mirror()
+            obs = Observation(np.zeros((1, 1, 3), np.uint8), np.zeros((1, 1), np.float32), np.zeros(6), self.step,
+                              self.step / self.rate_hz, self._last_ok)
+            self._last_ok = True
+            twist = np.asarray(self.expert.act(obs), dtype=float)
+            done = self.expert.done() and not np.any(twist)
+            if self.expert.failed:
+                self.state = "failed"
+            elif done:
+                self._held += 1
+                if self._held > self.hold_steps:
+                    self.state = "done"
+            elif self.step >= self.max_steps:
+                self.state = "failed"
+            if self.state == "running":
+                msg = ViewAction()
+                msg.header = cv.header(rospy.Time.now(), CAMERA_FRAME)
+                (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
+                 msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in twist)
+                msg.duration = 1.0 / self.rate_hz
+                msg.step = self.step
+                msg.source = self.expert.name
+                self.pub_action.publish(msg)
+                self.step += 1
+        if self.state != "running":
+            rospy.loginfo("expert_node: episode %s after %d steps", self.state, self.step)
+        self._publish_state()
+
+    def spin(self) -> None:
+        rate = rospy.Rate(self.rate_hz)
+        while not rospy.is_shutdown():
+            self.tick()
+            try:
+                rate.sleep()
+            except rospy.ROSTimeMovedBackwardsException:
+                pass
+
+
+def main() -> None:
+    rospy.init_node("expert_node")
+    params = private_params()
+    node = ExpertNode(Simulator(), ScriptedExpert(), float(params.get("rate_hz", 10.0)),
+                      int(params.get("max_steps", 50)), int(params.get("hold_steps", 3)))
+    rospy.loginfo("expert_node: ready; call expert/start")
+    node.spin()

@@ -1,0 +1,47 @@
+"""The scripted expert through the episode runner (the same runner every planner uses)."""
+import numpy as np
+import pytest
+
+from harvest_view_planning.config import OCCLUSION_LEVELS, SceneConfig
+from harvest_view_planning.crops import CROP_NAMES
+from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.expert import ScriptedExpert, smooth_trapezoid
+from harvest_view_planning.motion import MotionExecutor, MotionLimits
+
+
+@pytest.fixture(scope="module")
+def episodes(sim):
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))
+    expert = ScriptedExpert()
+    out = []
+    for i in range(20):  # 20 seeded viewpoints over every crop and occlusion level
+        cfg = SceneConfig(crop=CROP_NAMES[i % 9], occlusion=OCCLUSION_LEVELS[i % 3])
+        out.append(runner.run(expert, 500 + i, cfg, viewpoint=i, wrap_viewpoint=True))
+    return out
+
+
+def test_expert_reaches_an_ideal_view_from_at_least_95_percent(episodes):
+    ok = sum(e.success for e in episodes)
+    assert ok / len(episodes) >= 0.95, [e.metadata for e in episodes if not e.success]
+    for e in episodes:
+        assert e.metadata["initial_visible_fraction"] < 0.6  # every start was occluded
+
+
+def test_expert_moves_smoothly_within_the_limits_and_holds_at_the_end(episodes):
+    lim = MotionLimits()
+    for e in (e for e in episodes if e.success):
+        v = np.linalg.norm(e.command[:, :3], axis=1)
+        w = np.linalg.norm(e.command[:, 3:], axis=1)
+        assert v.max() <= lim.max_linear_speed_mps + 1e-9 and w.max() <= lim.max_angular_speed_rad_s + 1e-9
+        assert e.metadata["ik_failures"] == 0
+        assert not np.any(e.command[-4:])  # the last steps hold still
+        assert e.ideal_view[-1]
+
+
+def test_smooth_trapezoid_starts_and_ends_at_rest():
+    t = np.linspace(0, 2.0, 201)
+    s = smooth_trapezoid(2.0, 0.3, t)
+    assert s[0] == 0 and s[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(s) >= -1e-12)
+    v = np.gradient(s, t)
+    assert v[0] < 0.05 and v[-1] < 0.05 and v.max() == pytest.approx(1 / 1.7, rel=0.02)
