@@ -131,6 +131,7 @@ class EpisodeRunner:
         compute_overflow = 0.0
         success_step = None
         ik_failures = 0
+        failure_reasons: list[str] = []
         planner_stopped = False
         last_ok = True
         wall_steps = []
@@ -162,6 +163,8 @@ class EpisodeRunner:
                 sim.command(ARM_JOINTS, [(plan.trajectory_duration_s, list(plan.joints))])
             elif not plan.success:
                 ik_failures += 1
+                if plan.reason not in failure_reasons and len(failure_reasons) < 5:
+                    failure_reasons.append(plan.reason)
             self._log(log, obs, pose, joints, plan.twist if plan.success else np.zeros(6), plan.success, vis, t,
                       cfg.record_images)
             prev_pose = pose
@@ -180,7 +183,7 @@ class EpisodeRunner:
             "success": success_step is not None,
             "success_step": -1 if success_step is None else int(success_step),
             "time_to_ideal_s": float(success_step * dt + compute_overflow) if success_step is not None else float("nan"),
-            "steps": int(step), "ik_failures": int(ik_failures), "planner_stopped": planner_stopped,
+            "steps": int(step), "ik_failures": int(ik_failures), "ik_failure_reasons": failure_reasons, "planner_stopped": planner_stopped,
             "control_rate_hz": cfg.control_rate_hz, "max_steps": cfg.max_steps,
             "initial_visible_fraction": float(log.visible_fraction[0]),
             "final_visible_fraction": float(log.visible_fraction[-1]),

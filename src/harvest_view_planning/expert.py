@@ -208,10 +208,25 @@ class ScriptedExpert:
             ik = sim.kinematics.ik(t_bw @ pose, sim.joints)
             if not ik.success or np.max(np.abs(ik.joints - sim.joints)) > cfg.max_joint_travel_rad:
                 continue
+            path = self._path(start, target, d0, r0, d, r)
+            if not self._trackable(path, t_bw):
+                continue  # passes too near a singularity: some step would swing the arm
             self.evaluated += evaluated
-            return ExpertPlan(step, self._path(start, target, d0, r0, d, r), pose, evaluated)
+            return ExpertPlan(step, path, pose, evaluated)
         self.evaluated += evaluated
         return None
+
+    def _trackable(self, path: list[np.ndarray], t_bw: np.ndarray) -> bool:
+        """Every waypoint solvable from the previous one within the per-step swing bound (with
+        a margin), as the MotionExecutor will demand."""
+        q = self.sim.joints
+        bound = 0.8 * self.limits.max_joint_step_rad
+        for wp in path:
+            res = self.sim.kinematics.ik(t_bw @ wp, q, max_joint_step_rad=bound)
+            if not res.success:
+                return False
+            q = res.joints
+        return True
 
     def _path(self, start: np.ndarray, target: np.ndarray, d0, r0, d1, r1) -> list[np.ndarray]:
         """Orbit from the start to (d1, r1), re-aimed at the target all along, on a smooth
