@@ -11,6 +11,7 @@ add_message_files(FILES
   ViewAction.msg
   TargetVisibility.msg
   IkStatus.msg
+  PlannerState.msg
 )
 
 add_service_files(FILES
@@ -30,10 +31,11 @@ catkin_install_python(PROGRAMS
   scripts/teleop
   scripts/recorder_node
   scripts/expert_node
+  scripts/planner_node
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
-install(DIRECTORY launch config rviz urdf
+install(DIRECTORY launch config rviz urdf models
   DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}
 )
 

@@ -3,6 +3,6 @@ from setuptools import setup
 from catkin_pkg.python_setup import generate_distutils_setup
 
 setup(**generate_distutils_setup(
-    packages=["harvest_view_planning", "harvest_view_planning.ros"],
+    packages=["harvest_view_planning", "harvest_view_planning.ros", "harvest_view_planning.act"],
     package_dir={"": "src"},
 ))

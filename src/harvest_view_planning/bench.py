@@ -49,7 +49,7 @@ def run_benchmarks(quick: bool = False) -> dict:
     results: dict = {}
     sim = Simulator()
     try:
-        steps = tqdm(total=7, desc="bench", unit="part", file=__import__("sys").stderr)
+        steps = tqdm(total=8, desc="bench", unit="part", file=__import__("sys").stderr)
         t0 = time.perf_counter()
         resets = 2 if quick else 5
         for seed in range(resets):
@@ -89,6 +89,13 @@ def run_benchmarks(quick: bool = False) -> dict:
             times.append(res.solve_time_s * 1000.0)
         _stats("ik_solve_ms", np.array(times), results)
         steps.update()
+        # One ACT planner step (preprocessing + network + ensemble) on one CPU thread.
+        from .act.bench import benchmark_policy_step
+        from .act.shipped import SHIPPED
+        pol = benchmark_policy_step(SHIPPED if SHIPPED.is_file() else None, n=50 if quick else 300)
+        results.update({k: pol[k] for k in ("policy_step_ms_p50", "policy_step_ms_p99", "parameters", "checkpoint_mb")})
+        results["policy_checkpoint"] = "models/act_pepper50.pt" if SHIPPED.is_file() else "untrained default config"
+        steps.update()
         steps.close()
     finally:
         sim.close()
@@ -104,6 +111,7 @@ ROWS = [
     ("Visibility ground truth ({visibility_size}, two renders)", "visibility_ms", "ms"),
     ("Physics step (arm, 10 ms)", "physics_step_ms", "ms"),
     ("IK solve, camera pose near the seed (KDL LMA)", "ik_solve_ms", "ms"),
+    ("ACT planner step, one CPU thread ({policy_checkpoint}, {parameters} parameters)", "policy_step_ms", "ms"),
 ]
 
 

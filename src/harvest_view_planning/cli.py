@@ -239,6 +239,42 @@ def cmd_dataset_convert(args) -> int:
     return 0 if done else 2
 
 
+# --------------------------------------------------------------------------- hvp train / evaluate
+def cmd_train(args) -> int:
+    from .act.train import run_train_command
+    return run_train_command(args)
+
+
+def cmd_evaluate(args) -> int:
+    from .evaluate import EvalSpec, evaluate
+    training = set()
+    if args.planner == "act":
+        from .act.policy import load_checkpoint
+        from .act.shipped import shipped_checkpoint
+        ckpt = args.checkpoint or str(shipped_checkpoint())
+        meta = getattr(load_checkpoint(ckpt), "extra", {}) or {}
+        training = set(int(s) for s in meta.get("train_seeds", []))
+        args.checkpoint = ckpt
+    if args.ros:
+        raise HvpError("hvp evaluate --ros is not implemented yet; run in-process (the default)")
+    spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
+                    crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
+                    out=Path(args.out) if args.out else None, training_seeds=training)
+    summary = evaluate(spec)
+    if args.json:
+        _print_json(summary)
+    else:
+        lo, hi = summary["success_rate_ci95"]
+        _info(f"{args.planner}: success {summary['successes']}/{summary['episodes']} = {summary['success_rate']:.1%} "
+              f"(95 % CI {lo:.1%}-{hi:.1%}), mean time {summary['mean_time_s']:.2f} s (median "
+              f"{summary['median_time_s']:.2f} s), {summary['mean_steps']:.1f} steps, path "
+              f"{summary['mean_path_length_m']:.3f} m, joint travel {summary['mean_joint_travel_rad']:.2f} rad, "
+              f"IK failures {summary['ik_failures']}")
+        for crop, v in summary["per_crop"].items():
+            _info(f"  {crop:<11s} {v['success_rate']:.1%} of {v['episodes']}")
+    return 0
+
+
 # --------------------------------------------------------------------------- hvp bench
 def cmd_bench(args) -> int:
     from .bench import run_benchmarks, write_benchmarks_md
@@ -312,6 +348,30 @@ def build_parser() -> argparse.ArgumentParser:
     dc.add_argument("--out", required=True)
     dc.add_argument("--json", action="store_true")
     dc.set_defaults(func=cmd_dataset_convert)
+
+    t = sub.add_parser("train", help="train the ACT policy on a demonstration folder")
+    t.add_argument("--data", required=True, help="dataset folder of episode_*.hdf5 files (hvp collect)")
+    t.add_argument("--out", required=True, help="run folder for policy.pt, loss.png and metrics.json")
+    t.add_argument("--config", default=None, help="ACT config YAML (default: config/act.yaml's values)")
+    t.add_argument("--steps", type=int, default=None, help="training steps (overrides the config)")
+    t.add_argument("--seed", type=int, default=None, help="seed of the split, sampling and initialisation")
+    t.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
+    t.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
+    t.set_defaults(func=cmd_train)  # torch is imported only when training runs
+
+    e = sub.add_parser("evaluate", help="success rate and timing on unseen test scenes")
+    e.add_argument("--planner", choices=("act", "random", "expert"), default="act")
+    e.add_argument("--checkpoint", default=None, help="ACT checkpoint (default: the shipped one)")
+    e.add_argument("--scenes", type=int, default=100)
+    e.add_argument("--seed", type=int, default=0, help="first test scene offset (scene 1000000 + seed + i)")
+    e.add_argument("--crop", default="pepper", help="a crop, or 'all'")
+    e.add_argument("--occlusion", default="mixed", help="light, medium, heavy or mixed")
+    e.add_argument("--density", type=int, default=None, help="test viewpoint density (default 72)")
+    e.add_argument("--max-steps", type=int, default=50)
+    e.add_argument("--out", default=None, help="folder for episodes.csv and summary.json")
+    e.add_argument("--ros", action="store_true", help="through the live ROS graph (not yet)")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_evaluate)
 
     b = sub.add_parser("bench", help="timing benchmarks (docs/BENCHMARKS.md)")
     b.add_argument("--write", default=None, help="update this markdown file's generated section")

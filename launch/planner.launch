@@ -1,0 +1,27 @@
+<?xml version="1.0"?>
+<!--
+  planner_node: closes the loop at 10 Hz from colour + aligned depth + tf to ViewActions.
+  On a real arm with a RealSense, remap the image topics (the defaults already follow
+  realsense2_camera) and include ik.launch with command_topic set to the arm's trajectory topic.
+-->
+<launch>
+  <arg name="planner" default="act" doc="act (the learned policy) or random (a seeded random walk)"/>
+  <arg name="checkpoint" default="" doc="ACT checkpoint file; empty = the shipped models/act_pepper50.pt"/>
+  <arg name="rate" default="10.0" doc="control rate, Hz (simulated time under use_sim_time)"/>
+  <arg name="max_steps" default="50" doc="step budget of one episode"/>
+  <arg name="autostart" default="true" doc="start as soon as images and tf arrive (else call planner/start)"/>
+  <arg name="use_stop_rule" default="true" doc="end the episode when the planner's actions stay small"/>
+  <arg name="color_topic" default="camera/color/image_raw" doc="colour image (rgb8 or bgr8)"/>
+  <arg name="depth_topic" default="camera/aligned_depth_to_color/image_raw" doc="depth aligned to colour (32FC1 m or 16UC1 mm)"/>
+
+  <node name="planner_node" pkg="harvest_view_planning" type="planner_node" output="screen">
+    <param name="planner" value="$(arg planner)"/>
+    <param name="checkpoint" value="$(arg checkpoint)"/>
+    <param name="rate_hz" value="$(arg rate)"/>
+    <param name="max_steps" value="$(arg max_steps)"/>
+    <param name="autostart" value="$(arg autostart)"/>
+    <param name="use_stop_rule" value="$(arg use_stop_rule)"/>
+    <remap from="camera/color/image_raw" to="$(arg color_topic)"/>
+    <remap from="camera/aligned_depth_to_color/image_raw" to="$(arg depth_topic)"/>
+  </node>
+</launch>

@@ -1,0 +1,120 @@
+"""Hyper-parameters of the ACT policy, validated on construction.
+
+Defaults follow the paper (k = 5, beta = 10, m = 0.01) with a network sized for one CPU core at
+10 Hz and a checkpoint of a few MB: a ResNet-18 layout of base width 16 instead of torchvision's
+64 (which alone is 11 M parameters, 44 MB, and cannot be downloaded pretrained here anyway).
+Load from YAML with ``load_config(ACTConfig, "config/act.yaml")``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..config import load_config
+from ..errors import ConfigError
+
+#: Dimensions of the pose change Δp and of an action (x, y, z, roll, pitch, yaw).
+STATE_DIM = 6
+ACTION_DIM = 6
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ConfigError(msg)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@dataclass
+class ACTConfig:
+    # Action chunking and temporal ensemble
+    chunk_size: int = 5  # k
+    temporal_ensemble: bool = True
+    ensemble_decay: float = 0.01  # m in w_i = exp(-m i)
+
+    # Observation
+    image_width: int = 128
+    image_height: int = 96
+    image_channels: int = 4  # RGB + depth
+    max_depth_m: float = 3.0
+
+    # Network
+    backbone_width: int = 16  # base width of the ResNet-18 layout (torchvision: 64)
+    hidden_dim: int = 128
+    n_heads: int = 4
+    n_encoder_layers: int = 2
+    n_decoder_layers: int = 2
+    n_vae_encoder_layers: int = 2
+    feedforward_dim: int = 256
+    dropout: float = 0.1
+    pre_norm: bool = False
+    latent_dim: int = 32
+
+    # Loss
+    kl_weight: float = 10.0  # beta
+
+    # Optimisation
+    lr: float = 1e-4
+    lr_backbone: float = 1e-4
+    weight_decay: float = 1e-4
+    grad_clip_norm: float = 10.0  # 0 = no clipping
+    batch_size: int = 32
+    steps: int = 3000
+    val_fraction: float = 0.1
+    val_every: int = 250
+    seed: int = 0
+
+    # Stop rule of the planner
+    stop_threshold: float = 0.005  # norm of the (6,) twist, m/s and rad/s together
+    stop_patience: int = 3  # consecutive steps
+
+    def __post_init__(self):
+        for name, lo, hi in (("chunk_size", 1, 100), ("image_width", 16, 4096), ("image_height", 16, 4096),
+                             ("backbone_width", 1, 512), ("hidden_dim", 8, 4096), ("n_heads", 1, 64),
+                             ("n_encoder_layers", 1, 32), ("n_decoder_layers", 1, 32),
+                             ("n_vae_encoder_layers", 1, 32), ("feedforward_dim", 8, 65536),
+                             ("latent_dim", 1, 1024), ("batch_size", 1, 65536), ("steps", 1, 10_000_000),
+                             ("val_every", 1, 10_000_000), ("stop_patience", 1, 10000)):
+            v = getattr(self, name)
+            _check(_is_int(v) and lo <= v <= hi, f"act.{name} must be an integer in {lo}..{hi}, got {v!r}")
+        _check(self.image_channels == 4,
+               f"act.image_channels must be 4 (RGB + depth, the dataset's layout), got {self.image_channels!r}")
+        _check(self.hidden_dim % self.n_heads == 0,
+               f"act.hidden_dim ({self.hidden_dim}) must be divisible by act.n_heads ({self.n_heads})")
+        _check(self.hidden_dim % 4 == 0, f"act.hidden_dim must be a multiple of 4 (2-D sine positions), got {self.hidden_dim}")
+        _check(_is_int(self.seed) and self.seed >= 0, f"act.seed must be an integer >= 0, got {self.seed!r}")
+        for name in ("temporal_ensemble", "pre_norm"):
+            _check(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
+        for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
+                     "grad_clip_norm", "val_fraction", "stop_threshold"):
+            _check(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
+        _check(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
+        _check(0 < self.max_depth_m <= 100, f"act.max_depth_m must be in (0, 100], got {self.max_depth_m!r}")
+        _check(0 <= self.dropout < 1, f"act.dropout must be in [0, 1), got {self.dropout!r}")
+        _check(self.kl_weight >= 0, f"act.kl_weight must be >= 0, got {self.kl_weight!r}")
+        _check(0 < self.lr <= 1, f"act.lr must be in (0, 1], got {self.lr!r}")
+        _check(0 < self.lr_backbone <= 1, f"act.lr_backbone must be in (0, 1], got {self.lr_backbone!r}")
+        _check(self.weight_decay >= 0, f"act.weight_decay must be >= 0, got {self.weight_decay!r}")
+        _check(self.grad_clip_norm >= 0, f"act.grad_clip_norm must be >= 0, got {self.grad_clip_norm!r}")
+        _check(0 <= self.val_fraction < 1, f"act.val_fraction must be in [0, 1), got {self.val_fraction!r}")
+        _check(self.stop_threshold >= 0, f"act.stop_threshold must be >= 0, got {self.stop_threshold!r}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def load(cls, source: str | Path | dict | None) -> "ACTConfig":
+        """From a YAML file, a mapping or ``None`` (the defaults)."""
+        return load_config(cls, source)
+
+    def replace(self, **changes) -> "ACTConfig":
+        """A validated copy with ``changes`` applied."""
+        return dataclasses.replace(self, **changes)

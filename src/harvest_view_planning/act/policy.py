@@ -1,0 +1,394 @@
+"""The ACT policy: preprocessing, normalisation, loss, checkpoints, and the episode planner.
+
+* :func:`preprocess_rgbd` turns an observation (RGB uint8 + depth in metres with NaN) into the
+  network's (4, H, W) input: RGB / 255, depth with no return -> 0, clipped to
+  [0, max_depth_m] / max_depth_m; other sizes of the same aspect ratio are resized with cv2
+  (area for colour, nearest for depth, as :mod:`~harvest_view_planning.dataset` does).
+* :class:`ACTPolicy` holds the config, the network and the Δp/action statistics (mean/std, stored
+  in the checkpoint): ``forward(batch) -> (loss, parts)``, ``predict_action_chunk``,
+  ``select_action`` (with the temporal ensemble) and ``reset``.
+* :func:`save_checkpoint` / :func:`load_checkpoint`: plain dicts and tensors, read back with
+  ``torch.load(..., weights_only=True)``; anything else raises :class:`CheckpointError`.
+* :class:`ActPlanner`: the :class:`~harvest_view_planning.episode.Planner` (``name = "act"``). It
+  sees only the observation, never the simulator.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from ..config import from_dict
+from ..errors import ConfigError, HvpError
+from .config import ACTION_DIM, STATE_DIM, ACTConfig
+from .ensembler import TemporalEnsembler
+from .model import ACT
+
+#: Version of the checkpoint layout; a file of another version is refused.
+FORMAT_VERSION = 1
+CHECKPOINT_KIND = "harvest_view_planning.act"
+STAT_KEYS = ("delta_pose_mean", "delta_pose_std", "action_mean", "action_std")
+#: Floor of a standard deviation, so that a constant dimension does not divide by zero.
+MIN_STD = 1e-4
+
+
+class CheckpointError(HvpError, ValueError):
+    """A policy checkpoint cannot be used; the message names the file and why."""
+
+
+class ObservationError(HvpError, ValueError):
+    """An observation does not fit the policy (size, aspect ratio, shape); the message says how."""
+
+
+# --------------------------------------------------------------------------- preprocessing
+def _target_size(height: int, width: int, config: ACTConfig) -> None:
+    """Raise unless an image of ``width`` x ``height`` can be resized to the policy's size."""
+    cw, ch = config.image_width, config.image_height
+    if (height, width) != (ch, cw) and height * cw != width * ch:
+        raise ObservationError(
+            f"image is {width}x{height} (aspect {width / max(height, 1):.4f}) but the policy expects {cw}x{ch} "
+            f"(aspect {cw / ch:.4f}); resizing would distort it -- render or crop to the policy's aspect ratio")
+
+
+def resize_rgbd(rgb: np.ndarray, depth: np.ndarray, config: ACTConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) + (H, W) at any size of the policy's aspect ratio -> the policy's size."""
+    h, w = depth.shape[-2:]
+    _target_size(h, w, config)
+    if (h, w) == (config.image_height, config.image_width):
+        return rgb, depth
+    import cv2
+    size = (config.image_width, config.image_height)
+    return (cv2.resize(rgb, size, interpolation=cv2.INTER_AREA),
+            cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST))  # no invented surfaces at edges
+
+
+def preprocess_rgbd(rgb: np.ndarray, depth: np.ndarray, config: ACTConfig) -> np.ndarray:
+    """One observation -> (4, H, W) float32 network input in [0, 1].
+
+    Args:
+        rgb: (H, W, 3) uint8.
+        depth: (H, W) metres; NaN, inf or <= 0 = no return.
+    """
+    rgb = np.asarray(rgb)
+    depth = np.asarray(depth, dtype=np.float32)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or depth.shape != rgb.shape[:2]:
+        raise ObservationError(f"expected rgb (H, W, 3) and depth (H, W) of the same size, got {rgb.shape} and {depth.shape}")
+    depth = np.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0)
+    rgb, depth = resize_rgbd(rgb, depth, config)
+    out = np.empty((4,) + depth.shape, np.float32)  # (4, H, W)
+    out[:3] = np.moveaxis(rgb, -1, 0)
+    out[:3] *= 1.0 / 255.0
+    np.clip(depth, 0.0, config.max_depth_m, out=out[3])
+    out[3] *= 1.0 / config.max_depth_m
+    return out
+
+
+def images_to_input(images: np.ndarray, config: ACTConfig) -> np.ndarray:
+    """Dataset images (N, H, W, 4) uint16 (RGB 0..255, depth mm, 0 = none) at the policy size
+    -> (N, 4, H, W) float32, the same values :func:`preprocess_rgbd` gives."""
+    # C order: a channels-last view would make torch pick other (and, for conv, slower) kernels
+    x = np.moveaxis(np.asarray(images), -1, 1).astype(np.float32, order="C")  # (N, 4, H, W)
+    x[:, :3] *= 1.0 / 255.0
+    np.clip(x[:, 3] * 1e-3, 0.0, config.max_depth_m, out=x[:, 3])
+    x[:, 3] *= 1.0 / config.max_depth_m
+    return x
+
+
+def _check_delta_pose(delta_pose) -> np.ndarray:
+    dp = np.asarray(delta_pose, dtype=np.float32).reshape(-1)
+    if dp.shape != (STATE_DIM,) or not np.all(np.isfinite(dp)):
+        raise ObservationError(f"delta_pose must be {STATE_DIM} finite values, got {np.asarray(delta_pose)!r}")
+    return dp
+
+
+# --------------------------------------------------------------------------- loss
+def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: Tensor,
+             kl_weight: float) -> tuple[Tensor, dict[str, float]]:
+    """L1 over the real (unpadded) chunk entries + ``kl_weight`` * KL(q(z) || N(0, I)).
+
+    Args:
+        pred, target: (B, k, D) normalised actions.
+        is_pad: (B, k) True past the episode end; those entries do not count.
+        mu, logvar: (B, L) posterior of z.
+    Returns:
+        loss (scalar tensor) and {"l1", "kl", "loss"} as floats. L1 is the mean over real
+        entries; KL is summed over z's dimensions and averaged over the batch.
+    """
+    valid = (~is_pad.bool()).to(pred.dtype)[..., None]  # (B, k, 1)
+    n = (valid.sum() * pred.shape[-1]).clamp_min(1.0)
+    l1 = (torch.abs(pred - target) * valid).sum() / n
+    kl = (-0.5 * (1.0 + logvar - mu.pow(2) - logvar.exp())).sum(dim=1).mean()
+    loss = l1 + kl_weight * kl
+    return loss, {"loss": float(loss.detach()), "l1": float(l1.detach()), "kl": float(kl.detach())}
+
+
+def compute_stats(delta_pose: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]:
+    """Mean and std (floored at MIN_STD) of (N, 6) pose changes and (N, 6) actions."""
+    dp = np.asarray(delta_pose, np.float64).reshape(-1, STATE_DIM)
+    act = np.asarray(action, np.float64).reshape(-1, ACTION_DIM)
+    return {"delta_pose_mean": dp.mean(0).astype(np.float32),
+            "delta_pose_std": np.maximum(dp.std(0), MIN_STD).astype(np.float32),
+            "action_mean": act.mean(0).astype(np.float32),
+            "action_std": np.maximum(act.std(0), MIN_STD).astype(np.float32)}
+
+
+# --------------------------------------------------------------------------- policy
+class ACTPolicy(nn.Module):
+    """Network + normalisation + temporal ensemble. Tensors in and out of ``forward`` and
+    ``predict_action_chunk`` are in physical units (Δp in m and rad, actions in m/s and rad/s);
+    images are the (B, 4, H, W) output of :func:`preprocess_rgbd`."""
+
+    def __init__(self, config: ACTConfig, stats: dict | None = None):
+        super().__init__()
+        self.config = config
+        self.model = ACT(config)
+        for key in STAT_KEYS:
+            self.register_buffer(key, torch.ones(6) if key.endswith("std") else torch.zeros(6))
+        if stats is not None:
+            self.set_stats(stats)
+        self.ensembler = TemporalEnsembler(config.chunk_size, config.ensemble_decay, config.temporal_ensemble)
+        self.extra: dict = {}  # what the checkpoint carried besides the weights
+
+    # ------------------------------------------------------------------ statistics
+    def set_stats(self, stats: dict) -> None:
+        for key in STAT_KEYS:
+            if key not in stats:
+                raise ValueError(f"normalisation stats lack {key!r}")
+            v = torch.as_tensor(np.asarray(stats[key], np.float32))
+            if v.shape != (6,) or not torch.isfinite(v).all() or (key.endswith("std") and (v <= 0).any()):
+                raise ValueError(f"normalisation stat {key} must be 6 finite values (std > 0), got {v.tolist()}")
+            getattr(self, key).copy_(v)
+
+    def get_stats(self) -> dict[str, np.ndarray]:
+        return {key: getattr(self, key).detach().cpu().numpy().copy() for key in STAT_KEYS}
+
+    def _norm_delta_pose(self, dp: Tensor) -> Tensor:
+        return (dp - self.delta_pose_mean) / self.delta_pose_std
+
+    def _norm_action(self, a: Tensor) -> Tensor:
+        return (a - self.action_mean) / self.action_std
+
+    def _unnorm_action(self, a: Tensor) -> Tensor:
+        return a * self.action_std + self.action_mean
+
+    @property
+    def device(self) -> torch.device:
+        return self.action_mean.device
+
+    @property
+    def n_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    # ------------------------------------------------------------------ training
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        """Training objective.
+
+        Args:
+            batch: ``image`` (B, 4, H, W), ``delta_pose`` (B, 6), ``action`` (B, k, 6),
+                ``action_is_pad`` (B, k) bool.
+        Returns:
+            loss and its parts {"loss", "l1", "kl"}.
+        """
+        dp = self._norm_delta_pose(batch["delta_pose"])  # (B, 6)
+        target = self._norm_action(batch["action"])  # (B, k, 6)
+        is_pad = batch["action_is_pad"]  # (B, k)
+        pred, mu, logvar = self.model.forward_train(batch["image"], dp, target, is_pad)  # (B, k, 6), (B, L), (B, L)
+        return act_loss(pred, target, is_pad, mu, logvar, self.config.kl_weight)
+
+    @torch.no_grad()
+    def inference_l1(self, batch: dict[str, Tensor]) -> float:
+        """Masked L1 (normalised units) of the z = 0 predictions: the error at deployment."""
+        dp = self._norm_delta_pose(batch["delta_pose"])  # (B, 6)
+        target = self._norm_action(batch["action"])  # (B, k, 6)
+        pred = self.model.forward_inference(batch["image"], dp)  # (B, k, 6)
+        valid = (~batch["action_is_pad"].bool()).to(pred.dtype)[..., None]  # (B, k, 1)
+        return float((torch.abs(pred - target) * valid).sum() / (valid.sum() * pred.shape[-1]).clamp_min(1.0))
+
+    # ------------------------------------------------------------------ inference
+    @torch.inference_mode()
+    def predict_action_chunk(self, image: Tensor, delta_pose: Tensor) -> Tensor:
+        """(B, 4, H, W) + (B, 6) -> (B, k, 6) actions in m/s and rad/s, z = 0. Runs the network
+        in its current mode: call ``.eval()`` first (``select_action`` does)."""
+        dp = self._norm_delta_pose(delta_pose.to(self.device, torch.float32))  # (B, 6)
+        pred = self.model.forward_inference(image.to(self.device, torch.float32), dp)  # (B, k, 6)
+        return self._unnorm_action(pred)
+
+    def reset(self) -> None:
+        """Start an episode: forget the chunks of the last one."""
+        self.ensembler.reset()
+
+    def select_action(self, rgb: np.ndarray, depth: np.ndarray, delta_pose) -> np.ndarray:
+        """One control step: preprocess, predict a chunk, ensemble. Switches to eval mode.
+
+        Args:
+            rgb: (H, W, 3) uint8; depth: (H, W) metres with NaN; delta_pose: (6,).
+        Returns:
+            (6,) float64 twist, m/s and rad/s in the camera's optical frame.
+        """
+        if self.training:
+            self.eval()
+        image = torch.from_numpy(preprocess_rgbd(rgb, depth, self.config))[None]  # (1, 4, H, W)
+        dp = torch.from_numpy(_check_delta_pose(delta_pose))[None]  # (1, 6)
+        chunk = self.predict_action_chunk(image, dp)[0].cpu().numpy()  # (k, 6)
+        return self.ensembler.update(chunk)  # (6,)
+
+
+# --------------------------------------------------------------------------- checkpoints
+def _plain(obj, path) -> object:
+    """JSON-compatible copy (what weights_only loading accepts), numpy scalars converted."""
+    def default(o):
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, (np.floating, np.integer, np.bool_)):
+            return o.item()
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    try:
+        return json.loads(json.dumps(obj, default=default))
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"{path}: extra checkpoint data must be plain JSON-like values ({err})") from err
+
+
+def save_checkpoint(path: str | Path, policy: ACTPolicy, extra: dict | None = None) -> Path:
+    """Write the policy (config, stats, weights, ``extra``) to ``path`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "kind": CHECKPOINT_KIND,
+        "format_version": FORMAT_VERSION,
+        "config": policy.config.to_dict(),
+        "stats": {k: torch.from_numpy(v) for k, v in policy.get_stats().items()},
+        "state_dict": {k: v.detach().cpu().clone() for k, v in policy.model.state_dict().items()},
+        "extra": _plain(extra or {}, path),
+    }
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    torch.save(payload, tmp)
+    tmp.replace(path)  # never a half-written checkpoint under the real name
+    return path
+
+
+def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> ACTPolicy:
+    """Read a checkpoint written by :func:`save_checkpoint`; the policy comes back in eval mode.
+
+    Raises:
+        CheckpointError: missing, truncated or foreign file, another format_version, or
+            weights that do not fit the stored config.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint file not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ... by cause
+        detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"{path}: not a readable ACT checkpoint (truncated or foreign file?): {detail}") from err
+    if not isinstance(payload, dict) or payload.get("kind") != CHECKPOINT_KIND:
+        kind = payload.get("kind") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(f"{path}: not a harvest_view_planning ACT checkpoint (kind {kind!r}, "
+                              f"expected {CHECKPOINT_KIND!r})")
+    version = payload.get("format_version")
+    if version != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: checkpoint format_version {version!r}, this code reads {FORMAT_VERSION}; "
+                              f"retrain with this version")
+    missing = [k for k in ("config", "stats", "state_dict") if k not in payload]
+    if missing:
+        raise CheckpointError(f"{path}: checkpoint lacks {', '.join(missing)}")
+    try:
+        config = from_dict(ACTConfig, payload["config"])
+    except ConfigError as err:
+        raise CheckpointError(f"{path}: stored config is invalid: {err}") from err
+    policy = ACTPolicy(config)
+    try:
+        policy.set_stats(payload["stats"])
+        policy.model.load_state_dict(payload["state_dict"], strict=True)
+    except (ValueError, RuntimeError, TypeError) as err:
+        detail = str(err).strip().splitlines()[0]
+        raise CheckpointError(f"{path}: weights do not fit the stored config: {detail}") from err
+    policy.extra = dict(payload.get("extra") or {})
+    return policy.to(device).eval()
+
+
+# --------------------------------------------------------------------------- planner
+@contextlib.contextmanager
+def _torch_threads(n: int | None):
+    prev = torch.get_num_threads()
+    if n is None or n == prev:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(prev)
+
+
+class ActPlanner:
+    """The learned planner for the episode runner and planner_node.
+
+    Stop rule: when the twist's norm (m/s and rad/s together) stays below ``stop_threshold``
+    for ``stop_patience`` consecutive steps, the planner considers the view reached: that step
+    and every later one return exactly zero and :meth:`done` is true.
+    """
+
+    name = "act"
+
+    def __init__(self, policy: ACTPolicy | str | Path, device: str | torch.device = "cpu",
+                 num_threads: int | None = 1):
+        """
+        Args:
+            policy: a policy or a checkpoint path.
+            device: where the network runs (CPU by default: one small image at 10 Hz).
+            num_threads: torch CPU threads during :meth:`act` (restored afterwards); ``None``
+                leaves torch's setting. One by default: next to the simulator or other nodes on
+                a small machine, more threads made single steps take up to a second (measured
+                on 2 cores: 5 ms at p50 with 1 thread; 13 ms to 1 s with 2).
+        """
+        if num_threads is not None and (not isinstance(num_threads, int) or num_threads < 1):
+            raise ValueError(f"num_threads must be a positive integer or None, got {num_threads!r}")
+        self.num_threads = num_threads
+        if not isinstance(policy, ACTPolicy):
+            policy = load_checkpoint(policy, device)
+        self.policy = policy.to(device).eval()
+        self.config = policy.config
+        self._below = 0
+        self._done = False
+        self.last_action = np.zeros(ACTION_DIM)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu",
+                        num_threads: int | None = 1) -> "ActPlanner":
+        return cls(load_checkpoint(path, device), device, num_threads)
+
+    def reset(self, sim=None, reset=None) -> None:
+        """Start an episode. ``sim`` and ``reset`` are ignored: a learned policy must not use
+        privileged state."""
+        self.policy.reset()
+        self._below = 0
+        self._done = False
+        self.last_action = np.zeros(ACTION_DIM)
+
+    def act(self, obs) -> np.ndarray:
+        """(6,) twist for an :class:`~harvest_view_planning.episode.Observation` (rgb, depth,
+        delta_pose)."""
+        if self._done:
+            return np.zeros(ACTION_DIM)
+        with _torch_threads(self.num_threads):
+            twist = self.policy.select_action(obs.rgb, obs.depth, obs.delta_pose)  # (6,)
+        if float(np.linalg.norm(twist)) < self.config.stop_threshold:
+            self._below += 1
+        else:
+            self._below = 0
+        if self._below >= self.config.stop_patience:
+            self._done = True
+            twist = np.zeros(ACTION_DIM)
+        self.last_action = twist
+        return twist
+
+    def done(self) -> bool:
+        return self._done

@@ -1,0 +1,366 @@
+"""Training of the ACT policy (``hvp train``).
+
+Successful episodes of a dataset folder are split *by episode* into train and validation
+(``val_fraction``, seeded). A sample is (image_t, Δp_t, actions[t : t+k]) with the chunk
+zero-padded past the episode end and an ``is_pad`` mask, so episodes of any length mix. AdamW
+with its own learning rate for the backbone; the validation loss is evaluated every
+``val_every`` steps and the best checkpoint kept at ``out/policy.pt``; ``out/loss.png`` plots
+train and validation L1 and KL, ``out/metrics.json`` records the run. For a given seed a CPU run
+is deterministic (seeded torch and numpy generators, deterministic algorithms).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..config import load_config
+from ..dataset import DatasetError, EpisodeData, load_dataset
+from ..errors import ConfigError
+from .config import ACTConfig
+from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
+
+CHECKPOINT_NAME = "policy.pt"
+LOSS_PLOT_NAME = "loss.png"
+METRICS_NAME = "metrics.json"
+
+
+# --------------------------------------------------------------------------- samples
+def _resize_images(images: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(T, H, W, 4) uint16 -> (T, height, width, 4): colour by area, depth nearest."""
+    import cv2
+    out = np.empty((len(images), height, width, 4), images.dtype)
+    for i, im in enumerate(images):
+        out[i, ..., :3] = cv2.resize(np.ascontiguousarray(im[..., :3]), (width, height), interpolation=cv2.INTER_AREA)
+        out[i, ..., 3] = cv2.resize(np.ascontiguousarray(im[..., 3]), (width, height), interpolation=cv2.INTER_NEAREST)
+    return out
+
+
+class ChunkDataset:
+    """Every (episode, step) sample of some episodes, held in memory.
+
+    Attributes (N = total steps):
+        images (N, H, W, 4) uint16; delta_pose (N, 6); action (N, k, 6), zero past the episode
+        end; is_pad (N, k) bool, True there; episode (N,) and step (N,) indices.
+    """
+
+    def __init__(self, episodes: list[EpisodeData], config: ACTConfig):
+        self.config = config
+        k = config.chunk_size
+        cw, ch = config.image_width, config.image_height
+        images, dps, actions, pads, ep_idx, steps = [], [], [], [], [], []
+        for i, ep in enumerate(episodes):
+            t_len = ep.length
+            imgs = ep.images
+            h, w = imgs.shape[1:3]
+            if (h, w) != (ch, cw):
+                if h * cw != w * ch:
+                    raise ConfigError(f"{ep.path}: images are {w}x{h} but the policy is {cw}x{ch} "
+                                      f"(act.image_width x act.image_height): the aspect ratios differ")
+                imgs = _resize_images(imgs, cw, ch)
+            padded = np.zeros((t_len + k - 1, 6), np.float32)
+            padded[:t_len] = ep.action
+            offsets = np.arange(t_len)[:, None] + np.arange(k)[None, :]  # (T, k) step index of each chunk entry
+            images.append(imgs)
+            dps.append(ep.delta_pose.astype(np.float32))
+            actions.append(padded[offsets])  # (T, k, 6)
+            pads.append(offsets >= t_len)  # (T, k)
+            ep_idx.append(np.full(t_len, i))
+            steps.append(np.arange(t_len))
+        empty = len(episodes) == 0
+        self.images = np.zeros((0, ch, cw, 4), np.uint16) if empty else np.concatenate(images)
+        self.delta_pose = np.zeros((0, 6), np.float32) if empty else np.concatenate(dps)
+        self.action = np.zeros((0, k, 6), np.float32) if empty else np.concatenate(actions)
+        self.is_pad = np.zeros((0, k), bool) if empty else np.concatenate(pads)
+        self.episode = np.zeros(0, int) if empty else np.concatenate(ep_idx)
+        self.step = np.zeros(0, int) if empty else np.concatenate(steps)
+
+    def __len__(self) -> int:
+        return len(self.delta_pose)
+
+    def batch(self, indices: np.ndarray, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+        """The samples at ``indices`` as the tensors ``ACTPolicy.forward`` takes."""
+        idx = np.asarray(indices)
+        return {
+            "image": torch.from_numpy(images_to_input(self.images[idx], self.config)).to(device),  # (B, 4, H, W)
+            "delta_pose": torch.from_numpy(self.delta_pose[idx]).to(device),  # (B, 6)
+            "action": torch.from_numpy(self.action[idx]).to(device),  # (B, k, 6)
+            "action_is_pad": torch.from_numpy(self.is_pad[idx]).to(device),  # (B, k)
+        }
+
+
+def split_episodes(n: int, val_fraction: float, rng: np.random.Generator) -> tuple[list[int], list[int]]:
+    """Indices of the train and validation episodes; at least one of each when ``n >= 2`` and
+    ``val_fraction > 0``."""
+    order = rng.permutation(n)
+    n_val = 0 if val_fraction <= 0 or n < 2 else int(np.clip(round(val_fraction * n), 1, n - 1))
+    return sorted(order[n_val:].tolist()), sorted(order[:n_val].tolist())
+
+
+class _BatchSampler:
+    """Shuffled passes over the samples, drawn from a seeded generator."""
+
+    def __init__(self, n: int, batch_size: int, rng: np.random.Generator):
+        self.n, self.batch_size, self.rng = n, min(batch_size, n), rng
+        self._order = np.zeros(0, int)
+
+    def next(self) -> np.ndarray:
+        if len(self._order) < self.batch_size:
+            self._order = np.concatenate([self._order, self.rng.permutation(self.n)])
+        out, self._order = self._order[: self.batch_size], self._order[self.batch_size:]
+        return out
+
+
+# --------------------------------------------------------------------------- helpers
+@contextlib.contextmanager
+def _deterministic():
+    prev = torch.are_deterministic_algorithms_enabled()
+    prev_warn = torch.is_deterministic_algorithms_warn_only_enabled()
+    prev_bench = torch.backends.cudnn.benchmark
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    torch.backends.cudnn.benchmark = False
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(prev, warn_only=prev_warn)
+        torch.backends.cudnn.benchmark = prev_bench
+
+
+def _resolve_device(device) -> torch.device:
+    if device is None:
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        raise ConfigError(f"unknown device {device!r}: {err}") from err
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device {device!r} asked for but CUDA is not available")
+    return dev
+
+
+def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
+             device: torch.device) -> dict[str, float]:
+    """Validation loss over every sample of ``data``, in eval mode. z is sampled as in training,
+    from a generator seeded with ``seed`` that leaves the training stream untouched; ``l1_infer``
+    is the L1 with z = 0, as deployed."""
+    was_training = policy.training
+    policy.eval()
+    devices = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
+    sums = {"l1": 0.0, "kl": 0.0, "l1_infer": 0.0}
+    n_valid, n = 0.0, 0
+    with torch.random.fork_rng(devices=devices), torch.no_grad():
+        torch.manual_seed(seed)
+        for start in range(0, len(data), batch_size):
+            idx = np.arange(start, min(start + batch_size, len(data)))
+            batch = data.batch(idx, device)
+            _, parts = policy(batch)
+            valid = float((~data.is_pad[idx]).sum())
+            sums["l1"] += parts["l1"] * valid
+            sums["l1_infer"] += policy.inference_l1(batch) * valid
+            sums["kl"] += parts["kl"] * len(idx)
+            n_valid += valid
+            n += len(idx)
+    policy.train(was_training)
+    out = {"l1": sums["l1"] / n_valid, "kl": sums["kl"] / n, "l1_infer": sums["l1_infer"] / n_valid}
+    out["loss"] = out["l1"] + policy.config.kl_weight * out["kl"]
+    return out
+
+
+def plot_losses(path: Path, history: dict, title: str) -> Path:
+    """Train (per step, and a moving average) and validation L1 and KL against the step."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(10, 4), dpi=100)
+    FigureCanvasAgg(fig)  # Agg, without touching pyplot's global backend
+    steps = np.asarray(history["step"])
+    for ax, key, name in zip(fig.subplots(1, 2), ("l1", "kl"), ("L1 (normalised actions)", "KL")):
+        y = np.asarray(history[key])
+        ax.plot(steps, y, color="tab:blue", alpha=0.25, lw=0.8)
+        win = max(1, len(y) // 50)
+        if win > 1:
+            smooth = np.convolve(y, np.ones(win) / win, mode="valid")
+            ax.plot(steps[win - 1:], smooth, color="tab:blue", lw=1.5, label=f"train (mean of {win})")
+        else:
+            ax.plot([], [], color="tab:blue", label="train")
+        if history["val"]:
+            ax.plot([v["step"] for v in history["val"]], [v[key] for v in history["val"]], "o-", color="tab:orange",
+                    ms=4, label="validation")
+            if key == "l1":
+                ax.plot([v["step"] for v in history["val"]], [v["l1_infer"] for v in history["val"]], "s--",
+                        color="tab:green", ms=3, label="validation, z = 0")
+        if np.all(y > 0):
+            ax.set_yscale("log")
+        ax.set_xlabel("step")
+        ax.set_title(name)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+# --------------------------------------------------------------------------- training
+def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = None, steps: int | None = None,
+          seed: int | None = None, device: str | torch.device | None = None, progress: bool = True) -> dict:
+    """Train a policy on the successful episodes of ``data_dir``; write ``policy.pt`` (best
+    validation loss, or the last step without a validation split), ``loss.png`` and
+    ``metrics.json`` into ``out_dir``.
+
+    Args:
+        config: hyper-parameters (defaults: ``ACTConfig()``); ``steps`` and ``seed`` override it.
+        device: ``cpu``, ``cuda``, ``cuda:N``; ``None``: CUDA when available.
+        progress: a tqdm bar on stderr.
+    Returns:
+        The metrics written to metrics.json.
+    """
+    from tqdm import tqdm
+
+    wall0 = time.perf_counter()
+    config = config or ACTConfig()
+    overrides = {k: v for k, v in (("steps", steps), ("seed", seed)) if v is not None}
+    if overrides:
+        config = config.replace(**overrides)
+    dev = _resolve_device(device)
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+
+    loaded = load_dataset(data_dir, include_failed=True)
+    episodes = [e for e in loaded if bool(e.metadata.get("success"))]  # as load_dataset's default
+    if not episodes:
+        raise DatasetError(f"{data_dir}: none of the {len(loaded)} episodes succeeded; nothing to learn from")
+    rng = np.random.default_rng(config.seed)
+    train_idx, val_idx = split_episodes(len(episodes), config.val_fraction, rng)
+    train_eps = [episodes[i] for i in train_idx]
+    val_eps = [episodes[i] for i in val_idx]
+    train_set, val_set = ChunkDataset(train_eps, config), ChunkDataset(val_eps, config)
+    stats = compute_stats(np.concatenate([e.delta_pose for e in train_eps]),
+                          np.concatenate([e.action for e in train_eps]))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out_dir / CHECKPOINT_NAME
+    # Scene seeds travel in the checkpoint, so that evaluation can refuse scenes it has seen.
+    split_info = {"data_dir": str(data_dir), "train_episodes": [e.path.name for e in train_eps],
+                  "val_episodes": [e.path.name for e in val_eps],
+                  "train_seeds": sorted({int(e.metadata["seed"]) for e in train_eps if "seed" in e.metadata}),
+                  "val_seeds": sorted({int(e.metadata["seed"]) for e in val_eps if "seed" in e.metadata})}
+    counts = {"loaded": len(loaded), "successful": len(episodes), "train": len(train_eps), "val": len(val_eps)}
+    del loaded, episodes, train_eps, val_eps  # the samples hold their own copy of the images
+
+    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "val": []}
+    best = {"loss": float("inf"), "step": None}
+    with _deterministic():
+        torch.manual_seed(config.seed)
+        policy = ACTPolicy(config, stats).to(dev)
+        optimizer = torch.optim.AdamW(
+            [{"params": policy.model.other_parameters, "lr": config.lr},
+             {"params": policy.model.backbone_parameters, "lr": config.lr_backbone}],
+            weight_decay=config.weight_decay)
+        sampler = _BatchSampler(len(train_set), config.batch_size, rng)
+        bar = tqdm(range(1, config.steps + 1), desc="train", unit="step", file=sys.stderr, disable=not progress,
+                   dynamic_ncols=True)
+        train_wall0 = time.perf_counter()
+        policy.train()
+        for step in bar:
+            batch = train_set.batch(sampler.next(), dev)
+            loss, parts = policy(batch)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if config.grad_clip_norm > 0:
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip_norm)
+            optimizer.step()
+            history["step"].append(step)
+            for key in ("loss", "l1", "kl"):
+                history[key].append(parts[key])
+            if len(val_set) and (step % config.val_every == 0 or step == config.steps):
+                val = evaluate(policy, val_set, config.batch_size, config.seed + 1, dev)
+                history["val"].append({"step": step, **val})
+                if val["loss"] < best["loss"]:
+                    best = {"loss": val["loss"], "step": step}
+                    save_checkpoint(ckpt_path, policy, {"step": step, "val": val, "seed": config.seed, **split_info})
+                bar.set_postfix(l1=f"{parts['l1']:.3f}", kl=f"{parts['kl']:.3f}", val=f"{val['loss']:.3f}",
+                                refresh=False)
+            elif step % 10 == 0 or step == 1:
+                postfix = {"l1": f"{parts['l1']:.3f}", "kl": f"{parts['kl']:.3f}"}
+                if best["step"] is not None:
+                    postfix["best_val"] = f"{best['loss']:.3f}"
+                bar.set_postfix(postfix, refresh=False)
+        bar.close()
+        train_wall = time.perf_counter() - train_wall0
+        if not len(val_set):
+            save_checkpoint(ckpt_path, policy, {"step": config.steps, "seed": config.seed, **split_info})
+
+    tail = max(1, min(50, len(history["l1"]) // 10 or 1))
+    final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl")}
+    title = (f"ACT: {counts['train']} train / {counts['val']} val episodes, {config.steps} steps"
+             + (f", best val {best['loss']:.4f} at step {best['step']}" if best["step"] is not None else ""))
+    plot_path = plot_losses(out_dir / LOSS_PLOT_NAME, history, title)
+    every = max(1, config.steps // 200)
+    train_curve = [{"step": history["step"][min(i + every, len(history["step"])) - 1],
+                    **{k: float(np.mean(history[k][i:i + every])) for k in ("loss", "l1", "kl")}}
+                   for i in range(0, len(history["step"]), every)]
+    metrics = {
+        "steps": config.steps,
+        "seed": config.seed,
+        "device": str(dev),
+        "wall_time_s": round(time.perf_counter() - wall0, 3),
+        "train_time_s": round(train_wall, 3),
+        "steps_per_s": round(config.steps / max(train_wall, 1e-9), 3),
+        "best_val_loss": None if best["step"] is None else best["loss"],
+        "best_step": best["step"],
+        "final_train": final_train,
+        "final_val": history["val"][-1] if history["val"] else None,
+        "episodes": counts,
+        "samples": {"train": len(train_set), "val": len(val_set)},
+        "batch_size": sampler.batch_size,
+        "parameters": policy.n_parameters,
+        "checkpoint": str(ckpt_path),
+        "checkpoint_mb": round(ckpt_path.stat().st_size / 1e6, 3),
+        "loss_plot": str(plot_path),
+        **split_info,
+        "config": config.to_dict(),
+        "history": {"train": train_curve, "val": history["val"]},
+    }
+    (out_dir / METRICS_NAME).write_text(json.dumps(metrics, indent=2) + "\n")
+    return metrics
+
+
+# --------------------------------------------------------------------------- hvp train
+def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``hvp train``."""
+    parser.add_argument("--data", required=True, help="dataset folder of episode_*.hdf5 files (hvp collect)")
+    parser.add_argument("--out", required=True, help="run folder for policy.pt, loss.png and metrics.json")
+    parser.add_argument("--config", default=None, help="ACT config YAML (default: the built-in defaults, "
+                                                      "as in config/act.yaml)")
+    parser.add_argument("--steps", type=int, default=None, help="training steps (overrides the config)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the split, the sampling and the "
+                                                              "initialisation (overrides the config)")
+    parser.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object (the metrics) on stdout")
+    return parser
+
+
+def run_train_command(args: argparse.Namespace) -> int:
+    """``hvp train``: progress on stderr; with ``--json`` the metrics (less the loss history,
+    which is in metrics.json) as one JSON object on stdout."""
+    config = load_config(ACTConfig, args.config)
+    metrics = train(args.data, args.out, config, steps=args.steps, seed=args.seed,
+                    device=getattr(args, "device", None), progress=True)
+    if args.json:
+        summary = {k: v for k, v in metrics.items() if k != "history"}
+        sys.stdout.write(json.dumps(summary) + "\n")
+        sys.stdout.flush()
+    else:
+        best = metrics["best_val_loss"]
+        print(f"trained {metrics['steps']} steps on {metrics['episodes']['train']} episodes "
+              f"({metrics['samples']['train']} samples) in {metrics['wall_time_s']:.1f} s on {metrics['device']}; "
+              f"final train L1 {metrics['final_train']['l1']:.4f}, KL {metrics['final_train']['kl']:.4f}"
+              + (f"; best val loss {best:.4f} at step {metrics['best_step']}" if best is not None else ""),
+              file=sys.stderr)
+        print(f"wrote {metrics['checkpoint']} ({metrics['checkpoint_mb']:.1f} MB), {metrics['loss_plot']}, "
+              f"{Path(args.out) / METRICS_NAME}", file=sys.stderr)
+    return 0

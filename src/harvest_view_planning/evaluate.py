@@ -1,0 +1,141 @@
+"""Evaluation on unseen test scenes: success rate (with a Wilson 95 % interval), time to the
+ideal view, steps, camera path length, joint travel, IK failures, per episode and overall.
+
+Episode i uses test scene ``TEST_SEED_OFFSET + seed + i`` (never a training scene), the test
+viewpoint density (72 by default, the training data uses 50, as the paper uses another density
+for testing) and viewpoint i modulo the scene's count; crops and occlusion levels cycle as in
+``hvp collect``. Every planner runs through the same EpisodeRunner and MotionExecutor.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .collect import CollectSpec
+from .errors import HvpError
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return (0.0, 0.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def episode_row(ep) -> dict:
+    m = ep.metadata
+    pos = ep.camera_pose[:, :3, 3]
+    return {
+        "seed": m["seed"], "crop": m["crop"], "occlusion": m["occlusion"], "viewpoint": m["viewpoint"],
+        "planner": m["planner"], "success": bool(m["success"]), "time_s": m["time_to_ideal_s"],
+        "steps": m["steps"], "path_length_m": float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1))),
+        "joint_travel_rad": float(np.sum(np.abs(np.diff(ep.joints, axis=0)))),
+        "ik_failures": m["ik_failures"], "initial_visible_fraction": m["initial_visible_fraction"],
+        "final_visible_fraction": m["final_visible_fraction"], "wall_time_per_step_s": m["wall_time_per_step_s"],
+    }
+
+
+def summarise(rows: list[dict]) -> dict:
+    n = len(rows)
+    ok = [r for r in rows if r["success"]]
+    lo, hi = wilson_interval(len(ok), n)
+    times = [r["time_s"] for r in ok]
+
+    def mean(key, subset=rows):
+        return float(np.mean([r[key] for r in subset])) if subset else float("nan")
+    per_crop = {}
+    for r in rows:
+        c = per_crop.setdefault(r["crop"], [0, 0])
+        c[0] += r["success"]
+        c[1] += 1
+    return {
+        "episodes": n, "successes": len(ok), "success_rate": len(ok) / n if n else float("nan"),
+        "success_rate_ci95": [lo, hi],
+        "mean_time_s": float(np.mean(times)) if times else float("nan"),
+        "median_time_s": float(np.median(times)) if times else float("nan"),
+        "mean_steps": mean("steps"), "mean_path_length_m": mean("path_length_m"),
+        "mean_joint_travel_rad": mean("joint_travel_rad"), "ik_failures": int(sum(r["ik_failures"] for r in rows)),
+        "wall_time_per_step_ms": 1000 * mean("wall_time_per_step_s"),
+        "per_crop": {c: {"success_rate": s / t, "episodes": t} for c, (s, t) in sorted(per_crop.items())},
+    }
+
+
+def make_planner(name: str, checkpoint: str | None = None, seed: int = 0):
+    if name == "expert":
+        from .expert import ScriptedExpert
+        return ScriptedExpert()
+    if name == "random":
+        from .baselines import RandomPlanner
+        return RandomPlanner(seed=seed)
+    if name == "act":
+        import torch
+
+        from .act.policy import ActPlanner, load_checkpoint
+        from .act.shipped import shipped_checkpoint
+        # One thread: the policy step is ~4 ms that way; two threads contending with the
+        # renderer on a 2-core machine made its p99 exceed a second.
+        torch.set_num_threads(1)
+        return ActPlanner(load_checkpoint(checkpoint or shipped_checkpoint()))
+    raise HvpError(f"unknown planner {name!r}; choose act, random or expert")
+
+
+@dataclass
+class EvalSpec:
+    planner: str = "act"
+    checkpoint: str | None = None
+    scenes: int = 100
+    seed: int = 0
+    crop: str = "pepper"
+    occlusion: str = "mixed"
+    density: int | None = None
+    max_steps: int = 50
+    out: Path | None = None
+    training_seeds: set = field(default_factory=set)
+
+
+def evaluate(spec: EvalSpec, progress: bool = True) -> dict:
+    from tqdm import tqdm
+
+    from .episode import EpisodeRunner, RunnerConfig
+    from .motion import MotionExecutor
+    from .sim import Simulator
+    plan = CollectSpec(episodes=spec.scenes, seed=spec.seed, crop=spec.crop, occlusion=spec.occlusion,
+                       split="test")
+    sim = Simulator()
+    density = spec.density or sim.config.viewpoints.test_density
+    planner = make_planner(spec.planner, spec.checkpoint, spec.seed)
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=spec.max_steps))
+    rows = []
+    t0 = time.perf_counter()
+    bar = tqdm(range(spec.scenes), desc=f"evaluate {spec.planner}", unit="ep", file=sys.stderr, disable=not progress)
+    try:
+        for i in bar:
+            seed, scene_cfg, vp = plan.episode_plan(i)
+            if seed in spec.training_seeds:
+                raise HvpError(f"scene {seed} is in the checkpoint's training data; evaluation refuses it")
+            ep = runner.run(planner, seed, scene_cfg, vp, density, wrap_viewpoint=True)
+            rows.append(episode_row(ep))
+            bar.set_postfix(success=f"{sum(r['success'] for r in rows)}/{len(rows)}")
+    finally:
+        sim.close()
+    summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density, **summarise(rows),
+               "wall_time_s": round(time.perf_counter() - t0, 1)}
+    if spec.out:
+        out = Path(spec.out)
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "episodes.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return summary

@@ -1,0 +1,231 @@
+"""planner_node: a view planner (ACT by default) closing the loop at ``rate_hz`` on real topics.
+
+Inputs: colour and aligned depth images, time-synchronised with message_filters (remap them to
+a RealSense's ``/camera/color/image_raw`` and ``/camera/aligned_depth_to_color/image_raw``; 16UC1
+depth in mm is converted), and tf ``base_frame -> camera_frame`` for the pose change Δp between
+steps. Output: ViewAction on ``view_planner/action``; its state on ``view_planner/state``
+(PlannerState). Services ``planner/start``, ``planner/stop``, ``planner/reset``
+(std_srvs/Trigger). With ``autostart`` the first episode starts as soon as images and tf arrive.
+
+Bad input never crashes the node: images of another size are resized (same aspect) or refused
+with a log line; NaN depth is no return; without tf or images the planner waits and publishes
+nothing; a planner that cannot be built (no checkpoint, wrong image size) stops start-up with a
+message saying how to get one.
+"""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import message_filters
+import numpy as np
+import rospy
+import tf2_ros
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger, TriggerResponse
+
+from harvest_view_planning.msg import PlannerState, ViewAction
+
+from ..config import ConfigError
+from ..episode import Observation
+from ..errors import HvpError
+from ..motion import delta_pose
+from ..robot import BASE_FRAME, CAMERA_FRAME
+from . import conversions as cv
+
+
+@dataclass
+class PlannerNodeConfig:
+    planner: str = "act"
+    checkpoint: str = ""  # '' = the shipped checkpoint
+    rate_hz: float = 10.0
+    max_steps: int = 50
+    autostart: bool = False
+    use_stop_rule: bool = True  # false: run to max_steps even when the planner thinks it is there
+    base_frame: str = BASE_FRAME
+    camera_frame: str = CAMERA_FRAME
+    max_image_age_s: float = 0.5
+    sync_slop_s: float = 0.02
+    seed: int = 0  # for the random planner
+
+    def __post_init__(self):
+        if not 0.5 <= self.rate_hz <= 100:
+            raise ConfigError(f"rate_hz must be in [0.5, 100], got {self.rate_hz}")
+        if self.max_steps < 1:
+            raise ConfigError(f"max_steps must be >= 1, got {self.max_steps}")
+
+
+class PlannerNode:
+    def __init__(self, config: PlannerNodeConfig, planner, tf_buffer: tf2_ros.Buffer):
+        self.config = config
+        self.planner = planner
+        self.tf_buffer = tf_buffer
+        self._lock = threading.Lock()
+        self._images = None  # (rgb, depth, stamp)
+        self._prev_pose = None
+        self._last_warning = ""
+        self.state = "idle"
+        self.step = 0
+        self._t0 = None
+        self.message = ""
+        self.pub_action = rospy.Publisher("view_planner/action", ViewAction, queue_size=5)
+        self.pub_state = rospy.Publisher("view_planner/state", PlannerState, queue_size=5, latch=True)
+        rgb = message_filters.Subscriber("camera/color/image_raw", Image)
+        depth = message_filters.Subscriber("camera/aligned_depth_to_color/image_raw", Image)
+        self._sync = message_filters.ApproximateTimeSynchronizer([rgb, depth], queue_size=5, slop=config.sync_slop_s)
+        self._sync.registerCallback(self._on_images)
+        self.srv_start = rospy.Service("planner/start", Trigger, self._on_start)
+        self.srv_stop = rospy.Service("planner/stop", Trigger, self._on_stop)
+        self.srv_reset = rospy.Service("planner/reset", Trigger, self._on_reset)
+        self._publish_state()
+
+    # ------------------------------------------------------------------ inputs
+    def _warn_once(self, msg: str) -> None:
+        if msg != self._last_warning:
+            rospy.logwarn("planner_node: %s", msg)
+        self._last_warning = msg
+
+    def _on_images(self, rgb_msg: Image, depth_msg: Image) -> None:
+        try:
+            rgb = cv.msg_to_rgb(rgb_msg)
+            depth = cv.msg_to_depth(depth_msg)
+        except Exception as err:  # cv_bridge raises its own error types for bad encodings
+            self._warn_once(f"image refused ({rgb_msg.encoding}/{depth_msg.encoding}): {err}")
+            return
+        if rgb.shape[:2] != depth.shape[:2]:
+            self._warn_once(f"colour {rgb.shape[1]}x{rgb.shape[0]} and depth {depth.shape[1]}x{depth.shape[0]} "
+                            "differ: depth must be aligned to colour")
+            return
+        with self._lock:
+            self._images = (rgb, depth, rgb_msg.header.stamp)
+
+    def _camera_pose(self):
+        try:
+            tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as err:
+            self._warn_once(f"waiting for tf {self.config.base_frame} -> {self.config.camera_frame}: {err}")
+            return None
+        return cv.msg_to_transform(tf.transform)
+
+    # ------------------------------------------------------------------ services
+    def _on_start(self, _req) -> TriggerResponse:
+        with self._lock:
+            self._begin()
+        return TriggerResponse(success=True, message="running")
+
+    def _begin(self) -> None:
+        self.planner.reset(None, None)
+        self.step = 0
+        self._prev_pose = None
+        self._t0 = rospy.Time.now()
+        self.state = "running"
+        self.message = ""
+
+    def _on_stop(self, _req) -> TriggerResponse:
+        with self._lock:
+            was = self.state
+            if self.state == "running":
+                self.state, self.message = "aborted", "stopped by request"
+        self._publish_state()
+        return TriggerResponse(success=was == "running", message=f"was {was}")
+
+    def _on_reset(self, _req) -> TriggerResponse:
+        with self._lock:
+            self.planner.reset(None, None)
+            self.state, self.step, self.message, self._prev_pose = "idle", 0, "", None
+        self._publish_state()
+        return TriggerResponse(success=True, message="idle")
+
+    # ------------------------------------------------------------------ loop
+    def _publish_state(self) -> None:
+        elapsed = (rospy.Time.now() - self._t0).to_sec() if self._t0 is not None else 0.0
+        self.pub_state.publish(PlannerState(header=cv.header(rospy.Time.now(), self.config.camera_frame),
+                                            state=self.state, planner=getattr(self.planner, "name", "?"),
+                                            step=self.step, elapsed_s=elapsed, message=self.message))
+
+    def tick(self) -> None:
+        with self._lock:
+            images = self._images
+            if self.state == "idle" and self.config.autostart and images is not None:
+                self._begin()
+            if self.state != "running":
+                self._publish_state()  # a heartbeat at the control rate
+                return
+            if images is None:
+                self._warn_once("waiting for synchronised colour and depth images")
+                return
+            rgb, depth, stamp = images
+            age = (rospy.Time.now() - stamp).to_sec()
+            if age > self.config.max_image_age_s:
+                self._warn_once(f"newest image is {age:.2f} s old; waiting for fresh images")
+                return
+            pose = self._camera_pose()
+            if pose is None:
+                return
+            dp = np.zeros(6) if self._prev_pose is None else delta_pose(self._prev_pose, pose)
+            obs = Observation(rgb, depth, dp, self.step, (rospy.Time.now() - self._t0).to_sec())
+            try:
+                twist = np.asarray(self.planner.act(obs), dtype=float)
+            except HvpError as err:
+                self.state, self.message = "aborted", str(err)
+                rospy.logerr("planner_node: planner failed, aborting the episode: %s", err)
+                self._publish_state()
+                return
+            self._prev_pose = pose
+            msg = ViewAction()
+            msg.header = cv.header(rospy.Time.now(), self.config.camera_frame)
+            (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
+             msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in twist)
+            msg.duration = 1.0 / self.config.rate_hz
+            msg.step = self.step
+            msg.source = getattr(self.planner, "name", "planner")
+            self.pub_action.publish(msg)
+            self.step += 1
+            if self.config.use_stop_rule and self.planner.done():
+                self.state, self.message = "done", "the planner considers the view reached"
+            elif self.step >= self.config.max_steps:
+                self.state, self.message = "aborted", f"step budget of {self.config.max_steps} used up"
+        self._publish_state()
+
+    def spin(self) -> None:
+        rate = rospy.Rate(self.config.rate_hz)
+        while not rospy.is_shutdown():
+            self.tick()
+            try:
+                rate.sleep()
+            except rospy.ROSTimeMovedBackwardsException:
+                pass
+
+
+def build_planner(config: PlannerNodeConfig):
+    """The planner named in the config; raises HvpError with a hint when it cannot be built."""
+    if config.planner == "act":
+        import torch
+
+        from ..act.policy import ActPlanner, load_checkpoint
+        from ..act.shipped import shipped_checkpoint
+        torch.set_num_threads(1)  # the policy step is fastest and steadiest on one thread
+        path = config.checkpoint or shipped_checkpoint()
+        return ActPlanner(load_checkpoint(path))
+    if config.planner == "random":
+        from ..baselines import RandomPlanner
+        return RandomPlanner(seed=config.seed)
+    raise ConfigError(f"unknown planner {config.planner!r}; choose act or random")
+
+
+def main() -> None:
+    from .params import private_params
+    rospy.init_node("planner_node")
+    params = private_params()
+    try:
+        config = PlannerNodeConfig(**{k: v for k, v in params.items() if k in PlannerNodeConfig.__dataclass_fields__})
+        planner = build_planner(config)
+    except HvpError as err:
+        rospy.logfatal("planner_node: cannot start: %s", err)
+        raise SystemExit(1)
+    buffer = tf2_ros.Buffer()
+    tf2_ros.TransformListener(buffer)
+    node = PlannerNode(config, planner, buffer)
+    rospy.loginfo("planner_node: %s planner at %.1f Hz%s", config.planner, config.rate_hz,
+                  " (autostart)" if config.autostart else "; call planner/start")
+    node.spin()
