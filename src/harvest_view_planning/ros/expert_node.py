@@ -25,6 +25,7 @@ from ..config import SceneConfig
 from ..episode import Observation
 from ..errors import HvpError
 from ..expert import ScriptedExpert
+from ..motion import MotionExecutor, ViewCommand
 from ..robot import ARM_JOINTS, CAMERA_FRAME
 from ..sim import Simulator
 from . import conversions as cv
@@ -42,6 +43,7 @@ class ExpertNode:
         self._lock = threading.Lock()
         self._joints: np.ndarray | None = None
         self._last_ok = True
+        self.executor = MotionExecutor(sim.kinematics)
         self.state = "idle"
         self.step = 0
         self._held = 0
@@ -89,11 +91,20 @@ class ExpertNode:
         with self._lock:
             if self.state != "running" or self._joints is None:
                 return
-            self._mirror()
+            # The copy of the arm follows the expert's own commands as ik_node executes them (the
+            # same MotionExecutor), like the in-process runner; it re-syncs from joint_states at
+            # the start and whenever ik_node refused a step. Mirroring the lagging joint_states
+            # every tick made the closed loop chase its own delay.
+            if self.step == 0 or not self._last_ok:
+                self._mirror()
             obs = Observation(np.zeros((1, 1, 3), np.uint8), np.zeros((1, 1), np.float32), np.zeros(6), self.step,
                               self.step / self.rate_hz, self._last_ok)
             self._last_ok = True
             twist = np.asarray(self.expert.act(obs), dtype=float)
+            plan = self.executor.plan(ViewCommand(twist, 1.0 / self.rate_hz), self.sim.joints)
+            if plan.success and plan.joints is not None:
+                self.sim.follower.reset(plan.joints)
+                self.sim.world.set_joints(plan.joints)
             done = self.expert.done() and not np.any(twist)
             if self.expert.failed:
                 self.state = "failed"
