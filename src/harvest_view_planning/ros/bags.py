@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from harvest_view_planning.msg import TargetVisibility, ViewAction
+from harvest_view_planning.msg import TargetVisibility
 
 from ..camera import intrinsics
 from ..dataset import DatasetError
@@ -82,13 +82,9 @@ def write_episode_bag(path: str | Path, episode: Episode, vfov_deg: float = 42.0
                                    scene_seed=int(episode.metadata.get("seed", 0)))
             bag.write(TOPICS["visibility"], vis, stamp)
             if i < episode.length - 1:  # the last row is the closing observation, no command
-                a = ViewAction()
-                a.header = cv.header(stamp, fid)
-                (a.twist.linear.x, a.twist.linear.y, a.twist.linear.z,
-                 a.twist.angular.x, a.twist.angular.y, a.twist.angular.z) = (float(v) for v in episode.command[i])
-                a.duration = 1.0 / float(episode.metadata.get("control_rate_hz", 10.0))
-                a.step = i
-                a.source = str(episode.metadata.get("demonstrator", ""))
+                a = cv.view_action_msg(episode.command[i], stamp, fid,
+                                       1.0 / float(episode.metadata.get("control_rate_hz", 10.0)), i,
+                                       str(episode.metadata.get("demonstrator", "")))
                 bag.write(TOPICS["action"], a, stamp)
         end = rospy.Time.from_sec(T0 + float(episode.time_s[-1]) + 1e-3)
         bag.write(TOPICS["metadata"], metadata_msg({**episode.metadata, "final": True}), end)

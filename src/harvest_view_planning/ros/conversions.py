@@ -73,6 +73,30 @@ def joint_state_msg(names, positions, velocities, stamp: rospy.Time) -> JointSta
     return msg
 
 
+def view_action_msg(twist, stamp: rospy.Time, frame_id: str, duration_s: float, step: int, source: str):
+    """(6,) twist (vx vy vz wx wy wz) -> harvest_view_planning/ViewAction."""
+    from harvest_view_planning.msg import ViewAction
+    msg = ViewAction()
+    msg.header = header(stamp, frame_id)
+    (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
+     msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in twist)
+    msg.duration = float(duration_s)
+    msg.step = int(step)
+    msg.source = source
+    return msg
+
+
+def spin_at(rate_hz: float, tick) -> None:
+    """Call ``tick()`` at ``rate_hz`` (ROS time, so simulated time under use_sim_time) until shutdown."""
+    rate = rospy.Rate(rate_hz)
+    while not rospy.is_shutdown():
+        tick()
+        try:
+            rate.sleep()
+        except rospy.ROSTimeMovedBackwardsException:
+            pass  # the simulator was reset
+
+
 def trajectory_from_msg(msg) -> tuple[list[str], list[tuple[float, list[float]]]]:
     """trajectory_msgs/JointTrajectory -> (joint names, [(time_from_start_s, positions)])."""
     return list(msg.joint_names), [(p.time_from_start.to_sec(), list(p.positions)) for p in msg.points]

@@ -115,27 +115,15 @@ class ExpertNode:
             elif self.step >= self.max_steps:
                 self.state = "failed"
             if self.state == "running":
-                msg = ViewAction()
-                msg.header = cv.header(rospy.Time.now(), CAMERA_FRAME)
-                (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
-                 msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in twist)
-                msg.duration = 1.0 / self.rate_hz
-                msg.step = self.step
-                msg.source = self.expert.name
-                self.pub_action.publish(msg)
+                self.pub_action.publish(cv.view_action_msg(twist, rospy.Time.now(), CAMERA_FRAME, 1.0 / self.rate_hz,
+                                                           self.step, self.expert.name))
                 self.step += 1
         if self.state != "running":
             rospy.loginfo("expert_node: episode %s after %d steps", self.state, self.step)
         self._publish_state()
 
     def spin(self) -> None:
-        rate = rospy.Rate(self.rate_hz)
-        while not rospy.is_shutdown():
-            self.tick()
-            try:
-                rate.sleep()
-            except rospy.ROSTimeMovedBackwardsException:
-                pass
+        cv.spin_at(self.rate_hz, self.tick)
 
 
 def main() -> None:

@@ -172,14 +172,9 @@ class PlannerNode:
                 self._publish_state()
                 return
             self._prev_pose = pose
-            msg = ViewAction()
-            msg.header = cv.header(rospy.Time.now(), self.config.camera_frame)
-            (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
-             msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in twist)
-            msg.duration = 1.0 / self.config.rate_hz
-            msg.step = self.step
-            msg.source = getattr(self.planner, "name", "planner")
-            self.pub_action.publish(msg)
+            self.pub_action.publish(cv.view_action_msg(twist, rospy.Time.now(), self.config.camera_frame,
+                                                       1.0 / self.config.rate_hz, self.step,
+                                                       getattr(self.planner, "name", "planner")))
             self.step += 1
             if self.config.use_stop_rule and self.planner.done():
                 self.state, self.message = "done", "the planner considers the view reached"
@@ -188,13 +183,7 @@ class PlannerNode:
         self._publish_state()
 
     def spin(self) -> None:
-        rate = rospy.Rate(self.config.rate_hz)
-        while not rospy.is_shutdown():
-            self.tick()
-            try:
-                rate.sleep()
-            except rospy.ROSTimeMovedBackwardsException:
-                pass
+        cv.spin_at(self.config.rate_hz, self.tick)
 
 
 def build_planner(config: PlannerNodeConfig):
