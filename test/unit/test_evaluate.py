@@ -1,0 +1,40 @@
+import csv
+import json
+
+import pytest
+
+from harvest_view_planning.config import TEST_SEED_OFFSET
+from harvest_view_planning.errors import HvpError
+from harvest_view_planning.evaluate import EvalSpec, evaluate, summarise, wilson_interval
+
+
+def test_wilson_interval_on_known_values():
+    lo, hi = wilson_interval(13, 15)
+    assert lo == pytest.approx(0.621, abs=1e-3) and hi == pytest.approx(0.963, abs=1e-3)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+
+
+def test_summary_of_hand_made_episode_logs():
+    rows = [dict(crop="pepper", success=True, time_s=1.0, steps=10, path_length_m=0.1, joint_travel_rad=1.0,
+                 ik_failures=0, wall_time_per_step_s=0.01),
+            dict(crop="pepper", success=False, time_s=float("nan"), steps=50, path_length_m=0.3, joint_travel_rad=3.0,
+                 ik_failures=2, wall_time_per_step_s=0.01),
+            dict(crop="apple", success=True, time_s=3.0, steps=30, path_length_m=0.2, joint_travel_rad=2.0,
+                 ik_failures=0, wall_time_per_step_s=0.01)]
+    s = summarise(rows)
+    assert s["success_rate"] == pytest.approx(2 / 3) and s["mean_time_s"] == 2.0 and s["median_time_s"] == 2.0
+    assert s["mean_steps"] == 30 and s["ik_failures"] == 2
+    assert s["per_crop"] == {"apple": {"success_rate": 1.0, "episodes": 1}, "pepper": {"success_rate": 0.5, "episodes": 2}}
+
+
+def test_evaluation_runs_on_test_scenes_and_writes_its_files(tmp_path):
+    summary = evaluate(EvalSpec(planner="random", scenes=2, max_steps=3, out=tmp_path), progress=False)
+    assert summary["episodes"] == 2 and summary["density"] == 72
+    rows = list(csv.DictReader(open(tmp_path / "episodes.csv")))
+    assert [int(r["seed"]) for r in rows] == [TEST_SEED_OFFSET, TEST_SEED_OFFSET + 1]
+    assert json.loads((tmp_path / "summary.json").read_text())["planner"] == "random"
+
+
+def test_evaluation_refuses_training_scenes():
+    with pytest.raises(HvpError, match="training data"):
+        evaluate(EvalSpec(planner="random", scenes=1, max_steps=1, training_seeds={TEST_SEED_OFFSET}), progress=False)
