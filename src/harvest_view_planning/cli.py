@@ -146,7 +146,8 @@ def cmd_ik(args) -> int:
 
 # --------------------------------------------------------------------------- hvp demo
 def cmd_demo(args) -> int:
-    """Until the planner exists: the simulator, headless, writes the scene of every crop."""
+    """Headless until demo.launch exists: every crop's initial scene, then the shipped ACT policy
+    on a few pepper test scenes (before/after pictures)."""
     from tqdm import tqdm
 
     from .config import SceneConfig
@@ -169,7 +170,8 @@ def cmd_demo(args) -> int:
     import cv2
     sheet = cv2.resize(sheet, (sheet.shape[1] // 2, sheet.shape[0] // 2), interpolation=cv2.INTER_AREA)
     sheet_path = write_png(out / "crops.png", sheet)
-    summary = {"out": str(out), "contact_sheet": str(sheet_path), "scenes": results}
+    episodes = _demo_planner_episodes(out, args.episodes) if args.episodes > 0 else []
+    summary = {"out": str(out), "contact_sheet": str(sheet_path), "scenes": results, "act_episodes": episodes}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
     if args.json:
         _print_json(summary)
@@ -177,6 +179,9 @@ def cmd_demo(args) -> int:
         for r in results:
             _info(f"{r['crop']:<11s} visible_fraction {r['visible_fraction']:.3f}  ideal {r['ideal_view']}  -> {r['files']['panel']}")
         _info(f"contact sheet of every crop's initial view: {sheet_path}")
+        for r in episodes:
+            _info(f"ACT on scene {r['seed']}: {'ideal view after %.1f s' % r['time_s'] if r['success'] else 'no ideal view'}"
+                  f" ({r['steps']} steps) -> {r['picture']}")
     return 0
 
 
@@ -275,6 +280,39 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
+    """The shipped ACT policy, in-process, on the first ``n`` pepper test scenes: before/after
+    images side by side per episode."""
+    import cv2
+    from tqdm import tqdm
+
+    from .collect import CollectSpec
+    from .evaluate import episode_row, make_planner
+    from .episode import EpisodeRunner, RunnerConfig
+    from .images import hstack, label, write_png
+    from .motion import MotionExecutor
+    from .sim import Simulator
+    planner = make_planner("act")
+    sim = Simulator()
+    plan = CollectSpec(episodes=n, seed=0, crop="pepper", occlusion="mixed", split="test")
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=50))
+    rows = []
+    try:
+        for i in tqdm(range(n), desc="ACT episodes", unit="ep", file=sys.stderr):
+            seed, cfg, vp = plan.episode_plan(i)
+            ep = runner.run(planner, seed, cfg, vp, sim.config.viewpoints.test_density, wrap_viewpoint=True)
+            row = episode_row(ep)
+            big = [cv2.resize(im, (384, 288), interpolation=cv2.INTER_NEAREST) for im in (ep.rgb[0], ep.rgb[-1])]
+            verdict = f"IDEAL at {row['time_s']:.1f} s" if row["success"] else "not ideal"
+            pic = hstack([label(big[0], f"scene {seed} before: visible {ep.visible_fraction[0]:.2f}"),
+                          label(big[1], f"after {row['steps']} steps: visible {ep.visible_fraction[-1]:.2f}, {verdict}")])
+            row["picture"] = str(write_png(out / "act" / f"episode_{i:02d}_scene_{seed}.png", pic))
+            rows.append(row)
+    finally:
+        sim.close()
+    return rows
+
+
 # --------------------------------------------------------------------------- hvp bench
 def cmd_bench(args) -> int:
     from .bench import run_benchmarks, write_benchmarks_md
@@ -322,6 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="out/demo")
     d.add_argument("--seed", type=int, default=1000000, help="scene seed (default: the first test scene)")
     d.add_argument("--occlusion", choices=OCCLUSION_LEVELS, default="medium")
+    d.add_argument("--episodes", type=int, default=3, help="ACT episodes on pepper test scenes (0 = none)")
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=cmd_demo)
 
