@@ -22,7 +22,8 @@ OCCLUSION_LEVELS = ("light", "medium", "heavy")
 TEST_SEED_OFFSET = 1_000_000
 
 
-def _check(cond: bool, msg: str) -> None:
+def require(cond: bool, msg: str) -> None:
+    """Raise ConfigError(msg) unless ``cond``: the validation step of every config dataclass."""
     if not cond:
         raise ConfigError(msg)
 
@@ -56,13 +57,13 @@ class CameraConfig:
     def __post_init__(self):
         for name in ("width", "height", "policy_width", "policy_height"):
             v = getattr(self, name)
-            _check(isinstance(v, int) and 8 <= v <= 4096, f"camera.{name} must be an integer in 8..4096, got {v!r}")
-        _check(1.0 < self.vfov_deg < 170.0, f"camera.vfov_deg must be in (1, 170), got {self.vfov_deg!r}")
-        _check(0 < self.near_m < self.far_m, f"camera near_m/far_m must satisfy 0 < near < far, got {self.near_m}, {self.far_m}")
-        _check(self.near_m <= self.min_depth_m < self.max_depth_m <= self.far_m,
+            require(isinstance(v, int) and 8 <= v <= 4096, f"camera.{name} must be an integer in 8..4096, got {v!r}")
+        require(1.0 < self.vfov_deg < 170.0, f"camera.vfov_deg must be in (1, 170), got {self.vfov_deg!r}")
+        require(0 < self.near_m < self.far_m, f"camera near_m/far_m must satisfy 0 < near < far, got {self.near_m}, {self.far_m}")
+        require(self.near_m <= self.min_depth_m < self.max_depth_m <= self.far_m,
                f"camera depth range must satisfy near <= min_depth < max_depth <= far, got "
                f"{self.min_depth_m}, {self.max_depth_m}")
-        _check(self.depth_noise_std_m >= 0 and self.rgb_noise_std >= 0, "camera noise must be >= 0")
+        require(self.depth_noise_std_m >= 0 and self.rgb_noise_std >= 0, "camera noise must be >= 0")
 
 
 @dataclass
@@ -78,12 +79,12 @@ class VisibilityConfig:
     height: int = 120
 
     def __post_init__(self):
-        _check(0.0 < self.min_visible_fraction <= 1.0,
+        require(0.0 < self.min_visible_fraction <= 1.0,
                f"visibility.min_visible_fraction must be in (0, 1], got {self.min_visible_fraction!r}")
-        _check(0.0 <= self.margin_frac < 0.5, f"visibility.margin_frac must be in [0, 0.5), got {self.margin_frac!r}")
-        _check(0.0 <= self.min_distance_m < self.max_distance_m,
+        require(0.0 <= self.margin_frac < 0.5, f"visibility.margin_frac must be in [0, 0.5), got {self.margin_frac!r}")
+        require(0.0 <= self.min_distance_m < self.max_distance_m,
                f"visibility distance range must satisfy 0 <= min < max, got {self.min_distance_m}, {self.max_distance_m}")
-        _check(isinstance(self.width, int) and isinstance(self.height, int) and self.width >= 16 and self.height >= 16,
+        require(isinstance(self.width, int) and isinstance(self.height, int) and self.width >= 16 and self.height >= 16,
                f"visibility resolution must be integers >= 16, got {self.width}x{self.height}")
 
 
@@ -99,13 +100,13 @@ class LightingConfig:
     def __post_init__(self):
         self.direction = tuple(float(v) for v in self.direction)
         self.colour = tuple(float(v) for v in self.colour)
-        _check(len(self.direction) == 3 and math.hypot(*self.direction) > 1e-6,
+        require(len(self.direction) == 3 and math.hypot(*self.direction) > 1e-6,
                f"lighting.direction must be a non-zero 3-vector, got {self.direction!r}")
-        _check(len(self.colour) == 3 and all(0.0 <= c <= 1.0 for c in self.colour),
+        require(len(self.colour) == 3 and all(0.0 <= c <= 1.0 for c in self.colour),
                f"lighting.colour must be 3 values in [0, 1], got {self.colour!r}")
         for name in ("ambient", "diffuse", "specular"):
             v = getattr(self, name)
-            _check(0.0 <= v <= 2.0, f"lighting.{name} must be in [0, 2], got {v!r}")
+            require(0.0 <= v <= 2.0, f"lighting.{name} must be in [0, 2], got {v!r}")
 
 
 @dataclass
@@ -123,17 +124,17 @@ class SceneConfig:
     def __post_init__(self):
         if isinstance(self.lighting, dict):
             self.lighting = LightingConfig(**self.lighting)
-        _check(self.crop in CROP_NAMES, f"unknown crop {self.crop!r}; choose one of {', '.join(CROP_NAMES)}")
-        _check(self.occlusion in OCCLUSION_LEVELS,
+        require(self.crop in CROP_NAMES, f"unknown crop {self.crop!r}; choose one of {', '.join(CROP_NAMES)}")
+        require(self.occlusion in OCCLUSION_LEVELS,
                f"unknown occlusion level {self.occlusion!r}; choose one of {', '.join(OCCLUSION_LEVELS)}")
         if self.n_occluders is not None:
-            _check(isinstance(self.n_occluders, int) and 0 <= self.n_occluders <= 8,
+            require(isinstance(self.n_occluders, int) and 0 <= self.n_occluders <= 8,
                    f"n_occluders must be an integer in 0..8, got {self.n_occluders!r}")
         if self.n_leaves is not None:
-            _check(isinstance(self.n_leaves, int) and 10 <= self.n_leaves <= 40,
+            require(isinstance(self.n_leaves, int) and 10 <= self.n_leaves <= 40,
                    f"n_leaves must be an integer in 10..40, got {self.n_leaves!r}")
         if self.n_neighbours is not None:
-            _check(isinstance(self.n_neighbours, int) and 0 <= self.n_neighbours <= 8,
+            require(isinstance(self.n_neighbours, int) and 0 <= self.n_neighbours <= 8,
                    f"n_neighbours must be an integer in 0..8, got {self.n_neighbours!r}")
 
 
@@ -151,14 +152,14 @@ class ViewpointConfig:
     max_solution_angle_deg: float = 60.0  # ... and an ideal view must exist within this angle of it
 
     def __post_init__(self):
-        _check(isinstance(self.density, int) and 1 <= self.density <= 2000,
+        require(isinstance(self.density, int) and 1 <= self.density <= 2000,
                f"viewpoints.density must be an integer in 1..2000, got {self.density!r}")
-        _check(isinstance(self.test_density, int) and 1 <= self.test_density <= 2000,
+        require(isinstance(self.test_density, int) and 1 <= self.test_density <= 2000,
                f"viewpoints.test_density must be an integer in 1..2000, got {self.test_density!r}")
-        _check(0.0 < self.cap_half_angle_deg <= 90.0, f"cap_half_angle_deg must be in (0, 90], got {self.cap_half_angle_deg!r}")
-        _check(0.05 < self.min_radius_m <= self.max_radius_m < 1.0,
+        require(0.0 < self.cap_half_angle_deg <= 90.0, f"cap_half_angle_deg must be in (0, 90], got {self.cap_half_angle_deg!r}")
+        require(0.05 < self.min_radius_m <= self.max_radius_m < 1.0,
                f"viewpoint radii must satisfy 0.05 < min <= max < 1, got {self.min_radius_m}, {self.max_radius_m}")
-        _check(0.0 < self.max_visible_fraction <= 1.0,
+        require(0.0 < self.max_visible_fraction <= 1.0,
                f"max_visible_fraction must be in (0, 1], got {self.max_visible_fraction!r}")
 
 
@@ -178,9 +179,9 @@ class SimConfig:
             v = getattr(self, name)
             if isinstance(v, dict):
                 setattr(self, name, from_dict(cls, v))
-        _check(0.0005 <= self.physics_dt_s <= 0.1, f"physics_dt_s must be in [0.0005, 0.1], got {self.physics_dt_s!r}")
+        require(0.0005 <= self.physics_dt_s <= 0.1, f"physics_dt_s must be in [0.0005, 0.1], got {self.physics_dt_s!r}")
         self.home_joints = tuple(float(v) for v in self.home_joints)
-        _check(len(self.home_joints) == 6, f"home_joints needs 6 values, got {len(self.home_joints)}")
+        require(len(self.home_joints) == 6, f"home_joints needs 6 values, got {len(self.home_joints)}")
 
 
 T = TypeVar("T")

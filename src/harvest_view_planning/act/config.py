@@ -12,17 +12,11 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import load_config
-from ..errors import ConfigError
+from ..config import load_config, require
 
 #: Dimensions of the pose change Δp and of an action (x, y, z, roll, pitch, yaw).
 STATE_DIM = 6
 ACTION_DIM = 6
-
-
-def _check(cond: bool, msg: str) -> None:
-    if not cond:
-        raise ConfigError(msg)
 
 
 def _is_int(v) -> bool:
@@ -84,28 +78,28 @@ class ACTConfig:
                              ("latent_dim", 1, 1024), ("batch_size", 1, 65536), ("steps", 1, 10_000_000),
                              ("val_every", 1, 10_000_000), ("stop_patience", 1, 10000)):
             v = getattr(self, name)
-            _check(_is_int(v) and lo <= v <= hi, f"act.{name} must be an integer in {lo}..{hi}, got {v!r}")
-        _check(self.image_channels == 4,
+            require(_is_int(v) and lo <= v <= hi, f"act.{name} must be an integer in {lo}..{hi}, got {v!r}")
+        require(self.image_channels == 4,
                f"act.image_channels must be 4 (RGB + depth, the dataset's layout), got {self.image_channels!r}")
-        _check(self.hidden_dim % self.n_heads == 0,
+        require(self.hidden_dim % self.n_heads == 0,
                f"act.hidden_dim ({self.hidden_dim}) must be divisible by act.n_heads ({self.n_heads})")
-        _check(self.hidden_dim % 4 == 0, f"act.hidden_dim must be a multiple of 4 (2-D sine positions), got {self.hidden_dim}")
-        _check(_is_int(self.seed) and self.seed >= 0, f"act.seed must be an integer >= 0, got {self.seed!r}")
+        require(self.hidden_dim % 4 == 0, f"act.hidden_dim must be a multiple of 4 (2-D sine positions), got {self.hidden_dim}")
+        require(_is_int(self.seed) and self.seed >= 0, f"act.seed must be an integer >= 0, got {self.seed!r}")
         for name in ("temporal_ensemble", "pre_norm"):
-            _check(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
+            require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
                      "grad_clip_norm", "val_fraction", "stop_threshold"):
-            _check(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
-        _check(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
-        _check(0 < self.max_depth_m <= 100, f"act.max_depth_m must be in (0, 100], got {self.max_depth_m!r}")
-        _check(0 <= self.dropout < 1, f"act.dropout must be in [0, 1), got {self.dropout!r}")
-        _check(self.kl_weight >= 0, f"act.kl_weight must be >= 0, got {self.kl_weight!r}")
-        _check(0 < self.lr <= 1, f"act.lr must be in (0, 1], got {self.lr!r}")
-        _check(0 < self.lr_backbone <= 1, f"act.lr_backbone must be in (0, 1], got {self.lr_backbone!r}")
-        _check(self.weight_decay >= 0, f"act.weight_decay must be >= 0, got {self.weight_decay!r}")
-        _check(self.grad_clip_norm >= 0, f"act.grad_clip_norm must be >= 0, got {self.grad_clip_norm!r}")
-        _check(0 <= self.val_fraction < 1, f"act.val_fraction must be in [0, 1), got {self.val_fraction!r}")
-        _check(self.stop_threshold >= 0, f"act.stop_threshold must be >= 0, got {self.stop_threshold!r}")
+            require(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
+        require(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
+        require(0 < self.max_depth_m <= 100, f"act.max_depth_m must be in (0, 100], got {self.max_depth_m!r}")
+        require(0 <= self.dropout < 1, f"act.dropout must be in [0, 1), got {self.dropout!r}")
+        require(self.kl_weight >= 0, f"act.kl_weight must be >= 0, got {self.kl_weight!r}")
+        require(0 < self.lr <= 1, f"act.lr must be in (0, 1], got {self.lr!r}")
+        require(0 < self.lr_backbone <= 1, f"act.lr_backbone must be in (0, 1], got {self.lr_backbone!r}")
+        require(self.weight_decay >= 0, f"act.weight_decay must be >= 0, got {self.weight_decay!r}")
+        require(self.grad_clip_norm >= 0, f"act.grad_clip_norm must be >= 0, got {self.grad_clip_norm!r}")
+        require(0 <= self.val_fraction < 1, f"act.val_fraction must be in [0, 1), got {self.val_fraction!r}")
+        require(self.stop_threshold >= 0, f"act.stop_threshold must be >= 0, got {self.stop_threshold!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
