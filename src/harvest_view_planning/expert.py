@@ -4,7 +4,7 @@ From the current camera pose it searches nearby poses on spheres around the targ
 candidate re-aimed at the target), cheapest first by camera travel and rotation, and keeps the
 first one that gives an ideal view, stays ideal a little further along the same direction (so
 that the final view is not on a knife's edge), and is reachable with small joint motion. It
-then orbits there along a minimum-jerk path at 10 Hz, every waypoint aimed at the target, with
+then orbits there along a smooth path (cosine-ramped trapezoid) at 10 Hz, every waypoint aimed at the target, with
 the peak speed inside the motion limits, and sends closed-loop twists towards the next
 waypoint. At the end of the path it holds still (zero action). An action the arm refused, or a
 path that ends without an ideal view, triggers a new search from where the camera is.
@@ -46,12 +46,6 @@ class ExpertConfig:
         if not 0 < self.speed_fraction <= 1:
             raise ConfigError(f"speed_fraction must be in (0, 1], got {self.speed_fraction}")
         self.radius_offsets_m = tuple(float(v) for v in self.radius_offsets_m)
-
-
-def min_jerk(s: np.ndarray | float) -> np.ndarray | float:
-    """Minimum-jerk time scaling 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]; peak rate 1.875."""
-    s = np.clip(s, 0.0, 1.0)
-    return 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
 
 
 def smooth_trapezoid(duration_s: float, ramp_s: float, t: np.ndarray) -> np.ndarray:

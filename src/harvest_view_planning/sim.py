@@ -2,7 +2,7 @@
 the scene's initial viewpoints. Used in-process by the episode runner and wrapped by sim_node."""
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -133,6 +133,3 @@ class Simulator:
     def joint_names(self) -> tuple[str, ...]:
         return ARM_JOINTS
 
-
-def sim_config_with(config: SimConfig, **scene_fields) -> SimConfig:
-    return replace(config, scene=replace(config.scene, **scene_fields))

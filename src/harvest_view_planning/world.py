@@ -225,7 +225,8 @@ class HarvestWorld:
 
     def target_in_frame(self, t_world_cam: np.ndarray) -> bool:
         cam = self.camera
-        pts = self._target_vertices @ invert_transform(t_world_cam)[:3, :3].T + invert_transform(t_world_cam)[:3, 3]
+        t_cam_world = invert_transform(t_world_cam)
+        pts = self._target_vertices @ t_cam_world[:3, :3].T + t_cam_world[:3, 3]
         if np.any(pts[:, 2] <= cam.near_m):
             return False
         k = intrinsics(cam.width, cam.height, cam.vfov_deg)

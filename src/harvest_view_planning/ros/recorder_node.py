@@ -25,7 +25,6 @@ from pathlib import Path
 import rosbag
 import rospy
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import String
 from std_srvs.srv import Trigger, TriggerResponse
 from tf2_msgs.msg import TFMessage
 
