@@ -110,17 +110,21 @@ class SimNode:
         occlusion = req.occlusion or self.sim.world.scene.config.occlusion
         try:
             with self._lock:
-                res = self._reset(int(req.seed), crop, occlusion, int(req.viewpoint), int(req.density))
+                res = self._reset(int(req.seed), crop, occlusion, int(req.viewpoint), int(req.density),
+                                  bool(req.wrap_viewpoint))
         except (HvpError, ValueError) as err:
             rospy.logwarn("sim_node: reset refused: %s", err)
             return ResetSceneResponse(success=False, message=str(err), joint_positions=list(self.sim.joints),
                                       visible_fraction=float("nan"))
         return ResetSceneResponse(success=True, message=str(res.summary()), joint_positions=list(res.joints),
-                                  visible_fraction=res.visibility.visible_fraction)
+                                  visible_fraction=res.visibility.visible_fraction,
+                                  viewpoint=-1 if res.viewpoint is None else res.viewpoint.index,
+                                  n_viewpoints=res.n_viewpoints)
 
-    def _reset(self, seed: int, crop: str, occlusion: str, viewpoint: int, density: int):
+    def _reset(self, seed: int, crop: str, occlusion: str, viewpoint: int, density: int, wrap: bool = False):
         scene_cfg = SceneConfig(crop=crop, occlusion=occlusion)
-        res = self.sim.reset(seed, scene_cfg, None if viewpoint < 0 else viewpoint, density or None)
+        res = self.sim.reset(seed, scene_cfg, None if viewpoint < 0 else viewpoint, density or None,
+                             wrap_viewpoint=wrap)
         # Drop commands meant for the previous scene.
         while not self._commands.empty():
             self._commands.get_nowait()
