@@ -32,6 +32,8 @@ catkin_install_python(PROGRAMS
   scripts/recorder_node
   scripts/expert_node
   scripts/planner_node
+  scripts/demo_node
+  scripts/rviz_if_available
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

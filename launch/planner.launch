@@ -13,14 +13,19 @@
   <arg name="use_stop_rule" default="true" doc="end the episode when the planner's actions stay small"/>
   <arg name="color_topic" default="camera/color/image_raw" doc="colour image (rgb8 or bgr8)"/>
   <arg name="depth_topic" default="camera/aligned_depth_to_color/image_raw" doc="depth aligned to colour (32FC1 m or 16UC1 mm)"/>
+  <arg name="image_width" default="0" doc="the camera's image width: checked against the policy at start-up (0 = at the first image)"/>
+  <arg name="image_height" default="0" doc="the camera's image height (with image_width)"/>
+  <arg name="required" default="false" doc="end the whole launch when planner_node exits (e.g. it cannot load its checkpoint)"/>
 
-  <node name="planner_node" pkg="harvest_view_planning" type="planner_node" output="screen">
+  <node name="planner_node" pkg="harvest_view_planning" type="planner_node" output="screen" required="$(arg required)">
     <param name="planner" value="$(arg planner)"/>
     <param name="checkpoint" value="$(arg checkpoint)"/>
     <param name="rate_hz" value="$(arg rate)"/>
     <param name="max_steps" value="$(arg max_steps)"/>
     <param name="autostart" value="$(arg autostart)"/>
     <param name="use_stop_rule" value="$(arg use_stop_rule)"/>
+    <param name="image_width" value="$(arg image_width)"/>
+    <param name="image_height" value="$(arg image_height)"/>
     <remap from="camera/color/image_raw" to="$(arg color_topic)"/>
     <remap from="camera/aligned_depth_to_color/image_raw" to="$(arg depth_topic)"/>
   </node>

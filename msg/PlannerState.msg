@@ -5,3 +5,4 @@ string planner        # act, random, ...
 uint32 step           # steps commanded in this episode
 float64 elapsed_s     # simulated time since the episode started
 string message        # why it stopped, or what it waits for
+float64 step_compute_s  # wall-clock seconds the planner took to choose the last action

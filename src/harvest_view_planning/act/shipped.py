@@ -12,6 +12,11 @@ HOW_TO_TRAIN = ("./env.sh hvp collect --episodes 50 --seed 0 --crop pepper --out
                 "models/act_pepper50.pt")
 
 
+#: What to tell someone whose checkpoint cannot be used.
+GET_ONE = (f"leave the checkpoint empty to use the shipped {SHIPPED.relative_to(PACKAGE_ROOT)}, or train one "
+           f"for your images: {HOW_TO_TRAIN}")
+
+
 def shipped_checkpoint() -> Path:
     if not SHIPPED.is_file():
         raise HvpError(f"the shipped ACT checkpoint {SHIPPED} is missing; train one with: {HOW_TO_TRAIN} "

@@ -95,6 +95,8 @@ def spin_at(rate_hz: float, tick) -> None:
             rate.sleep()
         except rospy.ROSTimeMovedBackwardsException:
             pass  # the simulator was reset
+        except rospy.ROSInterruptException:
+            return  # shut down while sleeping (e.g. the launch ended)
 
 
 def trajectory_from_msg(msg) -> tuple[list[str], list[tuple[float, list[float]]]]:

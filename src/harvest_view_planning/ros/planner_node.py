@@ -15,6 +15,7 @@ message saying how to get one.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 
 import message_filters
@@ -47,6 +48,8 @@ class PlannerNodeConfig:
     max_image_age_s: float = 0.5
     sync_slop_s: float = 0.02
     seed: int = 0  # for the random planner
+    image_width: int = 0  # the camera's image size, checked against the policy at start-up (0 = not checked)
+    image_height: int = 0
 
     def __post_init__(self):
         if not 0.5 <= self.rate_hz <= 100:
@@ -68,6 +71,7 @@ class PlannerNode:
         self.step = 0
         self._t0 = None
         self.message = ""
+        self._compute_s = 0.0
         self.pub_action = rospy.Publisher("view_planner/action", ViewAction, queue_size=5)
         self.pub_state = rospy.Publisher("view_planner/state", PlannerState, queue_size=5, latch=True)
         rgb = message_filters.Subscriber("camera/color/image_raw", Image)
@@ -141,7 +145,8 @@ class PlannerNode:
         elapsed = (rospy.Time.now() - self._t0).to_sec() if self._t0 is not None else 0.0
         self.pub_state.publish(PlannerState(header=cv.header(rospy.Time.now(), self.config.camera_frame),
                                             state=self.state, planner=getattr(self.planner, "name", "?"),
-                                            step=self.step, elapsed_s=elapsed, message=self.message))
+                                            step=self.step, elapsed_s=elapsed, message=self.message,
+                                            step_compute_s=self._compute_s))
 
     def tick(self) -> None:
         with self._lock:
@@ -164,8 +169,10 @@ class PlannerNode:
                 return
             dp = np.zeros(6) if self._prev_pose is None else delta_pose(self._prev_pose, pose)
             obs = Observation(rgb, depth, dp, self.step, (rospy.Time.now() - self._t0).to_sec())
+            w0 = time.perf_counter()
             try:
                 twist = np.asarray(self.planner.act(obs), dtype=float)
+                self._compute_s = time.perf_counter() - w0
             except HvpError as err:
                 self.state, self.message = "aborted", str(err)
                 rospy.logerr("planner_node: planner failed, aborting the episode: %s", err)
@@ -193,9 +200,21 @@ def build_planner(config: PlannerNodeConfig):
 
         from ..act.policy import ActPlanner, load_checkpoint
         from ..act.shipped import shipped_checkpoint
+        from ..act.policy import CheckpointError, ObservationError, preprocess_rgbd
+        from ..act.shipped import GET_ONE
         torch.set_num_threads(1)  # the policy step is fastest and steadiest on one thread
         path = config.checkpoint or shipped_checkpoint()
-        return ActPlanner(load_checkpoint(path))
+        try:
+            policy = load_checkpoint(path)
+        except CheckpointError as err:
+            raise CheckpointError(f"{err}; {GET_ONE}") from err
+        w, h = config.image_width, config.image_height
+        if w > 0 and h > 0:  # fail now, not at the first image, when the camera cannot feed this policy
+            try:
+                preprocess_rgbd(np.zeros((h, w, 3), np.uint8), np.zeros((h, w), np.float32), policy.config)
+            except ObservationError as err:
+                raise ObservationError(f"{path} cannot drive a {w}x{h} camera: {err}; {GET_ONE}") from err
+        return ActPlanner(policy)
     if config.planner == "random":
         from ..baselines import RandomPlanner
         return RandomPlanner(seed=config.seed)

@@ -1,0 +1,74 @@
+<?xml version="1.0"?>
+<!--
+  The view-planning demo: the simulated cell (sim.launch: sim_node + robot_state_publisher),
+  ik_node, planner_node with the shipped ACT checkpoint, and demo_node, which runs `episodes`
+  test-split episodes (the scenes, viewpoints and density of `hvp evaluate`), judges each by the
+  simulator's ground truth (sim/target_visibility), and writes into out_dir: before/after
+  pictures per episode, trajectories.png, episodes.csv and summary.json. The launch ends when
+  demo_node is done (or at once when a node cannot start, e.g. a missing checkpoint).
+
+    ./env.sh roslaunch harvest_view_planning demo.launch                  # headless, 3 pepper episodes
+    ./env.sh roslaunch harvest_view_planning demo.launch rviz:=true record:=true episodes:=5
+    ./env.sh roslaunch harvest_view_planning demo.launch seed:=0 first_episode:=3 episodes:=1 occlusion:=mixed
+
+  `make demo` (hvp demo) runs this file and prints the summary.
+-->
+<launch>
+  <arg name="episodes" default="3" doc="number of episodes"/>
+  <arg name="seed" default="0" doc="first test scene offset: episode i uses scene 1000000 + seed + first_episode + i (as hvp evaluate's seed)"/>
+  <arg name="first_episode" default="0" doc="start at this episode of the plan (episode k of hvp evaluate with the same seed = first_episode k)"/>
+  <arg name="crop" default="pepper" doc="pepper, tomato, apple, orange, lemon, banana, strawberry, peach, eggplant, or all (the nine in turn)"/>
+  <arg name="occlusion" default="mixed" doc="light, medium, heavy, or mixed (in turn, as hvp evaluate)"/>
+  <arg name="density" default="0" doc="initial viewpoints on the cap; 0 = the test density (72); viewpoint i is wrapped modulo the scene's count"/>
+  <arg name="max_steps" default="50" doc="step budget of one episode (10 Hz: 5 s)"/>
+  <arg name="planner" default="act" doc="act (the learned policy) or random (a seeded random walk)"/>
+  <arg name="checkpoint" default="" doc="ACT checkpoint file (absolute path); empty = the shipped models/act_pepper50.pt"/>
+  <arg name="out_dir" default="$(env PWD)/out/demo" doc="folder for the pictures, trajectories.png, episodes.csv and summary.json (absolute path)"/>
+  <arg name="rviz" default="false" doc="open RViz with rviz/view_planning.rviz (needs rviz and a display; otherwise the demo runs headless and says so)"/>
+  <arg name="record" default="false" doc="write a rosbag of the whole run (every topic) into bag_dir"/>
+  <arg name="bag_dir" default="$(arg out_dir)/bags" doc="folder for record:=true's bag (absolute path; created if missing)"/>
+  <arg name="width" default="640" doc="published camera image width (px; the policy resizes images of its 4:3 aspect)"/>
+  <arg name="height" default="480" doc="published camera image height (px)"/>
+  <arg name="real_time_factor" default="1.0" doc="pace simulated time to this multiple of the wall clock; 0 = as fast as possible"/>
+  <arg name="episode_timeout" default="180" doc="wall-clock seconds after which an episode is ended as failed"/>
+
+  <include file="$(find harvest_view_planning)/launch/sim.launch">
+    <arg name="seed" value="$(eval 1000000 + int(arg('seed')) + int(arg('first_episode')))"/>
+    <arg name="crop" value="$(eval 'pepper' if arg('crop') == 'all' else arg('crop'))"/>
+    <arg name="width" value="$(arg width)"/>
+    <arg name="height" value="$(arg height)"/>
+    <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+  </include>
+  <include file="$(find harvest_view_planning)/launch/ik.launch"/>
+  <include file="$(find harvest_view_planning)/launch/planner.launch">
+    <arg name="planner" value="$(arg planner)"/>
+    <arg name="checkpoint" value="$(arg checkpoint)"/>
+    <arg name="max_steps" value="$(arg max_steps)"/>
+    <arg name="autostart" value="false"/>
+    <arg name="image_width" value="$(arg width)"/>
+    <arg name="image_height" value="$(arg height)"/>
+    <arg name="required" value="true"/>
+  </include>
+
+  <node name="demo_node" pkg="harvest_view_planning" type="demo_node" output="screen" required="true">
+    <param name="episodes" value="$(arg episodes)"/>
+    <param name="seed" value="$(arg seed)"/>
+    <param name="first_episode" value="$(arg first_episode)"/>
+    <param name="crop" value="$(arg crop)"/>
+    <param name="occlusion" value="$(arg occlusion)"/>
+    <param name="density" value="$(arg density)"/>
+    <param name="max_steps" value="$(arg max_steps)"/>
+    <param name="planner" value="$(arg planner)"/>
+    <param name="checkpoint" value="$(arg checkpoint)"/>
+    <param name="out_dir" value="$(arg out_dir)"/>
+    <param name="episode_timeout_s" value="$(arg episode_timeout)"/>
+  </node>
+
+  <node if="$(arg rviz)" name="rviz" pkg="harvest_view_planning" type="rviz_if_available" output="screen"
+        args="-d $(find harvest_view_planning)/rviz/view_planning.rviz"/>
+
+  <!-- bash creates bag_dir first: rosbag record does not. -->
+  <node if="$(arg record)" name="demo_recorder" pkg="rosbag" type="record" output="screen"
+        args="--all --lz4 --output-prefix=$(arg bag_dir)/demo"
+        launch-prefix="bash -c 'mkdir -p &quot;$(arg bag_dir)&quot; &amp;&amp; exec &quot;$0&quot; &quot;$@&quot;'"/>
+</launch>

@@ -1,0 +1,267 @@
+"""The demo's bookkeeping: which episodes to run, what one episode looked like from outside the
+planner, and the files a run leaves behind (no rospy here).
+
+The ROS supervisor (``ros/demo_node.py``, started by ``launch/demo.launch``) feeds an
+:class:`EpisodeTrace` one row per control step (the camera pose from tf, the joint states, the
+IK verdict, the simulator's ground truth) and turns it into the same
+:class:`~harvest_view_planning.episode.Episode` shape the in-process runner returns, so that
+:func:`~harvest_view_planning.evaluate.episode_row` and
+:func:`~harvest_view_planning.evaluate.summarise` give rows and summaries with exactly the
+fields of ``hvp evaluate``. A run folder holds ``episodes.csv``, ``summary.json``,
+``episode_NN_scene_S.png`` (before/after) and ``trajectories.png``; :func:`read_results` reads
+the first two back (for ``hvp evaluate --ros`` and the tests).
+
+Episode plan: episode ``i`` is episode ``first_episode + i`` of
+``CollectSpec(episodes, seed, crop, occlusion, split="test")``, at the test viewpoint density
+with the viewpoint index wrapped modulo the scene's count, as :func:`evaluate.evaluate` does.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .collect import CollectSpec
+from .config import SceneConfig
+from .episode import Episode
+from .errors import ConfigError
+
+
+@dataclass
+class DemoSpec:
+    episodes: int = 3
+    seed: int = 0  # first test scene offset: scene 1000000 + seed + i, as hvp evaluate --seed
+    first_episode: int = 0  # start at this episode of the plan (episode i of hvp evaluate = first_episode i)
+    crop: str = "pepper"
+    occlusion: str = "mixed"
+    density: int = 0  # 0 = the test density of the sim config (72)
+    max_steps: int = 50
+    planner: str = "act"
+
+    def __post_init__(self):
+        if self.episodes < 1:
+            raise ConfigError(f"episodes must be >= 1, got {self.episodes}")
+        if self.first_episode < 0:
+            raise ConfigError(f"first_episode must be >= 0, got {self.first_episode}")
+        if not 1 <= self.max_steps <= 10000:
+            raise ConfigError(f"max_steps must be in 1..10000, got {self.max_steps}")
+        if self.density < 0:
+            raise ConfigError(f"density must be >= 0 (0 = the test density), got {self.density}")
+        self._plan = CollectSpec(episodes=self.first_episode + self.episodes, seed=self.seed, crop=self.crop,
+                                 occlusion=self.occlusion, split="test")  # validates crop and occlusion
+
+    def episode_plan(self, i: int) -> tuple[int, SceneConfig, int]:
+        """(scene seed, scene config, viewpoint index before wrapping) of the demo's episode ``i``."""
+        return self._plan.episode_plan(self.first_episode + i)
+
+
+@dataclass
+class EpisodeTrace:
+    """One episode as seen from outside the planner, one row per observed step.
+
+    Row 0 is the view before the first command; row k the view after k commands; the last row
+    closes the episode (no command), as in the in-process runner's Episode.
+    """
+
+    seed: int
+    crop: str
+    occlusion: str
+    viewpoint: int
+    planner: str
+    density: int
+    max_steps: int
+    initial_visible_fraction: float = float("nan")
+    time_s: list = field(default_factory=list)  # simulated seconds since the first command (row 0: 0)
+    camera_pose: list = field(default_factory=list)  # (4, 4) optical frame in base_link
+    joints: list = field(default_factory=list)  # (6,)
+    action_ok: list = field(default_factory=list)  # the command issued at this row was executed
+    visible_fraction: list = field(default_factory=list)
+    ideal_view: list = field(default_factory=list)
+    ik_failures: int = 0
+    ik_failure_reasons: list = field(default_factory=list)
+    compute_s: list = field(default_factory=list)  # the planner's wall time per step
+    time_to_ideal_s: float = float("nan")  # simulated seconds from the first command to the first ideal view
+    success_step: int = -1  # commands issued before the first ideal view
+    stop_reason: str = ""
+    target_position: np.ndarray | None = None  # (3,) in base_link, for the plot
+
+    def add(self, time_s: float, camera_pose: np.ndarray, joints: np.ndarray, visible_fraction: float,
+            ideal_view: bool, action_ok: bool = True) -> None:
+        self.time_s.append(float(time_s))
+        self.camera_pose.append(np.asarray(camera_pose, float).reshape(4, 4))
+        self.joints.append(np.asarray(joints, float).reshape(6))
+        self.action_ok.append(bool(action_ok))
+        self.visible_fraction.append(float(visible_fraction))
+        self.ideal_view.append(bool(ideal_view))
+
+    def mark_ideal(self, time_s: float, step: int) -> None:
+        """The simulator's ground truth saw the first ideal view ``time_s`` after the first command,
+        after ``step`` commands."""
+        if self.success_step < 0:
+            self.time_to_ideal_s, self.success_step = float(time_s), int(step)
+
+    def add_ik_failure(self, reason: str) -> None:
+        self.ik_failures += 1
+        if reason not in self.ik_failure_reasons and len(self.ik_failure_reasons) < 5:
+            self.ik_failure_reasons.append(reason)
+
+    @property
+    def success(self) -> bool:
+        return self.success_step >= 0
+
+    @property
+    def steps(self) -> int:
+        """Commands issued: up to the first ideal view when there was one (as the runner counts)."""
+        return self.success_step if self.success else max(len(self.time_s) - 1, 0)
+
+    def to_episode(self) -> Episode:
+        """The trace as an Episode without images (what evaluate.episode_row reads)."""
+        if not self.time_s:
+            raise ConfigError(f"episode on scene {self.seed} has no steps recorded")
+        n = len(self.time_s)
+        meta = {
+            "seed": self.seed, "split": "test", "crop": self.crop, "occlusion": self.occlusion,
+            "viewpoint": self.viewpoint, "density": self.density, "planner": self.planner,
+            "demonstrator": self.planner, "success": self.success, "success_step": self.success_step,
+            "time_to_ideal_s": self.time_to_ideal_s if self.success else float("nan"), "steps": self.steps,
+            "ik_failures": int(self.ik_failures), "ik_failure_reasons": list(self.ik_failure_reasons),
+            "control_rate_hz": 10.0, "max_steps": self.max_steps,
+            "initial_visible_fraction": (self.initial_visible_fraction if math.isfinite(self.initial_visible_fraction)
+                                         else self.visible_fraction[0]),
+            "final_visible_fraction": self.visible_fraction[-1],
+            "wall_time_per_step_s": float(np.mean(self.compute_s)) if self.compute_s else 0.0,
+            "stop_reason": self.stop_reason,
+        }
+        return Episode(metadata=meta, rgb=np.zeros((0, 1, 1, 3), np.uint8), depth=np.zeros((0, 1, 1), np.float32),
+                       delta_pose=np.zeros((n, 6)), camera_pose=np.array(self.camera_pose), joints=np.array(self.joints),
+                       command=np.zeros((n, 6)), action_ok=np.array(self.action_ok, bool),
+                       visible_fraction=np.array(self.visible_fraction), ideal_view=np.array(self.ideal_view, bool),
+                       time_s=np.array(self.time_s))
+
+
+# --------------------------------------------------------------------------- files
+def _finite(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return _finite(obj.item())
+    return obj
+
+
+def write_results(out: str | Path, rows: list[dict], summary: dict) -> tuple[Path, Path]:
+    """episodes.csv (one row per episode, evaluate.episode_row's fields) and summary.json
+    (NaN written as null)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, json_path = out / "episodes.csv", out / "summary.json"
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    json_path.write_text(json.dumps(_finite(summary), indent=2, default=str, allow_nan=False) + "\n")
+    return csv_path, json_path
+
+
+def read_results(out: str | Path) -> tuple[list[dict], dict]:
+    """(rows with typed values, summary) of a run folder written by :func:`write_results`."""
+    out = Path(out)
+    types = {"seed": int, "viewpoint": int, "steps": int, "ik_failures": int,
+             "success": lambda v: v == "True"}
+    rows = []
+    with open(out / "episodes.csv", newline="") as f:
+        for r in csv.DictReader(f):
+            rows.append({k: types.get(k, _float_or_str)(v) for k, v in r.items()})
+    return rows, json.loads((out / "summary.json").read_text())
+
+
+def _float_or_str(v: str):
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+# --------------------------------------------------------------------------- pictures
+def _caption(img: np.ndarray, lines: list[str], colour=(255, 255, 255), scale: float = 0.5) -> np.ndarray:
+    """``img`` under a dark band holding ``lines`` of text."""
+    import cv2
+    line_h = int(22 * scale / 0.5)
+    band = np.full((line_h * len(lines) + 6, img.shape[1], 3), 40, np.uint8)
+    for k, text in enumerate(lines):
+        cv2.putText(band, text, (6, line_h * (k + 1) - 4), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+    return np.vstack([band, img])
+
+
+def before_after_picture(before: np.ndarray, after: np.ndarray, row: dict, height: int = 288) -> np.ndarray:
+    """Before and after camera images side by side, labelled with the visible fraction and the
+    verdict of the simulator's ground truth (green: ideal view reached)."""
+    import cv2
+
+    from .images import hstack
+
+    def big(img):
+        return cv2.resize(img, (int(img.shape[1] * height / img.shape[0]), height), interpolation=cv2.INTER_AREA)
+    ok = bool(row["success"])
+    verdict = f"IDEAL VIEW after {row['time_s']:.1f} s" if ok else "no ideal view"
+    left = _caption(big(before), [f"{row['crop']} scene {row['seed']} ({row['occlusion']}), viewpoint "
+                                  f"{row['viewpoint']}", f"before: target {row['initial_visible_fraction']:.0%} visible"])
+    right = _caption(big(after), [f"{verdict} ({row['planner']}, {row['steps']} steps)",
+                                  f"after: target {row['final_visible_fraction']:.0%} visible"],
+                     colour=(120, 255, 120) if ok else (255, 150, 150))
+    return hstack([left, right])
+
+
+def trajectory_plot(traces: list[EpisodeTrace], path: str | Path) -> Path:
+    """The camera's path per episode in base_link (3-D), start, end and target marked."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    n = len(traces)
+    cols = min(n, 3)
+    rows = int(math.ceil(n / cols))
+    fig = Figure(figsize=(4.6 * cols, 4.4 * rows), dpi=100)
+    FigureCanvasAgg(fig)
+    for k, tr in enumerate(traces):
+        ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
+        p = np.array([t[:3, 3] for t in tr.camera_pose]) if tr.camera_pose else np.zeros((0, 3))
+        if len(p):
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], "-", color="tab:blue", lw=1.5, label="camera path")
+            ax.scatter(*p[0], color="tab:orange", s=30, label="start")
+            ax.scatter(*p[-1], color="tab:green" if tr.success else "tab:gray", marker="s", s=30,
+                       label="ideal view" if tr.success else "end (not ideal)")
+            # The optical axis (z) at the start and the end, 5 cm long.
+            for t in (tr.camera_pose[0], tr.camera_pose[-1]):
+                a = t[:3, 3] + 0.05 * t[:3, 2]
+                ax.plot([t[0, 3], a[0]], [t[1, 3], a[1]], [t[2, 3], a[2]], color="k", lw=0.8)
+        if tr.target_position is not None:
+            ax.scatter(*tr.target_position, color="tab:red", marker="*", s=120, label="target fruit")
+            pts = np.vstack([p, tr.target_position[None]]) if len(p) else tr.target_position[None]
+        else:
+            pts = p
+        if len(pts):  # equal scale on the three axes, so the path is not distorted
+            c = (pts.min(axis=0) + pts.max(axis=0)) / 2
+            r = max(float(np.ptp(pts, axis=0).max()) / 2, 0.05) * 1.1
+            ax.set_xlim(c[0] - r, c[0] + r)
+            ax.set_ylim(c[1] - r, c[1] + r)
+            ax.set_zlim(c[2] - r, c[2] + r)
+        verdict = f"ideal after {tr.time_to_ideal_s:.1f} s" if tr.success else "no ideal view"
+        ax.set_title(f"scene {tr.seed} vp {tr.viewpoint}: {verdict}\n{tr.steps} steps", fontsize=9)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("y (m)", fontsize=8)
+        ax.set_zlabel("z (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if k == 0:
+            ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle("camera path in base_link (black: optical axis at start and end)", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path
