@@ -146,20 +146,57 @@ def cmd_ik(args) -> int:
 
 # --------------------------------------------------------------------------- hvp demo
 def cmd_demo(args) -> int:
-    """Headless until demo.launch exists: every crop's initial scene, then the shipped ACT policy
-    on a few pepper test scenes (before/after pictures)."""
+    """The demo through the ROS graph (launch/demo.launch); ``--in-process`` for the old
+    headless one (every crop's initial scene, then ACT in-process)."""
+    if args.in_process:
+        return cmd_demo_in_process(args)
+    from .ros.demo_ros import run_demo_launch
+    launch_args = {"episodes": args.episodes, "seed": args.seed, "first_episode": args.first_episode,
+                   "crop": args.crop, "occlusion": args.occlusion, "planner": args.planner,
+                   "rviz": str(args.rviz).lower(), "record": str(args.record).lower()}
+    if args.checkpoint:
+        launch_args["checkpoint"] = str(Path(args.checkpoint).expanduser().resolve())
+    if args.width:
+        launch_args["width"], launch_args["height"] = args.width, args.height or args.width * 3 // 4
+    _info(f"hvp demo: roslaunch harvest_view_planning demo.launch -> {Path(args.out).resolve()}")
+    result = run_demo_launch(args.out, launch_args, private_master=args.private_master, echo=not args.quiet)
+    s = result["summary"]
+    if args.json:
+        _print_json(result)
+        return 0
+    _info("")
+    for r in result["rows"]:
+        verdict = f"ideal view after {r['time_s']:.1f} s" if r["success"] else "no ideal view"
+        _info(f"  scene {r['seed']} ({r['crop']}, {r['occlusion']}) viewpoint {r['viewpoint']}: {verdict}, "
+              f"{r['steps']} steps, visible {r['initial_visible_fraction']:.2f} -> {r['final_visible_fraction']:.2f}")
+    lo, hi = s["success_rate_ci95"]
+    mean_t = f"{s['mean_time_s']:.2f} s" if s.get("mean_time_s") is not None else "-"
+    _info(f"{s['planner']} through ROS: {s['successes']}/{s['episodes']} episodes reached the ideal view "
+          f"(95 % CI {lo:.0%}-{hi:.0%}), mean time {mean_t} sim, {s['mean_steps']:.1f} steps, "
+          f"path {s['mean_path_length_m']:.3f} m, IK failures {s['ik_failures']}; {result['wall_time_s']} s wall")
+    _info(f"wrote {result['out']}: episode_NN_scene_S.png (before/after), trajectories.png, episodes.csv, "
+          f"summary.json, roslaunch.log" + (", bags/" if args.record else ""))
+    return 0
+
+
+def cmd_demo_in_process(args) -> int:
+    """Headless and in-process: every crop's initial scene, then the shipped ACT policy on a few
+    pepper test scenes (before/after pictures)."""
     from tqdm import tqdm
+
+    from .viewpoints import scene_seed
 
     from .config import SceneConfig
     from .crops import CROP_NAMES
     from .images import hstack, label, vstack, write_png
     from .sim import Simulator
     out = Path(args.out)
+    occlusion = "medium" if args.occlusion == "mixed" else args.occlusion
     sim = Simulator()
     rows, results = [], []
     try:
         for crop in tqdm(CROP_NAMES, desc="scenes", unit="crop", file=sys.stderr):
-            res = sim.reset(args.seed, SceneConfig(crop=crop, occlusion=args.occlusion), 0)
+            res = sim.reset(scene_seed("test", args.seed), SceneConfig(crop=crop, occlusion=occlusion), 0)
             shot = scene_images(sim, out / crop)
             vis = shot["visibility"]
             results.append({"crop": crop, **vis.to_dict(), "files": shot["files"], "n_viewpoints": res.n_viewpoints})
@@ -356,11 +393,26 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--json", action="store_true")
     k.set_defaults(func=cmd_ik)
 
-    d = sub.add_parser("demo", help="run the demo headless and write its pictures")
-    d.add_argument("--out", default="out/demo")
-    d.add_argument("--seed", type=int, default=1000000, help="scene seed (default: the first test scene)")
-    d.add_argument("--occlusion", choices=OCCLUSION_LEVELS, default="medium")
-    d.add_argument("--episodes", type=int, default=3, help="ACT episodes on pepper test scenes (0 = none)")
+    d = sub.add_parser("demo", help="the view-planning demo through ROS (launch/demo.launch): pictures, "
+                                     "trajectory plot, episodes.csv, summary.json")
+    d.add_argument("--out", default="out/demo", help="folder for what the demo writes")
+    d.add_argument("--episodes", type=int, default=3, help="test episodes (in-process: ACT episodes, 0 = none)")
+    d.add_argument("--seed", type=int, default=0, help="first test scene offset: scene 1000000 + seed + i")
+    d.add_argument("--first-episode", type=int, default=0, help="start at this episode of hvp evaluate's plan")
+    d.add_argument("--crop", default="pepper", help="a crop, or 'all' (in turn)")
+    d.add_argument("--occlusion", choices=OCCLUSION_LEVELS + ("mixed",), default="mixed",
+                   help="light, medium, heavy or mixed (in turn, as hvp evaluate)")
+    d.add_argument("--planner", choices=("act", "random"), default="act")
+    d.add_argument("--checkpoint", default=None, help="ACT checkpoint (default: the shipped one)")
+    d.add_argument("--width", type=int, default=0, help="camera image width (default 640; height 3/4 of it)")
+    d.add_argument("--height", type=int, default=0, help="camera image height")
+    d.add_argument("--rviz", action="store_true", help="open RViz (rviz/view_planning.rviz) while it runs")
+    d.add_argument("--record", action="store_true", help="write a rosbag of the whole run into OUT/bags")
+    d.add_argument("--private-master", action="store_true",
+                   help="run on a private ROS master on a free port (default: ROS_MASTER_URI's, or one roslaunch starts)")
+    d.add_argument("--quiet", action="store_true", help="do not echo roslaunch's output (it is kept in OUT/roslaunch.log)")
+    d.add_argument("--in-process", action="store_true",
+                   help="no ROS: every crop's initial view (crops.png) and ACT episodes in-process")
     d.add_argument("--json", action="store_true")
     d.set_defaults(func=cmd_demo)
 
@@ -417,6 +469,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="fewer repetitions (smoke test)")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)
+
+    from .detector.commands import add_detect_parser
+    add_detect_parser(sub)  # hvp detect data|train|confidence|image; torch is imported only when one runs
     return p
 
 
