@@ -103,7 +103,9 @@ class EvalSpec:
     training_seeds: set = field(default_factory=set)
 
 
-def evaluate(spec: EvalSpec, progress: bool = True) -> dict:
+def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
+    """Run ``spec``'s episodes; ``on_episode(episode, sim)``, if given, is called after each one
+    while its scene is still built (``hvp detect confidence`` renders its first and last view)."""
     from tqdm import tqdm
 
     from .episode import EpisodeRunner, RunnerConfig
@@ -125,6 +127,8 @@ def evaluate(spec: EvalSpec, progress: bool = True) -> dict:
                 raise HvpError(f"scene {seed} is in the checkpoint's training data; evaluation refuses it")
             ep = runner.run(planner, seed, scene_cfg, vp, density, wrap_viewpoint=True)
             rows.append(episode_row(ep))
+            if on_episode is not None:
+                on_episode(ep, sim)
             bar.set_postfix(success=f"{sum(r['success'] for r in rows)}/{len(rows)}")
     finally:
         sim.close()
