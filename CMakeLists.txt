@@ -12,6 +12,8 @@ add_message_files(FILES
   TargetVisibility.msg
   IkStatus.msg
   PlannerState.msg
+  Detection2D.msg
+  Detection2DArray.msg
 )
 
 add_service_files(FILES
@@ -32,6 +34,7 @@ catkin_install_python(PROGRAMS
   scripts/recorder_node
   scripts/expert_node
   scripts/planner_node
+  scripts/detector_node
   scripts/demo_node
   scripts/rviz_if_available
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}

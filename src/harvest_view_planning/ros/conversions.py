@@ -136,3 +136,21 @@ def pose_to_msg(t: np.ndarray) -> Pose:
 def msg_to_pose(msg: Pose) -> np.ndarray:
     q = (msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w)
     return make_transform(quat_to_matrix(q), (msg.position.x, msg.position.y, msg.position.z))
+
+
+def detections_to_msg(detections, image_header: Header, width: int, height: int):
+    """[detector.boxes.Detection] -> harvest_view_planning/Detection2DArray for that image."""
+    from harvest_view_planning.msg import Detection2D, Detection2DArray
+    msg = Detection2DArray(header=image_header, image_width=int(width), image_height=int(height))
+    for d in detections:
+        x0, y0, x1, y1 = (float(v) for v in d.box)
+        msg.detections.append(Detection2D(class_name=d.class_name, score=float(d.score),
+                                          x_min=x0, y_min=y0, x_max=x1, y_max=y1))
+    return msg
+
+
+def msg_to_detections(msg) -> list:
+    """harvest_view_planning/Detection2DArray -> [detector.boxes.Detection]."""
+    from ..detector.boxes import Detection
+    return [Detection(d.class_name, float(d.score), np.array([d.x_min, d.y_min, d.x_max, d.y_max], float))
+            for d in msg.detections]
