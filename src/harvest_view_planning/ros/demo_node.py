@@ -42,6 +42,10 @@ from ..images import write_png
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as cv
 
+#: What demo_node publishes for RViz (both visualization_msgs/Marker).
+PATH_TOPIC = "demo/camera_path"
+STATUS_TOPIC = "demo/status"
+
 
 @dataclass
 class DemoNodeConfig:
@@ -82,8 +86,8 @@ class DemoNode:
         self._step_row: dict[int, int] = {}
         self._ended = ""
         self._last_compute_step = -1
-        self.pub_path = rospy.Publisher("demo/camera_path", Marker, queue_size=2, latch=True)
-        self.pub_status = rospy.Publisher("demo/status", Marker, queue_size=2, latch=True)
+        self.pub_path = rospy.Publisher(PATH_TOPIC, Marker, queue_size=2, latch=True)
+        self.pub_status = rospy.Publisher(STATUS_TOPIC, Marker, queue_size=2, latch=True)
         rospy.Subscriber("sim/target_visibility", TargetVisibility, self._on_vis, queue_size=5)
         rospy.Subscriber("camera/color/image_raw", Image, self._on_image, queue_size=1, buff_size=2 ** 24)
         rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
@@ -344,4 +348,6 @@ def main() -> None:
             return
         rospy.logfatal("demo_node: %s", err)
         raise SystemExit(1)
+    rospy.loginfo("demo: finished; roslaunch now stops the other nodes (its red 'REQUIRED process [demo_node] has "
+                  "died ... finished cleanly' below is the normal end)")
     rospy.signal_shutdown("demo finished")
