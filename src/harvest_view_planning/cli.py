@@ -314,6 +314,8 @@ def cmd_evaluate(args) -> int:
               f"IK failures {summary['ik_failures']}")
         for crop, v in summary["per_crop"].items():
             _info(f"  {crop:<11s} {v['success_rate']:.1%} of {v['episodes']}")
+        from .evaluate import markdown_table
+        print(markdown_table(summary), end="")
     return 0
 
 
@@ -447,18 +449,24 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--steps", type=int, default=None, help="training steps (overrides the config)")
     t.add_argument("--seed", type=int, default=None, help="seed of the split, sampling and initialisation")
     t.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
+    t.add_argument("--max-episodes", type=int, default=None,
+                   help="train on the first N episodes of the folder only (default: all)")
     t.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
     t.set_defaults(func=cmd_train)  # torch is imported only when training runs
 
     e = sub.add_parser("evaluate", help="success rate and timing on unseen test scenes")
-    e.add_argument("--planner", choices=("act", "random", "expert"), default="act")
+    e.add_argument("--planner", choices=("act", "rvp", "random", "expert"), default="act",
+                   help="act (learned), rvp (the RVP-style voxel-map baseline), random (lower bound) or expert "
+                        "(privileged upper bound)")
     e.add_argument("--checkpoint", default=None, help="ACT checkpoint (default: the shipped one)")
     e.add_argument("--scenes", type=int, default=100)
     e.add_argument("--seed", type=int, default=0, help="first test scene offset (scene 1000000 + seed + i)")
     e.add_argument("--crop", default="pepper", help="a crop, or 'all'")
     e.add_argument("--occlusion", default="mixed", help="light, medium, heavy or mixed")
     e.add_argument("--density", type=int, default=None, help="test viewpoint density (default 72)")
-    e.add_argument("--max-steps", type=int, default=50)
+    e.add_argument("--max-steps", type=int, default=50,
+                   help="step budget: control steps at 10 Hz; for rvp, planning iterations (views), each with "
+                        "its open-loop move (episodes capped at 120 s)")
     e.add_argument("--out", default=None, help="folder for episodes.csv and summary.json")
     e.add_argument("--ros", action="store_true", help="through the live ROS graph (not yet)")
     e.add_argument("--json", action="store_true")

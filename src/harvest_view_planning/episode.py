@@ -34,6 +34,8 @@ class Observation:
     step: int
     time_s: float
     last_action_ok: bool = True
+    camera_pose: np.ndarray | None = None  # (4, 4) optical frame in base_link (tf / forward kinematics)
+    joints: np.ndarray | None = None  # (6,) arm joint angles (joint_states), ARM_JOINTS order
 
 
 class Planner(Protocol):
@@ -142,7 +144,8 @@ class EpisodeRunner:
             pose = sim.kinematics.fk(joints)
             vis = sim.visibility()
             frame = sim.render(policy_size=True)
-            obs = Observation(frame.rgb, frame.depth, delta_pose(prev_pose, pose), step, t, last_ok)
+            obs = Observation(frame.rgb, frame.depth, delta_pose(prev_pose, pose), step, t, last_ok,
+                              camera_pose=pose, joints=joints)
             if vis.ideal_view and success_step is None:
                 success_step = step
             finished = (step >= cfg.max_steps or planner_stopped

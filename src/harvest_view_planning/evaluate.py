@@ -38,6 +38,7 @@ def episode_row(ep) -> dict:
     return {
         "seed": m["seed"], "crop": m["crop"], "occlusion": m["occlusion"], "viewpoint": m["viewpoint"],
         "planner": m["planner"], "success": bool(m["success"]), "time_s": m["time_to_ideal_s"],
+        "success_step": m.get("success_step", -1),
         "steps": m["steps"], "path_length_m": float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1))),
         "joint_travel_rad": float(np.sum(np.abs(np.diff(ep.joints, axis=0)))),
         "ik_failures": m["ik_failures"], "initial_visible_fraction": m["initial_visible_fraction"],
@@ -70,13 +71,35 @@ def summarise(rows: list[dict]) -> dict:
     }
 
 
-def make_planner(name: str, checkpoint: str | None = None, seed: int = 0):
+def markdown_table(summary: dict) -> str:
+    """One summary as a markdown table, overall then per crop."""
+    def f(v, fmt):
+        return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+    lo, hi = summary["success_rate_ci95"]
+    lines = ["| planner | scenes | success (95 % CI) | mean / median time to ideal view | steps | path | "
+             "joint travel | IK refusals | wall per step |",
+             "| --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+             f"| {summary['planner']} | {summary['episodes']} | {summary['successes']}/{summary['episodes']} = "
+             f"{f(summary['success_rate'], '.0%')} ({lo:.0%}–{hi:.0%}) | {f(summary['mean_time_s'], '.2f')} s / "
+             f"{f(summary['median_time_s'], '.2f')} s | {f(summary['mean_steps'], '.1f')} | "
+             f"{f(summary['mean_path_length_m'], '.2f')} m | {f(summary['mean_joint_travel_rad'], '.1f')} rad | "
+             f"{summary['ik_failures']} | {f(summary['wall_time_per_step_ms'], '.1f')} ms |"]
+    if len(summary.get("per_crop", {})) > 1:
+        lines += ["", "| crop | episodes | success |", "| --- | ---: | ---: |"]
+        lines += [f"| {c} | {v['episodes']} | {v['success_rate']:.0%} |" for c, v in summary["per_crop"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_views: int = 50):
     if name == "expert":
         from .expert import ScriptedExpert
         return ScriptedExpert()
     if name == "random":
         from .baselines import RandomPlanner
         return RandomPlanner(seed=seed)
+    if name == "rvp":
+        from .rvp import RvpConfig, RvpPlanner
+        return RvpPlanner(RvpConfig(seed=seed, max_views=max_views))
     if name == "act":
         import torch
 
@@ -86,7 +109,7 @@ def make_planner(name: str, checkpoint: str | None = None, seed: int = 0):
         # renderer on a 2-core machine made its p99 exceed a second.
         torch.set_num_threads(1)
         return ActPlanner(load_checkpoint(checkpoint or shipped_checkpoint()))
-    raise HvpError(f"unknown planner {name!r}; choose act, random or expert")
+    raise HvpError(f"unknown planner {name!r}; choose act, rvp, random or expert")
 
 
 @dataclass
@@ -102,6 +125,16 @@ class EvalSpec:
     out: Path | None = None
     training_seeds: set = field(default_factory=set)
 
+    @property
+    def runner_max_steps(self) -> int:
+        """Control steps of the runner. For RVP ``max_steps`` counts planning iterations (views,
+        as the paper's RVP plans one view per step), each followed by an open-loop move; its
+        episode is capped at 120 simulated seconds."""
+        return RVP_MAX_CONTROL_STEPS if self.planner == "rvp" else self.max_steps
+
+
+RVP_MAX_CONTROL_STEPS = 1200
+
 
 def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
     """Run ``spec``'s episodes; ``on_episode(episode, sim)``, if given, is called after each one
@@ -115,9 +148,11 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
                        split="test")
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
-    planner = make_planner(spec.planner, spec.checkpoint, spec.seed)
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=spec.max_steps))
+    planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps)
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
+                           RunnerConfig(max_steps=spec.runner_max_steps, record_images=False))
     rows = []
+    trajectories = {}
     t0 = time.perf_counter()
     bar = tqdm(range(spec.scenes), desc=f"evaluate {spec.planner}", unit="ep", file=sys.stderr, disable=not progress)
     try:
@@ -127,12 +162,19 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
                 raise HvpError(f"scene {seed} is in the checkpoint's training data; evaluation refuses it")
             ep = runner.run(planner, seed, scene_cfg, vp, density, wrap_viewpoint=True)
             rows.append(episode_row(ep))
+            # For the report's pictures: the camera's path and (ground truth) the fruit, in base_link.
+            t_bw = np.linalg.inv(sim.robot.fk(np.zeros(6), "base_link", base="world"))
+            trajectories[f"camera_{seed}"] = ep.camera_pose[:, :3, 3].astype(np.float32)
+            trajectories[f"target_{seed}"] = (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]
             if on_episode is not None:
                 on_episode(ep, sim)
             bar.set_postfix(success=f"{sum(r['success'] for r in rows)}/{len(rows)}")
     finally:
         sim.close()
-    summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density, **summarise(rows),
+    summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density,
+               "scenes": {"first_seed": plan.episode_plan(0)[0], "count": spec.scenes, "crop": spec.crop,
+                          "occlusion": spec.occlusion},
+               "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps, **summarise(rows),
                "wall_time_s": round(time.perf_counter() - t0, 1)}
     if spec.out:
         out = Path(spec.out)
@@ -142,4 +184,6 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
             w.writeheader()
             w.writerows(rows)
         (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+        np.savez_compressed(out / "trajectories.npz", **trajectories)
+        (out / "summary.md").write_text(markdown_table(summary))
     return summary

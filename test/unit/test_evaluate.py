@@ -1,6 +1,7 @@
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from harvest_view_planning.config import TEST_SEED_OFFSET
@@ -38,3 +39,23 @@ def test_evaluation_runs_on_test_scenes_and_writes_its_files(tmp_path):
 def test_evaluation_refuses_training_scenes():
     with pytest.raises(HvpError, match="training data"):
         evaluate(EvalSpec(planner="random", scenes=1, max_steps=1, training_seeds={TEST_SEED_OFFSET}), progress=False)
+
+
+def test_markdown_table_of_a_summary():
+    from harvest_view_planning.evaluate import markdown_table
+    rows = [dict(crop="pepper", success=True, time_s=1.5, steps=15, path_length_m=0.1, joint_travel_rad=1.0,
+                 ik_failures=0, wall_time_per_step_s=0.004),
+            dict(crop="apple", success=False, time_s=float("nan"), steps=50, path_length_m=0.3, joint_travel_rad=3.0,
+                 ik_failures=1, wall_time_per_step_s=0.006)]
+    md = markdown_table({"planner": "act", **summarise(rows)})
+    assert "| act | 2 | 1/2 = 50% (9%–91%) | 1.50 s / 1.50 s | 32.5 | 0.20 m | 2.0 rad | 1 | 5.0 ms |" in md
+    assert "| apple | 1 | 0% |" in md and "| pepper | 1 | 100% |" in md
+
+
+def test_the_expert_through_the_harness_succeeds_on_three_scenes(tmp_path):
+    summary = evaluate(EvalSpec(planner="expert", scenes=3, out=tmp_path), progress=False)
+    assert summary["successes"] == 3 and summary["ik_failures"] == 0
+    assert 0 < summary["mean_time_s"] <= 5.0
+    traj = np.load(tmp_path / "trajectories.npz")
+    assert traj[f"camera_{TEST_SEED_OFFSET}"].shape[1] == 3
+    assert (tmp_path / "summary.md").read_text().startswith("| planner |")

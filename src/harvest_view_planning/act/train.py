@@ -208,7 +208,8 @@ def plot_losses(path: Path, history: dict, title: str) -> Path:
 
 # --------------------------------------------------------------------------- training
 def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = None, steps: int | None = None,
-          seed: int | None = None, device: str | torch.device | None = None, progress: bool = True) -> dict:
+          seed: int | None = None, device: str | torch.device | None = None, progress: bool = True,
+          max_episodes: int | None = None) -> dict:
     """Train a policy on the successful episodes of ``data_dir``; write ``policy.pt`` (best
     validation loss, or the last step without a validation split), ``loss.png`` and
     ``metrics.json`` into ``out_dir``.
@@ -217,6 +218,8 @@ def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = 
         config: hyper-parameters (defaults: ``ACTConfig()``); ``steps`` and ``seed`` override it.
         device: ``cpu``, ``cuda``, ``cuda:N``; ``None``: CUDA when available.
         progress: a tqdm bar on stderr.
+        max_episodes: use only the first N episode files (sorted by name), for
+            success-vs-number-of-demonstrations curves.
     Returns:
         The metrics written to metrics.json.
     """
@@ -231,6 +234,12 @@ def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
 
     loaded = load_dataset(data_dir, include_failed=True)
+    if max_episodes is not None:
+        if max_episodes < 1:
+            raise DatasetError(f"max_episodes must be >= 1, got {max_episodes}")
+        if max_episodes > len(loaded):
+            raise DatasetError(f"{data_dir} holds {len(loaded)} episodes, fewer than the {max_episodes} asked for")
+        loaded = loaded[:max_episodes]
     episodes = [e for e in loaded if bool(e.metadata.get("success"))]  # as load_dataset's default
     if not episodes:
         raise DatasetError(f"{data_dir}: none of the {len(loaded)} episodes succeeded; nothing to learn from")
@@ -340,6 +349,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--seed", type=int, default=None, help="seed of the split, the sampling and the "
                                                               "initialisation (overrides the config)")
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
+    parser.add_argument("--max-episodes", type=int, default=None,
+                        help="train on the first N episodes of the folder only (default: all)")
     parser.add_argument("--json", action="store_true", help="print one JSON object (the metrics) on stdout")
     return parser
 
@@ -349,7 +360,8 @@ def run_train_command(args: argparse.Namespace) -> int:
     which is in metrics.json) as one JSON object on stdout."""
     config = load_config(ACTConfig, args.config)
     metrics = train(args.data, args.out, config, steps=args.steps, seed=args.seed,
-                    device=getattr(args, "device", None), progress=True)
+                    device=getattr(args, "device", None), progress=True,
+                    max_episodes=getattr(args, "max_episodes", None))
     if args.json:
         summary = {k: v for k, v in metrics.items() if k != "history"}
         sys.stdout.write(json.dumps(summary) + "\n")

@@ -1,0 +1,87 @@
+"""The RVP-style baseline's voxel map, information gain and ROI segmentation on constructed
+scenes, and the planner through the episode runner."""
+import numpy as np
+import pytest
+
+from harvest_view_planning.rvp import RvpConfig, RvpPlanner, VoxelMap, fruit_mask
+
+CFG = RvpConfig(voxel_m=0.01, map_size_m=0.4)
+
+
+def _map() -> VoxelMap:
+    return VoxelMap(np.zeros(3), CFG.map_size_m, CFG.voxel_m, CFG)
+
+
+def _observe_wall(m: VoxelMap, x: float, times: int = 3) -> None:
+    """A 10 x 10 cm wall at x, seen head-on from x = -0.19 (free space carved up to it)."""
+    ys, zs = np.meshgrid(np.arange(-0.045, 0.05, 0.01), np.arange(-0.045, 0.05, 0.01))
+    wall = np.stack([np.full(ys.size, x), ys.ravel(), zs.ravel()], -1)
+    for _ in range(times):
+        m.integrate(np.array([-0.19, 0.0, 0.0]), wall, wall, None)
+
+
+def test_integration_carves_free_space_and_marks_hits():
+    m = _map()
+    _observe_wall(m, 0.05)
+    hit, _ = m.index(np.array([[0.05, 0.0, 0.0]]))
+    before, _ = m.index(np.array([[-0.05, 0.0, 0.0]]))
+    behind, _ = m.index(np.array([[0.12, 0.0, 0.0]]))
+    assert m.occupied().reshape(-1)[hit[0]] and m.probability.reshape(-1)[hit[0]] > 0.9
+    assert m.free().reshape(-1)[before[0]] and m.probability.reshape(-1)[before[0]] < 0.3
+    assert not m.observed.reshape(-1)[behind[0]]  # nothing seen behind the wall
+    assert len(m.frontier()) > 0
+
+
+def test_a_voxel_behind_a_wall_gains_nothing_an_unseen_roi_voxel_in_view_gains():
+    m = _map()
+    roi = np.array([0.12, 0.0, 0.0])  # unknown, behind where the wall will be
+    kw = dict(weight_centre=roi, weight_radius=0.015, frontier_weight=0.0, unknown_block_prob=0.1)
+    ray = np.array([[1.0, 0.0, 0.0]])
+    origin = np.array([-0.19, 0.0, 0.0])
+    # Unknown space ahead blocks a little (10 % per voxel): the far ROI gains little ...
+    assert m.gain(origin, ray, 0.35, **kw) < 0.3
+    # ... until the space in front is seen to be free (a ray that met nothing up to x = 0.09).
+    m.integrate(origin, np.zeros((0, 3)), np.array([[0.09, 0.0, 0.0]]), None)
+    open_gain = m.gain(origin, ray, 0.35, **kw)
+    assert open_gain > 0.5  # unknown ROI voxels straight ahead: about 1 bit each, barely attenuated
+    _observe_wall(m, 0.05)
+    assert m.gain(origin, ray, 0.35, **kw) < 1e-3 * open_gain  # the wall blocks the ray
+    # From the side, past the wall (through space seen to be free), the ROI is in view again.
+    m.integrate(np.array([0.12, -0.19, 0.0]), np.zeros((0, 3)), np.array([[0.12, -0.03, 0.0]]), None)
+    side = m.gain(np.array([0.12, -0.19, 0.0]), np.array([[0.0, 1.0, 0.0]]), 0.35, **kw)
+    assert side > 0.5 * open_gain
+    # Once observed (a surface seen just beyond them), they are known: no more gain.
+    beyond = np.array([[0.12, 0.035, 0.0]])
+    m.integrate(np.array([0.12, -0.19, 0.0]), beyond, beyond, None)
+    assert m.gain(np.array([0.12, -0.19, 0.0]), np.array([[0.0, 1.0, 0.0]]), 0.35, **kw) < 0.1 * side
+
+
+def test_fruit_colour_segmentation_keeps_the_fruit_and_drops_leaves():
+    img = np.zeros((4, 4, 3), np.uint8)
+    img[:2] = (200, 25, 15)  # a red pepper, lit
+    img[2:] = (40, 110, 30)  # a leaf
+    img[3, 3] = (90, 10, 8)  # the pepper in shade: same hue, darker
+    mask = fruit_mask(img, (0.78, 0.09, 0.06), 14.0, 0.35, 0.12)
+    assert mask[:2].all() and not mask[2].any() and mask[3, 3]
+
+
+def test_config_rejects_a_map_too_large():
+    with pytest.raises(Exception, match="too large"):
+        RvpConfig(voxel_m=0.002, map_size_m=1.0)
+
+
+def test_rvp_through_the_runner_finds_the_ideal_view(sim):
+    """Test scene 1000006 (pepper, its viewpoint 6): a few planned views."""
+    from harvest_view_planning.collect import CollectSpec
+    from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
+    from harvest_view_planning.motion import MotionExecutor
+    seed, cfg, vp = CollectSpec(episodes=7, seed=0, crop="pepper", split="test").episode_plan(6)
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=300, record_images=False))
+    planner = RvpPlanner()
+    ep = runner.run(planner, seed, cfg, vp, 72, wrap_viewpoint=True)
+    assert ep.success, ep.metadata
+    assert planner.views >= 1 and planner.map.roi.any()
+    # The ROI estimate lies near the true fruit (never shown to the planner).
+    t_bw = np.linalg.inv(sim.robot.fk(np.zeros(6), "base_link", base="world"))
+    target = (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]
+    assert np.linalg.norm(planner.roi_centre - target) < 0.05
