@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .crops import CROP_NAMES
 from .errors import HvpError
 
 
@@ -353,6 +354,37 @@ def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
 
 
 # --------------------------------------------------------------------------- hvp bench
+def cmd_report(args) -> int:
+    from .report import build_report
+    cmd = "hvp report " + " ".join([f"--run {d}" for d in args.run] + [f"--curve {d}" for d in args.curve]
+                                   + [f"--crops {d}" for d in args.crops])
+    written = build_report(args.run, args.out, args.images, curve=args.curve or None, crops=args.crops or None,
+                           command=cmd)
+    if args.json:
+        _print_json(written)
+    else:
+        _info(f"wrote {written['markdown']} and {', '.join(written['images'])}")
+    return 0
+
+
+def cmd_study(args) -> int:
+    from . import study
+    if args.study == "curve":
+        try:
+            demos = [int(v) for v in args.demos.split(",") if v.strip()]
+        except ValueError:
+            raise HvpError(f"--demos must be comma-separated integers, got {args.demos!r}") from None
+        result = study.run_curve(args.out, args.crop, demos, args.steps, args.scenes or 100, args.seed)
+    else:
+        crops = CROP_NAMES if args.crops == "all" else [c.strip() for c in args.crops.split(",") if c.strip()]
+        result = study.run_crops(args.out, crops, args.demos, args.steps, args.scenes or 50, args.seed)
+    if args.json:
+        _print_json(result)
+    else:
+        _info(f"wrote {result['out']}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import run_benchmarks, write_benchmarks_md
     results = run_benchmarks(quick=args.quick)
@@ -477,6 +509,36 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="fewer repetitions (smoke test)")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)
+
+    r = sub.add_parser("report", help="the paper's Table I, per-crop and demos-curve tables and plots, from "
+                                      "evaluation folders")
+    r.add_argument("--run", action="append", default=[], metavar="DIR",
+                   help="an hvp evaluate --out folder (repeat: act, rvp, expert, random ...)")
+    r.add_argument("--curve", action="append", default=[], metavar="DIR",
+                   help="an eval_N folder of hvp study curve (repeat for each N)")
+    r.add_argument("--crops", action="append", default=[], metavar="DIR",
+                   help="a CROP/eval folder of hvp study crops (repeat for each crop)")
+    r.add_argument("--out", default="docs/RESULTS.md", help="markdown file to write")
+    r.add_argument("--images", default="docs/images", help="folder for the PNGs")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_report)
+
+    st = sub.add_parser("study", help="multi-stage experiments: collect, train, evaluate (resumable)")
+    stsub = st.add_subparsers(dest="study", required=True, metavar="KIND")
+    sc = stsub.add_parser("curve", help="success vs number of demonstrations for one crop")
+    sc.add_argument("--crop", choices=CROP_NAMES, default="pepper")
+    sc.add_argument("--demos", default="10,25,50,100", help="comma-separated demonstration counts")
+    sc.add_argument("--out", default="runs/study_curve_pepper")
+    sk = stsub.add_parser("crops", help="for each crop: its own demonstrations, a policy, its unseen scenes")
+    sk.add_argument("--crops", default="all", help="comma-separated crops, or all")
+    sk.add_argument("--demos", type=int, default=50)
+    sk.add_argument("--out", default="runs/study_crops")
+    for q in (sc, sk):
+        q.add_argument("--steps", type=int, default=None, help="training steps (default: config/act.yaml's 6000)")
+        q.add_argument("--scenes", type=int, default=None, help="test scenes per evaluation (default 100 curve, 50 crops)")
+        q.add_argument("--seed", type=int, default=0, help="first train scene and first test scene offset")
+        q.add_argument("--json", action="store_true")
+    st.set_defaults(func=cmd_study)
 
     from .detector.commands import add_detect_parser
     add_detect_parser(sub)  # hvp detect data|train|confidence|image; torch is imported only when one runs

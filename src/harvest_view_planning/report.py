@@ -1,0 +1,311 @@
+"""``hvp report``: the paper's Table I for this project's planners beside the paper's figures,
+success per crop, the success-vs-demonstrations curve, and pictures, from evaluation folders.
+
+Every number comes from an ``hvp evaluate`` (or ``hvp study``) output folder: its summary.json,
+episodes.csv and trajectories.npz. Nothing is typed in except the paper's own figures.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import HvpError
+
+# Li & Kasaei, Table I (15 occluded test scenes, pepper): what they report.
+PAPER = {
+    "act": {"control": "closed loop", "rate": "10 Hz", "time_s": 3.1, "success": "86.7 % (13/15)"},
+    "rvp": {"control": "open loop", "rate": "one plan per view", "time_s": 53.7, "success": "almost always (not given)"},
+}
+CONTROL = {"act": ("closed loop", "10 Hz"), "rvp": ("open loop", "one plan per view"),
+           "expert": ("closed loop (privileged)", "10 Hz"), "random": ("random walk", "10 Hz")}
+LABELS = {"act": "ACT (ours)", "rvp": "RVP-style (ours)", "expert": "scripted expert (upper bound)",
+          "random": "random walk (lower bound)"}
+COLOURS = {"act": "tab:blue", "rvp": "tab:orange", "expert": "tab:green", "random": "tab:gray"}
+
+
+@dataclass
+class EvalRun:
+    folder: Path
+    summary: dict
+    rows: list[dict]
+    trajectories: dict
+
+    @property
+    def planner(self) -> str:
+        return self.summary["planner"]
+
+
+def _num(v: str):
+    if v in ("True", "False"):
+        return v == "True"
+    try:
+        f = float(v)
+    except ValueError:
+        return v
+    return int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
+
+
+def load_run(folder: str | Path) -> EvalRun:
+    folder = Path(folder)
+    summary_path, csv_path = folder / "summary.json", folder / "episodes.csv"
+    if not summary_path.is_file() or not csv_path.is_file():
+        raise HvpError(f"{folder} is not an evaluation folder (no summary.json / episodes.csv); "
+                       f"make one with `hvp evaluate ... --out {folder}`")
+    summary = json.loads(summary_path.read_text())
+    with open(csv_path, newline="") as f:
+        rows = [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    traj_path = folder / "trajectories.npz"
+    trajectories = dict(np.load(traj_path)) if traj_path.is_file() else {}
+    return EvalRun(folder, summary, rows, trajectories)
+
+
+def _fmt(v, fmt: str, unit: str = "") -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    return format(v, fmt) + unit
+
+
+def table_one(runs: list[EvalRun]) -> str:
+    """The paper's Table I (control type, control frequency, average time, success rate), with
+    this project's rows measured on its own unseen scenes, plus path, joint travel and scenes."""
+    lines = ["| method | control type | control frequency | average time to ideal view | success rate | "
+             "camera path | joint travel | scenes |",
+             "| --- | --- | --- | ---: | --- | ---: | ---: | --- |"]
+    for key in ("act", "rvp"):
+        p = PAPER[key]
+        lines.append(f"| paper: {key.upper()} | {p['control']} | {p['rate']} | {p['time_s']} s | {p['success']} "
+                     f"| | | 15 (paper's) |")
+    for run in runs:
+        s = run.summary
+        control, rate = CONTROL.get(run.planner, ("?", "?"))
+        lo, hi = s["success_rate_ci95"]
+        scenes = s.get("scenes", {})
+        where = f"{s['episodes']} unseen {scenes.get('crop', '')} (test seeds from {scenes.get('first_seed', '?')})"
+        lines.append(f"| {LABELS.get(run.planner, run.planner)} | {control} | {rate} | "
+                     f"{_fmt(s['mean_time_s'], '.2f', ' s')} (median {_fmt(s['median_time_s'], '.2f', ' s')}) | "
+                     f"{s['successes']}/{s['episodes']} = {s['success_rate']:.0%} (95 % CI {lo:.0%}–{hi:.0%}) | "
+                     f"{_fmt(s['mean_path_length_m'], '.2f', ' m')} | {_fmt(s['mean_joint_travel_rad'], '.1f', ' rad')} "
+                     f"| {where} |")
+    return "\n".join(lines) + "\n"
+
+
+def crop_table(runs: dict[str, EvalRun]) -> str:
+    """Per-crop results of ``hvp study crops``: one policy per crop, its own demonstrations."""
+    lines = ["| crop | demos | success (95 % CI) | mean time | joint travel | scenes |",
+             "| --- | ---: | --- | ---: | ---: | ---: |"]
+    for crop, run in runs.items():
+        s = run.summary
+        lo, hi = s["success_rate_ci95"]
+        lines.append(f"| {crop} | {s.get('demos', '?')} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} "
+                     f"({lo:.0%}–{hi:.0%}) | {_fmt(s['mean_time_s'], '.2f', ' s')} | "
+                     f"{_fmt(s['mean_joint_travel_rad'], '.1f', ' rad')} | {s['episodes']} |")
+    return "\n".join(lines) + "\n"
+
+
+def curve_table(points: list[tuple[int, EvalRun]]) -> str:
+    lines = ["| demonstrations | success (95 % CI) | mean time | IK refusals | scenes |",
+             "| ---: | --- | ---: | ---: | ---: |"]
+    for n, run in points:
+        s = run.summary
+        lo, hi = s["success_rate_ci95"]
+        lines.append(f"| {n} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} ({lo:.0%}–{hi:.0%}) | "
+                     f"{_fmt(s['mean_time_s'], '.2f', ' s')} | {s['ik_failures']} | {s['episodes']} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- pictures
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_success_vs_time(runs: list[EvalRun], path: Path) -> Path:
+    """Fraction of episodes at the ideal view by simulated time (a survival curve)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
+    t_max = 1.0
+    for run in runs:
+        times = np.array([r["time_s"] for r in run.rows if r["success"]], float)
+        n = len(run.rows)
+        t_max = max(t_max, float(times.max()) if len(times) else 0.0)
+        ts = np.sort(times)
+        ax.step(np.concatenate([[0.0], ts]), np.arange(len(ts) + 1) / n, where="post",
+                color=COLOURS.get(run.planner), label=f"{LABELS.get(run.planner, run.planner)}: {len(ts)}/{n}")
+    ax.axvline(5.0, color="k", lw=0.8, ls=":")
+    ax.text(5.0, 0.02, " 50 steps at 10 Hz", fontsize=8)
+    ax.set_xscale("symlog", linthresh=5.0, linscale=2.0)
+    ax.set_xlim(0, max(6.0, t_max * 1.1))
+    ticks = [t for t in (0, 1, 2, 3, 4, 5, 10, 20, 50, 100) if t <= max(6.0, t_max * 1.1)]
+    ax.set_xticks(ticks)
+    ax.set_xticklabels([str(t) for t in ticks])
+    ax.minorticks_off()
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("simulated time since the first command, s (linear to 5 s, log beyond)")
+    ax.set_ylabel("fraction of episodes at the ideal view")
+    ax.set_title("Success vs time on the unseen test scenes")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_time_distribution(runs: list[EvalRun], path: Path) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.8), dpi=110)
+    data, labels = [], []
+    for run in runs:
+        times = [r["time_s"] for r in run.rows if r["success"]]
+        if times:
+            data.append(times)
+            labels.append(f"{LABELS.get(run.planner, run.planner)}\n(n={len(times)})")
+    if data:
+        parts = ax.boxplot(data, orientation="horizontal", tick_labels=labels, showmeans=True, patch_artist=True)
+        for patch, run in zip(parts["boxes"], [r for r in runs if any(x["success"] for x in r.rows)]):
+            patch.set_facecolor(COLOURS.get(run.planner, "white"))
+            patch.set_alpha(0.5)
+    ax.axvline(PAPER["act"]["time_s"], color="tab:blue", ls="--", lw=1)
+    ax.text(PAPER["act"]["time_s"], ax.get_ylim()[1], " paper ACT 3.1 s", color="tab:blue", fontsize=8, va="top")
+    ax.set_xscale("log")
+    ticks = [0.5, 1, 2, 3, 5, 10, 20, 50, 100]
+    lo_t = min(min(d) for d in data) if data else 0.5
+    hi_t = max(max(d) for d in data) if data else 5
+    ticks = [t for t in ticks if lo_t / 1.5 <= t <= hi_t * 1.5]
+    ax.set_xticks(ticks)
+    ax.set_xticklabels([str(t) for t in ticks])
+    ax.minorticks_off()
+    ax.set_xlabel("simulated s to the ideal view (successes), log scale; triangle = mean")
+    ax.set_title("Time distribution")
+    ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_trajectories(runs: list[EvalRun], path: Path, n: int = 3) -> Path:
+    """Camera paths of the same scenes under each planner, seen from above and from the side,
+    centred on the fruit."""
+    plt = _plt()
+    with_traj = [r for r in runs if r.trajectories]  # older folders have none
+    seeds = sorted({int(k.split("_")[1]) for r in with_traj for k in r.trajectories if k.startswith("camera_")})
+    shared = [s for s in seeds if all(f"camera_{s}" in r.trajectories for r in with_traj)][:n]
+    if not shared:
+        raise HvpError("no trajectories.npz shared by the evaluation folders; re-run hvp evaluate with --out")
+    fig, axes = plt.subplots(2, len(shared), figsize=(4.2 * len(shared), 7.2), dpi=110, squeeze=False)
+    for j, seed in enumerate(shared):
+        for run in with_traj:
+            target = run.trajectories[f"target_{seed}"]
+            p = run.trajectories[f"camera_{seed}"] - target
+            row = next((r for r in run.rows if int(r["seed"]) == seed), {})
+            ok = "ideal" if row.get("success") else "not reached"
+            label = f"{LABELS.get(run.planner, run.planner)} ({ok})"
+            for i, (a, b, names) in enumerate(((0, 1, ("x", "y")), (0, 2, ("x", "z")))):
+                ax = axes[i, j]
+                ax.plot(p[:, a], p[:, b], "-", color=COLOURS.get(run.planner), lw=1.4, label=label if i == 0 else None)
+                ax.plot(p[0, a], p[0, b], "o", color=COLOURS.get(run.planner), ms=4)
+                ax.plot(p[-1, a], p[-1, b], "*", color=COLOURS.get(run.planner), ms=9)
+                ax.set_xlabel(f"{names[0]} from the fruit, m (base_link)")
+                ax.set_ylabel(f"{names[1]} from the fruit, m")
+        for i in range(2):
+            axes[i, j].plot(0, 0, "o", color="crimson", ms=10, alpha=0.6)
+            axes[i, j].set_aspect("equal", adjustable="datalim")
+            axes[i, j].grid(alpha=0.3)
+        axes[0, j].set_title(f"scene {seed}: top view")
+        axes[1, j].set_title("side view")
+        axes[0, j].legend(fontsize=7, loc="best")
+    fig.suptitle("Camera paths (dot = start, star = end, red = fruit)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.8), dpi=110)
+    ns = [n for n, _ in points]
+    rates = np.array([r.summary["success_rate"] for _, r in points])
+    ci = np.array([r.summary["success_rate_ci95"] for _, r in points])
+    ax.errorbar(ns, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt="o-", capsize=4,
+                color="tab:blue", label="ACT, this project (95 % CI)")
+    ax.axhline(86.7, color="tab:blue", ls="--", lw=1, label="paper: ACT, 50 demos (15 scenes)")
+    ax.axhline(95, color="k", ls=":", lw=1, label="target 95 %")
+    ax.set_xscale("log")
+    ax.set_xticks(ns)
+    ax.set_xticklabels([str(n) for n in ns])
+    ax.set_ylim(0, 100)
+    ax.set_xlabel("pepper demonstrations")
+    ax.set_ylabel("success on unseen scenes, %")
+    ax.set_title(f"Success vs number of demonstrations ({points[0][1].summary['episodes']} test scenes each)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------- the report
+def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
+                 curve: list[str | Path] | None = None, crops: list[str | Path] | None = None,
+                 command: str = "hvp report") -> dict:
+    """Write the markdown report and its pictures; returns what it wrote."""
+    loaded = [load_run(r) for r in runs]
+    if not loaded:
+        raise HvpError("hvp report needs at least one evaluation folder (--run DIR)")
+    images = Path(images)
+    images.mkdir(parents=True, exist_ok=True)
+    out_md = Path(out_md)
+    out_md.parent.mkdir(parents=True, exist_ok=True)
+    written = {"markdown": str(out_md), "images": []}
+
+    def img(name: str) -> str:  # links relative to the markdown file
+        return os.path.relpath(images / name, out_md.parent)
+
+    parts = [f"# Results\n\nGenerated by `{command}` from evaluation folders; every figure below is measured, "
+             "except the rows marked *paper*, which are Li & Kasaei's.\n\n",
+             "## Table I: the paper's comparison, measured here\n\n", table_one(loaded),
+             "\nTime to the ideal view is simulated seconds from the first command to the first ideal step, "
+             "over successful episodes; the RVP-style planner's own computing time beyond the 0.1 s control period "
+             "counts, as the paper counts RVP's planning and motion. ACT, random and expert get 50 control steps "
+             "(5 s); RVP gets 50 planning iterations, each with its open-loop move (episodes capped at 120 s).\n"]
+    for fn, name, title in ((plot_success_vs_time, "report_success_vs_time.png", "Success vs time"),
+                            (plot_time_distribution, "report_time_distribution.png", "Time distribution"),
+                            (plot_trajectories, "report_trajectories.png", "Example camera paths")):
+        if fn is plot_trajectories and not any(r.trajectories for r in loaded):
+            parts.append(f"\n### {title}\n\n(no trajectories.npz in the folders: re-run hvp evaluate with --out)\n")
+            continue
+        p = fn(loaded, images / name)
+        written["images"].append(str(p))
+        parts.append(f"\n### {title}\n\n![{title}]({img(name)})\n")
+    if curve:
+        points = []
+        for folder in curve:
+            run = load_run(folder)
+            n = run.summary.get("demos")
+            if n is None:
+                raise HvpError(f"{folder}: summary.json has no 'demos' count; curves come from `hvp study curve`")
+            points.append((int(n), run))
+        points.sort(key=lambda p: p[0])
+        p = plot_curve(points, images / "report_demos_curve.png")
+        written["images"].append(str(p))
+        parts += ["\n## Success vs number of demonstrations (pepper)\n\n", curve_table(points),
+                  f"\n![Success vs demonstrations]({img('report_demos_curve.png')})\n"]
+    if crops:
+        per = {}
+        for folder in crops:
+            run = load_run(folder)
+            per[run.summary.get("scenes", {}).get("crop", Path(folder).name)] = run
+        parts += ["\n## Generalisation: one policy per crop\n\n", crop_table(per)]
+    out_md.write_text("".join(parts))
+    return written

@@ -1,0 +1,52 @@
+"""hvp report on evaluation folders written by the harness itself."""
+import json
+
+import pytest
+
+from harvest_view_planning.errors import HvpError
+from harvest_view_planning.evaluate import EvalSpec, evaluate
+from harvest_view_planning.report import build_report, load_run, table_one
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    root = tmp_path_factory.mktemp("evals")
+    out = {}
+    for planner, steps in (("expert", 50), ("random", 5)):
+        out[planner] = root / planner
+        evaluate(EvalSpec(planner=planner, scenes=2, max_steps=steps, out=out[planner]), progress=False)
+    return out
+
+
+def test_table_one_has_the_papers_rows_and_the_measured_ones(folders):
+    md = table_one([load_run(folders["expert"]), load_run(folders["random"])])
+    assert "| paper: ACT | closed loop | 10 Hz | 3.1 s | 86.7 % (13/15) |" in md
+    assert "| paper: RVP | open loop |" in md and "53.7 s" in md
+    expert = next(line for line in md.splitlines() if line.startswith("| scripted expert"))
+    assert "2/2 = 100%" in expert and "test seeds from 1000000" in expert
+    assert "0/2 = 0%" in next(line for line in md.splitlines() if line.startswith("| random walk"))
+
+
+def test_report_writes_markdown_and_pictures(folders, tmp_path):
+    curve = []
+    for n in (10, 25):  # curve points are evaluation folders tagged with their demonstration count
+        s = json.loads((folders["expert"] / "summary.json").read_text())
+        d = tmp_path / f"eval_{n}"
+        d.mkdir()
+        for f in ("episodes.csv", "trajectories.npz"):
+            (d / f).write_bytes((folders["expert"] / f).read_bytes())
+        (d / "summary.json").write_text(json.dumps({**s, "demos": n}))
+        curve.append(d)
+    written = build_report([folders["expert"], folders["random"]], tmp_path / "docs" / "RESULTS.md",
+                           tmp_path / "docs" / "images", curve=curve)
+    md = (tmp_path / "docs" / "RESULTS.md").read_text()
+    assert "## Table I" in md and "## Success vs number of demonstrations" in md
+    assert "](images/report_success_vs_time.png)" in md
+    for p in written["images"]:
+        assert (tmp_path / "docs" / "images" / p.split("/")[-1]).stat().st_size > 10_000
+    assert len(written["images"]) == 4
+
+
+def test_report_refuses_a_folder_that_is_not_an_evaluation(tmp_path):
+    with pytest.raises(HvpError, match="not an evaluation folder"):
+        build_report([tmp_path], tmp_path / "R.md", tmp_path / "img")
