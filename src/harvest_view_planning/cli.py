@@ -299,7 +299,7 @@ def cmd_evaluate(args) -> int:
         training = set(int(s) for s in meta.get("train_seeds", []))
         args.checkpoint = ckpt
     if args.ros:
-        raise HvpError("hvp evaluate --ros is not implemented yet; run in-process (the default)")
+        return _evaluate_ros(args, training)
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
                     out=Path(args.out) if args.out else None, training_seeds=training)
@@ -316,6 +316,38 @@ def cmd_evaluate(args) -> int:
         for crop, v in summary["per_crop"].items():
             _info(f"  {crop:<11s} {v['success_rate']:.1%} of {v['episodes']}")
         from .evaluate import markdown_table
+        print(markdown_table(summary), end="")
+    return 0
+
+
+def _evaluate_ros(args, training: set) -> int:
+    """hvp evaluate --ros: the same episodes through the live graph (demo.launch on a private
+    master: sim_node, robot_state_publisher, ik_node, planner_node, demo_node judging each
+    episode by the simulator's ground truth), at full speed rather than paced to the wall clock."""
+    from .collect import CollectSpec
+    from .evaluate import markdown_table
+    from .ros.demo_ros import run_demo_launch
+    if args.planner not in ("act", "random"):
+        raise HvpError(f"--ros runs the planners planner_node hosts (act, random), not {args.planner!r}; "
+                       "run it in-process (without --ros)")
+    plan = CollectSpec(episodes=args.scenes, seed=args.seed, crop=args.crop, occlusion=args.occlusion, split="test")
+    seen = sorted({plan.episode_plan(i)[0] for i in range(args.scenes)} & training)
+    if seen:
+        raise HvpError(f"scene {seen[0]} is in the checkpoint's training data; evaluation refuses it")
+    out = Path(args.out or "out/evaluate_ros")
+    launch_args = {"episodes": args.scenes, "seed": args.seed, "crop": args.crop, "occlusion": args.occlusion,
+                   "density": args.density or 0, "max_steps": args.max_steps, "planner": args.planner,
+                   "checkpoint": str(Path(args.checkpoint).resolve()) if args.checkpoint else "",
+                   "real_time_factor": 0}
+    result = run_demo_launch(out, launch_args, private_master=True, echo=False,
+                             timeout_s=600 + 120 * args.scenes)
+    summary = {**result["summary"], "ros": True, "wall_time_s": result["wall_time_s"]}
+    if args.json:
+        _print_json(summary)
+    else:
+        lo, hi = summary["success_rate_ci95"]
+        _info(f"{args.planner} (ROS graph): success {summary['successes']}/{summary['episodes']} = "
+              f"{summary['success_rate']:.1%} (95 % CI {lo:.1%}-{hi:.1%}); wrote {result['out']}")
         print(markdown_table(summary), end="")
     return 0
 
@@ -500,7 +532,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="step budget: control steps at 10 Hz; for rvp, planning iterations (views), each with "
                         "its open-loop move (episodes capped at 120 s)")
     e.add_argument("--out", default=None, help="folder for episodes.csv and summary.json")
-    e.add_argument("--ros", action="store_true", help="through the live ROS graph (not yet)")
+    e.add_argument("--ros", action="store_true",
+                   help="through the live ROS graph (demo.launch on a private master; act or random)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate)
 
