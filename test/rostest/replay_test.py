@@ -1,0 +1,89 @@
+#!/usr/bin/env python3
+"""rostest: a demonstration bag played with --clock drives planner_node (no simulator)."""
+import time
+import unittest
+from pathlib import Path
+
+import numpy as np
+import rosbag
+import rospy
+import rostest
+from std_srvs.srv import SetBool
+
+from harvest_view_planning.msg import ViewAction
+
+SCENE, VIEWPOINT = 11, 0  # train scene 11, pepper, light: the expert reaches the ideal view in 26 steps (2.6 s)
+
+
+def write_demonstration(path: Path) -> Path:
+    """One scripted-expert episode, in-process and deterministic, as a recorder-format bag."""
+    from harvest_view_planning.config import SceneConfig
+    from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
+    from harvest_view_planning.expert import ScriptedExpert
+    from harvest_view_planning.motion import MotionExecutor
+    from harvest_view_planning.ros.bags import write_episode_bag
+    from harvest_view_planning.sim import Simulator
+    sim = Simulator()
+    try:
+        runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))
+        ep = runner.run(ScriptedExpert(), SCENE, SceneConfig(crop="pepper", occlusion="light"), viewpoint=VIEWPOINT,
+                        demonstrator="expert")
+        return write_episode_bag(path, ep, sim.config.camera.vfov_deg)  # written as .active, then renamed
+    finally:
+        sim.close()
+
+
+class ReplayTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node("replay_test")
+        cls.bag = Path(rospy.get_param("~bag"))
+        cls.bag.unlink(missing_ok=True)
+        write_demonstration(cls.bag)
+        with rosbag.Bag(str(cls.bag)) as b:
+            cls.t_start, cls.t_end = b.get_start_time(), b.get_end_time()
+            cls.topics = set(b.get_type_and_topic_info().topics)
+        cls.actions = []
+        rospy.Subscriber("view_planner/action", ViewAction, cls.actions.append, queue_size=100)
+        rospy.wait_for_service("planner/start", timeout=90.0)  # planner_node is up (policy loaded)
+        rospy.wait_for_service("play/pause_playback", timeout=90.0)
+        time.sleep(1.0)  # the subscriber above connects before playback starts
+        rospy.ServiceProxy("play/pause_playback", SetBool)(False)
+        deadline = time.monotonic() + 60.0  # the bag lasts 2.6 s
+        while time.monotonic() < deadline and rospy.Time.now().to_sec() < cls.t_end - 0.15:
+            time.sleep(0.1)
+        time.sleep(0.5)
+
+    def test_1_the_bag_holds_what_the_planner_needs(self):
+        for topic in ("/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw", "/tf"):
+            self.assertIn(topic, self.topics)
+        self.assertNotIn("/clock", self.topics)  # the clock comes from rosbag play --clock
+
+    def test_2_the_planner_publishes_actions_from_the_bag(self):
+        acts = [a for a in self.actions if a.source == "act"]
+        self.assertEqual(len(acts), len(self.actions), "only planner_node publishes on view_planner/action")
+        self.assertGreaterEqual(len(acts), 10, f"{len(acts)} actions during a {self.t_end - self.t_start:.1f} s bag")
+        self.assertEqual([a.step for a in acts], list(range(len(acts))))
+
+    def test_3_actions_are_finite_and_within_limits(self):
+        for a in self.actions:
+            v = np.array([a.twist.linear.x, a.twist.linear.y, a.twist.linear.z])
+            w = np.array([a.twist.angular.x, a.twist.angular.y, a.twist.angular.z])
+            self.assertTrue(np.all(np.isfinite(v)) and np.all(np.isfinite(w)), a)
+            # The policy imitates an expert that moves within ik_node's limits (0.10 m/s, 0.5 rad/s);
+            # allow its raw output twice that (ik_node scales anything faster down).
+            self.assertLess(np.linalg.norm(v), 0.2, a)
+            self.assertLess(np.linalg.norm(w), 1.0, a)
+            self.assertAlmostEqual(a.duration, 0.1)
+            self.assertEqual(a.header.frame_id, "camera_color_optical_frame")
+
+    def test_4_stamps_come_from_the_bags_clock(self):
+        stamps = np.array([a.header.stamp.to_sec() for a in self.actions])
+        self.assertTrue(np.all(stamps >= self.t_start - 1e-6), stamps)
+        self.assertTrue(np.all(stamps <= self.t_end + 1.0), (stamps, self.t_end))
+        self.assertTrue(np.all(np.diff(stamps) > 0), stamps)
+        self.assertAlmostEqual(float(np.median(np.diff(stamps))), 0.1, delta=0.02)  # 10 Hz in bag time
+
+
+if __name__ == "__main__":
+    rostest.rosrun("harvest_view_planning", "replay", ReplayTest)
