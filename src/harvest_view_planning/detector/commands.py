@@ -81,6 +81,8 @@ def cmd_detect_image(args) -> int:
     from .model import load_detector
     from .shipped import shipped_detector
     torch.set_num_threads(1)
+    if not Path(args.image).is_file():
+        raise HvpError(f"no image file {args.image}")
     bgr = cv2.imread(args.image, cv2.IMREAD_COLOR)
     if bgr is None:
         raise HvpError(f"cannot read an image from {args.image}")

@@ -199,8 +199,8 @@ def _bar_chart(summary: dict, path: Path) -> Path:
     ax.set_xticks(x, [f"{n}\n(n={b['episodes']})" for n, b in zip(names, blocks)], fontsize=8)
     ax.set_ylim(0, 1.08)
     ax.set_ylabel("mean detector confidence in the target")
-    ax.set_title(f"Target confidence before and after planning ({summary['planner']}, {summary['episodes']} test episodes)",
-                 fontsize=10)
+    ax.set_title(f"Detector confidence in the target fruit before and after planning\n"
+                 f"({summary['planner']} planner, {summary['episodes']} test episodes)", fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -216,15 +216,16 @@ def _examples(shots, path: Path) -> Path:
         panels = []
         for which in ("initial", "final"):
             v = views[which]
-            img = draw_detections(v["rgb"], v["detections"], v["match"], v["target_box"], scale=0.5)
+            img = draw_detections(v["rgb"], v["detections"], v["match"], v["target_box"], scale=0.6)
             conf = "target missed" if v["match"] is None else f"target {v['confidence']:.2f}"
-            panels.append(label(img, f"{row['crop']} scene {row['seed']} {which}: {conf}, "
-                                     f"visible {row[f'{which}_visible_fraction']:.2f}", scale=0.42))
+            panels.append(label(img, f"{row['crop']} {row['seed']} {which}: {conf}, "
+                                     f"visible {row[f'{which}_visible_fraction']:.2f}", scale=0.45))
         rows.append(hstack(panels))
-    legend = np.full((22, rows[0].shape[1], 3), 255, np.uint8)
     import cv2
-    cv2.putText(legend, "green: detection matched to the target (score); yellow: other detections; "
-                        "white: the target's full box", (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+    legend = np.full((40, rows[0].shape[1], 3), 255, np.uint8)
+    for k, text in enumerate(("left: initial viewpoint, right: final viewpoint; green: the target's detection",
+                              "and its score; yellow: other detections; white: the target's full (unoccluded) box")):
+        cv2.putText(legend, text, (5, 15 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     return write_png(path, vstack([legend, *rows]))
 
 
