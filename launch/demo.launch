@@ -31,6 +31,7 @@
   <arg name="height" default="480" doc="published camera image height (px)"/>
   <arg name="real_time_factor" default="1.0" doc="pace simulated time to this multiple of the wall clock; 0 = as fast as possible"/>
   <arg name="episode_timeout" default="180" doc="wall-clock seconds after which an episode is ended as failed"/>
+  <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph stays up, e.g. for a rostest)"/>
 
   <include file="$(find harvest_view_planning)/launch/sim.launch">
     <arg name="seed" value="$(eval 1000000 + int(arg('seed')) + int(arg('first_episode')))"/>
@@ -50,7 +51,7 @@
     <arg name="required" value="true"/>
   </include>
 
-  <node name="demo_node" pkg="harvest_view_planning" type="demo_node" output="screen" required="true">
+  <node name="demo_node" pkg="harvest_view_planning" type="demo_node" output="screen" required="$(arg end_when_done)">
     <param name="episodes" value="$(arg episodes)"/>
     <param name="seed" value="$(arg seed)"/>
     <param name="first_episode" value="$(arg first_episode)"/>
@@ -62,6 +63,7 @@
     <param name="checkpoint" value="$(arg checkpoint)"/>
     <param name="out_dir" value="$(arg out_dir)"/>
     <param name="episode_timeout_s" value="$(arg episode_timeout)"/>
+    <param name="end_when_done" value="$(arg end_when_done)"/>
   </node>
 
   <node if="$(arg rviz)" name="rviz" pkg="harvest_view_planning" type="rviz_if_available" output="screen"

@@ -57,6 +57,7 @@ class DemoNodeConfig:
     settle_s: float = 0.3  # simulated seconds after a reset (fresh frames, tf) and after the last command
     episode_timeout_s: float = 180.0  # wall clock, per episode
     startup_timeout_s: float = 120.0  # wall clock, for sim_node's and planner_node's services
+    end_when_done: bool = True  # demo.launch marks this node required: the launch ends with it
 
     def __post_init__(self):
         if not self.out_dir:
@@ -293,6 +294,8 @@ class DemoNode:
     def run(self) -> dict:
         t0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
+        for stale in ("summary.json", "episodes.csv"):  # never leave a previous run's results to be read as this one's
+            (self.out / stale).unlink(missing_ok=True)
         self.wait_for_graph()
         traces, rows = [], []
         for i in range(self.spec.episodes):
@@ -348,6 +351,7 @@ def main() -> None:
             return
         rospy.logfatal("demo_node: %s", err)
         raise SystemExit(1)
-    rospy.loginfo("demo: finished; roslaunch now stops the other nodes (its red 'REQUIRED process [demo_node] has "
-                  "died ... finished cleanly' below is the normal end)")
+    if config.end_when_done:
+        rospy.loginfo("demo: finished; roslaunch now stops the other nodes (its red 'REQUIRED process [demo_node] "
+                      "has died ... finished cleanly' below is the normal end)")
     rospy.signal_shutdown("demo finished")
