@@ -1,0 +1,36 @@
+"""The in-process runner and the live ROS graph (demo.launch on a private master: sim_node,
+robot_state_publisher, ik_node, planner_node, demo_node) agree on the same seeded scene."""
+import math
+
+import pytest
+
+from harvest_view_planning.evaluate import EvalSpec, evaluate
+from harvest_view_planning.ros.demo_ros import run_demo_launch
+
+
+def _both(planner, tmp_path):
+    inproc = evaluate(EvalSpec(planner=planner, scenes=1, seed=0, out=tmp_path / "inproc"), progress=False)
+    ros = run_demo_launch(tmp_path / "ros", {"episodes": 1, "seed": 0, "planner": planner, "real_time_factor": 0},
+                          private_master=True, echo=False, timeout_s=400)
+    from harvest_view_planning.report import load_run
+    return load_run(tmp_path / "inproc").rows[0], ros["rows"][0], inproc, ros["summary"]
+
+
+def test_random_walk_follows_the_same_path_in_process_and_through_ros(tmp_path):
+    """The random walk ignores images: both paths send the same twists, so the camera paths
+    must nearly coincide (the ROS path differs only by message timing at the IK node)."""
+    a, b, _, _ = _both("random", tmp_path)
+    assert (a["seed"], a["viewpoint"], a["success"], a["steps"]) == (b["seed"], b["viewpoint"], b["success"], b["steps"])
+    assert b["path_length_m"] == pytest.approx(a["path_length_m"], rel=0.15)
+    assert b["initial_visible_fraction"] == pytest.approx(a["initial_visible_fraction"], abs=0.02)
+
+
+def test_act_reaches_the_ideal_view_in_process_and_through_ros(tmp_path):
+    """Test scene 1000000 (pepper, light occlusion, viewpoint 0): the shipped ACT succeeds on
+    both paths. Images differ slightly (the ROS path resizes the published 640x480 frames), so
+    the step counts may too; the outcome must not."""
+    a, b, sa, sb = _both("act", tmp_path)
+    assert a["seed"] == b["seed"] == 1000000 and a["viewpoint"] == b["viewpoint"]
+    assert a["success"] and b["success"], (a, b)
+    assert sa["success_rate"] == sb["success_rate"] == 1.0
+    assert not math.isnan(b["time_s"]) and b["time_s"] <= 5.0
