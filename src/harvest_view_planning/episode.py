@@ -8,7 +8,8 @@ ground truth), stop if the view is ideal, ask the planner for a twist, execute i
 advance the simulator by one control period.
 
 Time to the ideal view is simulated seconds from the first command to the first ideal step;
-a planner's own computing time is added when it exceeds the control period.
+a planner's own computing time (the CPU time of its step, so that the load of the machine does
+not change the figure) is added when it exceeds the control period.
 """
 from __future__ import annotations
 
@@ -153,10 +154,11 @@ class EpisodeRunner:
             if finished:
                 self._log(log, obs, pose, joints, np.zeros(6), True, vis, t, cfg.record_images)
                 break
-            w0 = time.perf_counter()
+            w0, c0 = time.perf_counter(), time.thread_time()
             twist = np.asarray(planner.act(obs), dtype=float)
-            compute = time.perf_counter() - w0
-            wall_steps.append(compute)
+            wall_steps.append(time.perf_counter() - w0)
+            # The planner's own CPU time, not the wall clock: a loaded machine must not change results.
+            compute = time.thread_time() - c0
             if planner.done() and not np.any(twist) and success_step is None:
                 planner_stopped = True  # gave up or thinks it is there: observed once more, then the end
             held = held + 1 if (success_step is not None and not np.any(twist)) else 0
