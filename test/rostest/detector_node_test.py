@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """rostest: detector_node finds the target fruit in a rendered test scene, publishes an annotated
-image, and skips images it cannot use without dying."""
+image, and skips images it cannot use (saying why on /rosout) without dying."""
 import threading
 import unittest
 
 import numpy as np
 import rospy
 import rostest
+from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 
 from harvest_view_planning.config import SceneConfig
@@ -42,6 +43,7 @@ class DetectorNodeTest(unittest.TestCase):
         cls.cond = threading.Condition()
         rospy.Subscriber("test_camera/detections", Detection2DArray, cls._store("detections"))
         rospy.Subscriber("test_camera/detections_image", Image, cls._store("image"))
+        rospy.Subscriber("/rosout", Log, cls._store("rosout"))
         deadline = rospy.Time.now() + rospy.Duration(90)
         while cls.pub.get_num_connections() == 0 and rospy.Time.now() < deadline:
             rospy.sleep(0.1)  # the node loads torch and the model first
@@ -81,8 +83,13 @@ class DetectorNodeTest(unittest.TestCase):
         truncated.header.frame_id = "truncated"
         for m in (bad, empty, truncated):
             self.pub.publish(m)
-        rospy.sleep(1.0)
+            rospy.sleep(0.5)  # the node keeps only the newest image: one at a time
+        rospy.sleep(0.5)
         self.assertFalse([d for d in self.got.get("detections", []) if d.header.frame_id in ("bad_encoding", "empty", "truncated")])
+        with self.cond:
+            warnings = [m.msg for m in self.got.get("rosout", []) if m.name == "/detector_node" and m.level == Log.WARN]
+        for reason in ("'mono16' is not a colour image", "empty image (0x0)", "truncated image"):
+            self.assertTrue(any(reason in w for w in warnings), (reason, warnings))
         sent, reply = self.send_until("detections", lambda: self.good("after_bad_images"))
         self.assertEqual(reply.header.stamp, sent.header.stamp)
 

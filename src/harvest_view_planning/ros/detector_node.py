@@ -130,6 +130,6 @@ def main() -> None:
         rospy.logfatal("detector_node: cannot start: %s", err)
         raise SystemExit(1)
     DetectorNode(config, detector)
-    rospy.loginfo("detector_node: %s (%d parameters), min_score %.2f, at most %s images/s", detector.path,
-                  detector.n_parameters, config.min_score, config.max_rate_hz or "all")
+    rospy.loginfo("detector_node: %s (%d parameters), min_score %.2f, %s", detector.path, detector.n_parameters,
+                  config.min_score, f"at most {config.max_rate_hz:g} images/s" if config.max_rate_hz else "every image")
     rospy.spin()
