@@ -213,7 +213,11 @@ def build_planner(config: PlannerNodeConfig):
             try:
                 preprocess_rgbd(np.zeros((h, w, 3), np.uint8), np.zeros((h, w), np.float32), policy.config)
             except ObservationError as err:
-                raise ObservationError(f"{path} cannot drive a {w}x{h} camera: {err}; {GET_ONE}") from err
+                cw, ch = policy.config.image_width, policy.config.image_height
+                raise ObservationError(
+                    f"{path} cannot drive a {w}x{h} camera: {err}. Publish images of the policy's aspect ratio "
+                    f"(e.g. {cw * 5}x{ch * 5}: demo.launch width:={cw * 5} height:={ch * 5}), or train a policy on "
+                    f"images like yours (hvp collect, then hvp train; see the README)") from err
         return ActPlanner(policy)
     if config.planner == "random":
         from ..baselines import RandomPlanner

@@ -1,0 +1,96 @@
+"""The demo's bookkeeping (demo.py): the episode plan, traces as evaluate rows, result files and
+pictures. No ROS."""
+import numpy as np
+import pytest
+
+from harvest_view_planning.collect import CollectSpec
+from harvest_view_planning.config import SceneConfig
+from harvest_view_planning.demo import (DemoSpec, EpisodeTrace, before_after_picture, read_results, trajectory_plot,
+                                        write_results)
+from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.errors import HvpError
+from harvest_view_planning.evaluate import episode_row, summarise
+from harvest_view_planning.motion import MotionExecutor
+
+
+def test_the_plan_is_hvp_evaluates():
+    evaluate_plan = CollectSpec(episodes=10, seed=0, crop="pepper", occlusion="mixed", split="test")
+    demo = DemoSpec(episodes=2, seed=0, first_episode=3)
+    assert demo.episode_plan(0) == evaluate_plan.episode_plan(3)
+    assert demo.episode_plan(1) == evaluate_plan.episode_plan(4)
+    seed, cfg, vp = DemoSpec().episode_plan(0)
+    assert (seed, cfg.occlusion, vp) == (1000000, "light", 0)
+
+
+@pytest.mark.parametrize("bad", [dict(episodes=0), dict(first_episode=-1), dict(max_steps=0), dict(crop="kiwi"),
+                                 dict(occlusion="dense"), dict(density=-1)])
+def test_bad_specs_are_refused(bad):
+    with pytest.raises(HvpError):
+        DemoSpec(**bad)
+
+
+def _trace(success: bool) -> EpisodeTrace:
+    tr = EpisodeTrace(seed=1000003, crop="pepper", occlusion="light", viewpoint=3, planner="act", density=72,
+                      max_steps=50, initial_visible_fraction=0.18)
+    for k in range(4):
+        t = np.eye(4)
+        t[:3, 3] = [0.35 + 0.01 * k, 0.08, 0.25]
+        tr.add(0.1 * k, t, np.full(6, 0.1 * k), 0.2 + 0.25 * k, success and k == 3)
+    tr.compute_s = [0.004, 0.006]
+    if success:
+        tr.mark_ideal(0.3, 3)
+        tr.mark_ideal(0.5, 5)  # only the first ideal view counts
+    return tr
+
+
+class _Recorder:
+    """A planner that drives the camera forward: enough to get an in-process Episode."""
+    name = "recorder"
+
+    def reset(self, sim, reset):
+        pass
+
+    def act(self, obs):
+        return np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0])
+
+    def done(self):
+        return False
+
+
+def test_trace_rows_have_exactly_the_in_process_fields(sim):
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=3, record_images=False))
+    ep = runner.run(_Recorder(), 1000003, SceneConfig(crop="pepper", occlusion="light"), 0, 72)
+    assert list(episode_row(_trace(True).to_episode())) == list(episode_row(ep))
+
+
+def test_trace_row_values():
+    row = episode_row(_trace(True).to_episode())
+    assert row["success"] and row["time_s"] == pytest.approx(0.3) and row["steps"] == 3
+    assert row["path_length_m"] == pytest.approx(0.03)
+    assert row["joint_travel_rad"] == pytest.approx(6 * 0.3)
+    assert row["initial_visible_fraction"] == pytest.approx(0.18)
+    assert row["final_visible_fraction"] == pytest.approx(0.95)
+    assert row["wall_time_per_step_s"] == pytest.approx(0.005)
+    fail = episode_row(_trace(False).to_episode())
+    assert not fail["success"] and np.isnan(fail["time_s"]) and fail["steps"] == 3
+
+
+def test_results_round_trip(tmp_path):
+    rows = [episode_row(_trace(s).to_episode()) for s in (True, False)]
+    summary = summarise(rows)
+    write_results(tmp_path, rows, {"planner": "act", **summary})
+    back, s = read_results(tmp_path)
+    assert [r["success"] for r in back] == [True, False]
+    assert back[0]["seed"] == 1000003 and back[0]["time_s"] == pytest.approx(0.3) and np.isnan(back[1]["time_s"])
+    assert s["successes"] == 1 and s["median_time_s"] == pytest.approx(0.3)
+
+
+def test_pictures(tmp_path):
+    row = episode_row(_trace(True).to_episode())
+    img = np.full((240, 320, 3), 90, np.uint8)
+    pic = before_after_picture(img, img, row)
+    assert pic.shape[0] > 288 and pic.shape[1] > 2 * 384 and pic.dtype == np.uint8
+    tr = _trace(True)
+    tr.target_position = np.array([0.65, 0.06, 0.22])
+    path = trajectory_plot([tr, _trace(False)], tmp_path / "trajectories.png")
+    assert path.stat().st_size > 10000
