@@ -200,21 +200,56 @@ def _caption(img: np.ndarray, lines: list[str], colour=(255, 255, 255), scale: f
     return np.vstack([band, img])
 
 
-def before_after_picture(before: np.ndarray, after: np.ndarray, row: dict, height: int = 288) -> np.ndarray:
+def target_circle(k: np.ndarray, target_in_camera: np.ndarray, radius_m: float) -> tuple[float, float, float] | None:
+    """(u, v, radius) in pixels of a sphere of ``radius_m`` at ``target_in_camera`` (optical
+    frame, metres) seen through the 3x3 intrinsics ``k``; None when it is behind the camera."""
+    x, y, z = (float(v) for v in target_in_camera)
+    if z <= 1e-3:
+        return None
+    return k[0, 0] * x / z + k[0, 2], k[1, 1] * y / z + k[1, 2], k[0, 0] * radius_m / z
+
+
+def _mark(img: np.ndarray, circle, scale: float) -> np.ndarray:
+    """Copy of ``img`` with a yellow ring (and, if outside the image, an arrow at the edge) where
+    the target is."""
+    import cv2
+    out = img.copy()
+    if circle is None:
+        return out
+    h, w = img.shape[:2]
+    u, v, r = (c * scale for c in circle)
+    r = max(r * 1.15, 8.0)
+    if 0 <= u < w and 0 <= v < h:
+        cv2.circle(out, (int(round(u)), int(round(v))), int(round(r)), (255, 230, 0), 2, cv2.LINE_AA)
+    else:  # point to it from the edge
+        cu, cv_ = np.clip(u, 12, w - 13), np.clip(v, 12, h - 13)
+        d = np.array([u - w / 2, v - h / 2])
+        d = d / (np.linalg.norm(d) + 1e-9)
+        start = (int(cu - 30 * d[0]), int(cv_ - 30 * d[1]))
+        cv2.arrowedLine(out, start, (int(cu), int(cv_)), (255, 230, 0), 2, cv2.LINE_AA, tipLength=0.4)
+    return out
+
+
+def before_after_picture(before: np.ndarray, after: np.ndarray, row: dict, height: int = 288,
+                         target_before=None, target_after=None) -> np.ndarray:
     """Before and after camera images side by side, labelled with the visible fraction and the
-    verdict of the simulator's ground truth (green: ideal view reached)."""
+    verdict of the simulator's ground truth (green: ideal view reached); the target fruit ringed
+    in yellow where ``target_before``/``target_after`` (:func:`target_circle`, in the images'
+    own pixels) say it is."""
     import cv2
 
     from .images import hstack
 
-    def big(img):
-        return cv2.resize(img, (int(img.shape[1] * height / img.shape[0]), height), interpolation=cv2.INTER_AREA)
+    def big(img, circle=None):
+        scale = height / img.shape[0]
+        img = cv2.resize(img, (int(img.shape[1] * scale), height), interpolation=cv2.INTER_AREA)
+        return _mark(img, circle, scale)
     ok = bool(row["success"])
     verdict = f"IDEAL VIEW after {row['time_s']:.1f} s" if ok else "no ideal view"
-    left = _caption(big(before), [f"{row['crop']} scene {row['seed']} ({row['occlusion']}), viewpoint "
-                                  f"{row['viewpoint']}", f"before: target {row['initial_visible_fraction']:.0%} visible"])
-    right = _caption(big(after), [f"{verdict} ({row['planner']}, {row['steps']} steps)",
-                                  f"after: target {row['final_visible_fraction']:.0%} visible"],
+    left = _caption(big(before, target_before), [f"{row['crop']} scene {row['seed']} ({row['occlusion']}), viewpoint "
+                                  f"{row['viewpoint']}", f"before: target (yellow) {row['initial_visible_fraction']:.0%} visible"])
+    right = _caption(big(after, target_after), [f"{verdict} ({row['planner']}, {row['steps']} steps)",
+                                  f"after: target (yellow) {row['final_visible_fraction']:.0%} visible"],
                      colour=(120, 255, 120) if ok else (255, 150, 150))
     return hstack([left, right])
 

@@ -26,7 +26,7 @@ import numpy as np
 import rospy
 import tf2_ros
 from geometry_msgs.msg import Point
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker
@@ -35,7 +35,7 @@ from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, 
 from harvest_view_planning.srv import ResetScene
 
 from ..config import ConfigError, SimConfig
-from ..demo import DemoSpec, EpisodeTrace, before_after_picture, trajectory_plot, write_results
+from ..demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot, write_results
 from ..errors import HvpError
 from ..evaluate import episode_row, summarise
 from ..images import write_png
@@ -78,6 +78,8 @@ class DemoNode:
         self._lock = threading.Lock()
         self._vis: TargetVisibility | None = None
         self._image: Image | None = None
+        self._info: CameraInfo | None = None
+        self._target_radius_m = 0.04
         self._joints: np.ndarray | None = None
         self._state: PlannerState | None = None
         self._trace: EpisodeTrace | None = None  # the open episode, None between episodes
@@ -92,6 +94,8 @@ class DemoNode:
         rospy.Subscriber("sim/target_visibility", TargetVisibility, self._on_vis, queue_size=5)
         rospy.Subscriber("camera/color/image_raw", Image, self._on_image, queue_size=1, buff_size=2 ** 24)
         rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
+        rospy.Subscriber("camera/color/camera_info", CameraInfo, self._on_info, queue_size=1)
+        rospy.Subscriber("sim/target_marker", Marker, self._on_target_marker, queue_size=1)
         rospy.Subscriber("view_planner/state", PlannerState, self._on_state, queue_size=10)
         rospy.Subscriber("view_planner/action", ViewAction, self._on_action, queue_size=10)
         rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=10)
@@ -99,6 +103,23 @@ class DemoNode:
     # ------------------------------------------------------------------ inputs
     def _on_image(self, msg: Image) -> None:
         self._image = msg
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        self._info = msg
+
+    def _on_target_marker(self, msg: Marker) -> None:
+        self._target_radius_m = max(msg.scale.x / 2 - 0.005, 0.005)  # sim_node pads the diameter by 1 cm
+
+    def _target_circle(self):
+        """(u, v, r) pixels of the target in the newest colour image, from tf and camera_info."""
+        if self._info is None:
+            return None
+        try:
+            tf = self.tf_buffer.lookup_transform(self.config.camera_frame, self.config.target_frame, rospy.Time(0))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+            return None
+        t = tf.transform.translation
+        return target_circle(np.array(self._info.K).reshape(3, 3), np.array([t.x, t.y, t.z]), self._target_radius_m)
 
     def _on_joints(self, msg: JointState) -> None:
         try:
@@ -124,7 +145,9 @@ class DemoNode:
     def _on_action(self, msg: ViewAction) -> None:
         with self._lock:
             tr = self._trace
-            if tr is None or self._ended or self._t_start is None or msg.header.stamp < self._t_start:
+            # Commands keep counting until the episode is closed: the planner's last one may arrive
+            # after its "done"/"aborted" state (another topic); those after an ideal view are trimmed.
+            if tr is None or self._t_start is None or msg.header.stamp < self._t_start:
                 return
             t = msg.header.stamp.to_sec()
             if self._t0 is None:
@@ -132,7 +155,7 @@ class DemoNode:
             self._action_stamps.append(t)
             self._step_row[int(msg.step)] = len(tr.time_s)
             self._add_row(t - self._t0)  # the view this command was chosen from
-            if len(self._action_stamps) >= self.spec.max_steps:
+            if len(self._action_stamps) >= self.spec.max_steps and not self._ended:
                 self._ended = f"step budget of {self.spec.max_steps} used up"
 
     def _on_ik(self, msg: IkStatus) -> None:
@@ -219,7 +242,8 @@ class DemoNode:
         return (vis is not None and img is not None and vis.scene_seed == seed and vis.header.stamp >= after
                 and img.header.stamp >= after and self._camera_pose() is not None)
 
-    def run_episode(self, i: int) -> tuple[EpisodeTrace, np.ndarray, np.ndarray]:
+    def run_episode(self, i: int) -> tuple[EpisodeTrace, tuple, tuple]:
+        """Returns the trace and (image, target circle) before and after."""
         seed, scene_cfg, vp = self.spec.episode_plan(i)
         n = self.spec.episodes
         self.srv_planner_reset()
@@ -230,7 +254,7 @@ class DemoNode:
         settled = rospy.Time.now() + rospy.Duration.from_sec(self.config.settle_s)
         if not self._wait_sim(lambda: self._fresh_frame(settled, seed), self.config.settle_s + 5.0, 60.0):
             raise HvpError(f"no camera frame or tf from sim_node within 60 s after resetting scene {seed}")
-        before = cv.msg_to_rgb(self._image)
+        before = (cv.msg_to_rgb(self._image), self._target_circle())
         trace = EpisodeTrace(seed=seed, crop=scene_cfg.crop, occlusion=scene_cfg.occlusion, viewpoint=res.viewpoint,
                              planner=self._state.planner if self._state else self.spec.planner, density=self.density,
                              max_steps=self.spec.max_steps, initial_visible_fraction=float(res.visible_fraction))
@@ -282,7 +306,7 @@ class DemoNode:
             trace.target_position = cv.msg_to_transform(tf.transform)[:3, 3]
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
             pass
-        after = cv.msg_to_rgb(self._image)
+        after = (cv.msg_to_rgb(self._image), self._target_circle())
         return trace, before, after
 
     def _publish_path_clear(self) -> None:
@@ -304,7 +328,8 @@ class DemoNode:
             trace, before, after = self.run_episode(i)
             row = episode_row(trace.to_episode())
             picture = write_png(self.out / f"episode_{i:02d}_scene_{row['seed']}.png",
-                                before_after_picture(before, after, row))
+                                before_after_picture(before[0], after[0], row, target_before=before[1],
+                                                     target_after=after[1]))
             traces.append(trace)
             rows.append(row)
             verdict = f"IDEAL VIEW after {row['time_s']:.1f} s" if row["success"] else f"no ideal view ({trace.stop_reason})"
