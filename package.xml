@@ -37,5 +37,6 @@
   <exec_depend>python3-opencv</exec_depend>
 
   <test_depend>rostest</test_depend>
+  <test_depend>rosgraph_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
 </package>

@@ -223,8 +223,8 @@ def _examples(shots, path: Path) -> Path:
         rows.append(hstack(panels))
     import cv2
     legend = np.full((40, rows[0].shape[1], 3), 255, np.uint8)
-    for k, text in enumerate(("left: initial viewpoint, right: final viewpoint; green: the target's detection",
-                              "and its score; yellow: other detections; white: the target's full (unoccluded) box")):
+    for k, text in enumerate(("left: initial viewpoint, right: final; visible = the target's true visible fraction",
+                              "green: the target's detection and score; yellow: other detections; white: target's full box")):
         cv2.putText(legend, text, (5, 15 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     return write_png(path, vstack([legend, *rows]))
 
