@@ -163,3 +163,33 @@ def test_the_shipped_detector_is_surer_of_a_clear_fruit_than_of_a_hidden_one(sim
                                  cam.vfov_deg)
         assert clear["confidence"] > 0.6 and clear["iou"] > 0.6, (seed, clear["confidence"], clear["iou"])
         assert hidden["confidence"] < clear["confidence"] - 0.25, (seed, hidden["confidence"], clear["confidence"])
+
+
+# --------------------------------------------------------------------------- report and CLI
+def test_confidence_summary_per_crop_and_table():
+    from harvest_view_planning.detector.confidence import markdown_table, summarise_confidence
+    rows = [dict(crop=c, initial_confidence=i, final_confidence=f, initial_visible_fraction=0.1,
+                 final_visible_fraction=0.9, success=s)
+            for c, i, f, s in (("banana", 0.2, 0.6, True), ("banana", 0.4, 0.8, True), ("orange", 0.0, 0.9, False))]
+    s = summarise_confidence(rows)
+    assert list(s["per_crop"]) == ["banana", "orange"]
+    b = s["per_crop"]["banana"]
+    assert b["episodes"] == 2 and b["initial_confidence"] == pytest.approx(0.3) and b["final_confidence"] == pytest.approx(0.7)
+    assert b["initial_detected"] == pytest.approx(0.5) and s["overall"]["success_rate"] == pytest.approx(2 / 3)
+    table = markdown_table({"planner": "expert", "episodes": 3, **s})
+    assert "| banana | 2 | 0.30 | 0.70 |" in table and "| orange | 1 | 0.00 | 0.90 |" in table
+
+
+def test_hvp_detect_image_json(tmp_path, capsys):
+    import json
+
+    from harvest_view_planning.cli import main
+    from harvest_view_planning.images import write_png
+    rgb = np.full((240, 320, 3), 180, np.uint8)
+    png = write_png(tmp_path / "grey.png", rgb)
+    assert main(["detect", "image", str(png), "--out", str(tmp_path / "annotated.png"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["width"] == 320 and out["detections"] == []  # a blank wall holds no fruit
+    assert (tmp_path / "annotated.png").is_file()
+    assert main(["detect", "image", str(tmp_path / "missing.png")]) == 2
+    assert "no image file" in capsys.readouterr().err

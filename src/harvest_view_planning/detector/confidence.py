@@ -102,7 +102,8 @@ def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
             row[f"{which}_iou"] = round(v["iou"], 4)
             row[f"{which}_detections"] = len(v["detections"])
         rows.append(row)
-        if len(shots) < spec.examples and row["crop"] not in {s[0]["crop"] for s in shots}:
+        # One episode per crop when crops alternate, else the first ones.
+        if len(shots) < spec.examples and (spec.crop != "all" or row["crop"] not in {s[0]["crop"] for s in shots}):
             shots.append((row, views))
 
     eval_spec = EvalSpec(planner=spec.planner, checkpoint=checkpoint, scenes=spec.scenes, seed=spec.seed,
