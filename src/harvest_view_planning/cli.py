@@ -228,6 +228,18 @@ def cmd_collect(args) -> int:
     from .collect import CollectSpec, collect
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
                        density=args.density, out=Path(args.out), bags=args.bags)
+    if args.recovery:
+        if args.ros or args.bags:
+            raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
+        from .recovery import collect_recovery
+        summary = collect_recovery(spec, args.recovery)
+        if args.json:
+            _print_json(summary)
+        else:
+            _info(f"{summary['written']} recovery demonstrations of {summary['episodes']} episodes "
+                  f"({summary['policy_solved_before_takeover']} solved by the policy before the takeover); "
+                  f"wrote {summary['out']} in {summary['wall_time_s']} s")
+        return 0
     if args.ros:
         from .ros.collect_ros import collect_ros
         summary = collect_ros(spec)
@@ -491,6 +503,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, help="dataset folder (episode_NNNN.hdf5)")
     c.add_argument("--bags", action="store_true", help="also write one rosbag per episode into OUT/bags")
     c.add_argument("--ros", action="store_true", help="run through the live ROS graph (sim_node, ik_node, recorder)")
+    c.add_argument("--recovery", metavar="CHECKPOINT", default=None,
+                   help="DAgger-style recovery demonstrations: this ACT checkpoint drives until the expert takes over "
+                        "(at a seeded step 3-25 or the first refused action); only the expert's part is written")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=cmd_collect)
 
@@ -507,7 +522,8 @@ def build_parser() -> argparse.ArgumentParser:
     dc.set_defaults(func=cmd_dataset_convert)
 
     t = sub.add_parser("train", help="train the ACT policy on a demonstration folder")
-    t.add_argument("--data", required=True, help="dataset folder of episode_*.hdf5 files (hvp collect)")
+    t.add_argument("--data", required=True, action="append",
+                   help="dataset folder of episode_*.hdf5 files (hvp collect); repeat to train on several")
     t.add_argument("--out", required=True, help="run folder for policy.pt, loss.png and metrics.json")
     t.add_argument("--config", default=None, help="ACT config YAML (default: config/act.yaml's values)")
     t.add_argument("--steps", type=int, default=None, help="training steps (overrides the config)")

@@ -207,7 +207,7 @@ def plot_losses(path: Path, history: dict, title: str) -> Path:
 
 
 # --------------------------------------------------------------------------- training
-def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = None, steps: int | None = None,
+def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | None = None, steps: int | None = None,
           seed: int | None = None, device: str | torch.device | None = None, progress: bool = True,
           max_episodes: int | None = None) -> dict:
     """Train a policy on the successful episodes of ``data_dir``; write ``policy.pt`` (best
@@ -231,9 +231,13 @@ def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = 
     if overrides:
         config = config.replace(**overrides)
     dev = _resolve_device(device)
-    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    data_dirs = [Path(d) for d in data_dir] if isinstance(data_dir, (list, tuple)) else [Path(data_dir)]
+    data_dir, out_dir = ", ".join(str(d) for d in data_dirs), Path(out_dir)
 
-    loaded = load_dataset(data_dir, include_failed=True)
+    loaded = [e for d in data_dirs for e in load_dataset(d, include_failed=True)]
+    sizes = {(int(e.metadata["image_width"]), int(e.metadata["image_height"])) for e in loaded}
+    if len(sizes) > 1:
+        raise DatasetError(f"{data_dir} hold episodes of different image sizes {sorted(sizes)}; convert them to one")
     if max_episodes is not None:
         if max_episodes < 1:
             raise DatasetError(f"max_episodes must be >= 1, got {max_episodes}")
@@ -253,8 +257,9 @@ def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = 
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = out_dir / CHECKPOINT_NAME
     # Scene seeds travel in the checkpoint, so that evaluation can refuse scenes it has seen.
-    split_info = {"data_dir": str(data_dir), "train_episodes": [e.path.name for e in train_eps],
-                  "val_episodes": [e.path.name for e in val_eps],
+    split_info = {"data_dir": str(data_dir),
+                  "train_episodes": [f"{e.path.parent.name}/{e.path.name}" for e in train_eps],
+                  "val_episodes": [f"{e.path.parent.name}/{e.path.name}" for e in val_eps],
                   "train_seeds": sorted({int(e.metadata["seed"]) for e in train_eps if "seed" in e.metadata}),
                   "val_seeds": sorted({int(e.metadata["seed"]) for e in val_eps if "seed" in e.metadata})}
     counts = {"loaded": len(loaded), "successful": len(episodes), "train": len(train_eps), "val": len(val_eps)}
@@ -341,7 +346,8 @@ def train(data_dir: str | Path, out_dir: str | Path, config: ACTConfig | None = 
 # --------------------------------------------------------------------------- hvp train
 def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of ``hvp train``."""
-    parser.add_argument("--data", required=True, help="dataset folder of episode_*.hdf5 files (hvp collect)")
+    parser.add_argument("--data", required=True, action="append",
+                        help="dataset folder of episode_*.hdf5 files (hvp collect); repeat to train on several")
     parser.add_argument("--out", required=True, help="run folder for policy.pt, loss.png and metrics.json")
     parser.add_argument("--config", default=None, help="ACT config YAML (default: the built-in defaults, "
                                                       "as in config/act.yaml)")

@@ -1,0 +1,103 @@
+"""Recovery demonstrations (DAgger-style, as in HG-DAgger): the learned policy drives, and at a
+seeded step (or at its first refused action) the scripted expert takes over from wherever the
+policy has brought the camera and finishes the episode. Only the expert's part is kept, as a
+demonstration that starts in a state the policy itself reaches: the states behind the
+compounding errors that plain behaviour cloning never sees.
+
+``hvp collect --recovery CHECKPOINT`` writes these episodes in the same HDF5 layout as ordinary
+demonstrations; train on both folders' episodes together (``hvp train --data A --data B``).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import write_episode
+from .episode import Episode
+
+
+class TakeoverPlanner:
+    """The policy until ``takeover_step`` (or its first refused action), then the expert."""
+
+    name = "act+expert"
+
+    def __init__(self, policy, expert, min_step: int = 3, max_step: int = 25, seed: int = 0):
+        self.policy, self.expert = policy, expert
+        self.min_step, self.max_step = min_step, max_step
+        self.seed = seed
+        self.switch_step: int | None = None
+
+    def reset(self, sim, reset) -> None:
+        self.sim, self._reset = sim, reset
+        self.rng = np.random.default_rng([self.seed, int(reset.scene.seed)])
+        self.takeover_step = int(self.rng.integers(self.min_step, self.max_step + 1))
+        self.switch_step = None
+        self.policy.reset(sim, reset)
+
+    def act(self, obs) -> np.ndarray:
+        if self.switch_step is None and (obs.step >= self.takeover_step or not obs.last_action_ok):
+            self.switch_step = obs.step
+            self.expert.reset(self.sim, self._reset)  # searches from the camera's current pose
+            if self.expert.plan is not None:
+                self.expert.plan.start_step = obs.step
+        return self.expert.act(obs) if self.switch_step is not None else self.policy.act(obs)
+
+    def done(self) -> bool:
+        return self.expert.done() if self.switch_step is not None else self.policy.done()
+
+
+def slice_episode(ep: Episode, start: int) -> Episode:
+    """The steps from ``start`` on, as an episode of its own (times from zero)."""
+    def cut(a):
+        return a[start:] if len(a) else a
+    meta = {**ep.metadata, "takeover_step": int(start), "steps": int(ep.length - start - 1)}
+    if meta.get("success_step", -1) >= 0:
+        meta["success_step"] = int(meta["success_step"] - start)
+        meta["time_to_ideal_s"] = float(meta["success_step"] / float(meta.get("control_rate_hz", 10.0)))
+    return replace(ep, metadata=meta, rgb=cut(ep.rgb), depth=cut(ep.depth), delta_pose=cut(ep.delta_pose),
+                   camera_pose=cut(ep.camera_pose), joints=cut(ep.joints), command=cut(ep.command),
+                   action_ok=cut(ep.action_ok), visible_fraction=cut(ep.visible_fraction),
+                   ideal_view=cut(ep.ideal_view), time_s=cut(ep.time_s) - ep.time_s[start])
+
+
+def collect_recovery(spec, checkpoint: str, progress: bool = True) -> dict:
+    """Episodes of ``spec`` (a CollectSpec: scenes, crops, occlusion, out) driven by the policy
+    in ``checkpoint`` until the expert takes over; writes the expert's parts that succeed."""
+    import torch
+    from tqdm import tqdm
+
+    from .act.policy import ActPlanner, load_checkpoint
+    from .episode import EpisodeRunner, RunnerConfig
+    from .expert import ScriptedExpert
+    from .motion import MotionExecutor
+    from .sim import Simulator
+    torch.set_num_threads(1)
+    sim = Simulator()
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
+                           RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps + 25))
+    planner = TakeoverPlanner(ActPlanner(load_checkpoint(checkpoint)), ScriptedExpert(), seed=spec.seed)
+    t0 = time.perf_counter()
+    written, policy_solved, expert_failed = 0, 0, 0
+    bar = tqdm(range(spec.episodes), desc="recovery", unit="ep", file=sys.stderr, disable=not progress)
+    try:
+        for i in bar:
+            seed, scene_cfg, vp = spec.episode_plan(i)
+            ep = runner.run(planner, seed, scene_cfg, vp, spec.density, demonstrator="expert-recovery",
+                            wrap_viewpoint=True, extra_metadata={"recovery_checkpoint": str(checkpoint)})
+            if planner.switch_step is None:
+                policy_solved += 1  # the policy reached the ideal view itself: nothing to correct
+            elif not ep.success:
+                expert_failed += 1
+            else:
+                write_episode(Path(spec.out) / f"episode_{i:04d}.hdf5", slice_episode(ep, planner.switch_step))
+                written += 1
+            bar.set_postfix(written=written, policy_solved=policy_solved)
+    finally:
+        sim.close()
+    return {"episodes": spec.episodes, "written": written, "policy_solved_before_takeover": policy_solved,
+            "expert_failed_after_takeover": expert_failed, "out": str(spec.out),
+            "wall_time_s": round(time.perf_counter() - t0, 1)}

@@ -1,0 +1,23 @@
+"""Recovery demonstrations: the expert takes over from where another planner left the camera."""
+import numpy as np
+
+from harvest_view_planning.baselines import RandomPlanner
+from harvest_view_planning.config import SceneConfig
+from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.expert import ScriptedExpert
+from harvest_view_planning.motion import MotionExecutor
+from harvest_view_planning.recovery import TakeoverPlanner, slice_episode
+
+
+def test_expert_takes_over_at_the_seeded_step_and_the_slice_is_its_part(sim):
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3, max_steps=75))
+    planner = TakeoverPlanner(RandomPlanner(seed=1), ScriptedExpert(), min_step=6, max_step=6)
+    ep = runner.run(planner, 7, SceneConfig(crop="pepper", occlusion="medium"), 0)
+    assert planner.switch_step == 6 and ep.success
+    part = slice_episode(ep, planner.switch_step)
+    assert part.length == ep.length - 6 and part.time_s[0] == 0.0
+    np.testing.assert_array_equal(part.camera_pose[0], ep.camera_pose[6])
+    assert part.metadata["takeover_step"] == 6
+    assert part.metadata["success_step"] == ep.metadata["success_step"] - 6
+    # The random walk moved the camera away from the start before the expert took over.
+    assert np.linalg.norm(ep.camera_pose[6][:3, 3] - ep.camera_pose[0][:3, 3]) > 0.005
