@@ -217,7 +217,7 @@ def _examples(shots, path: Path) -> Path:
         panels = []
         for which in ("initial", "final"):
             v = views[which]
-            img = draw_detections(v["rgb"], v["detections"], v["match"], v["target_box"], scale=0.6)
+            img = draw_detections(v["rgb"], v["detections"], v["match"], v["target_box"], scale=0.6, top_margin=20)
             conf = "target missed" if v["match"] is None else f"target {v['confidence']:.2f}"
             panels.append(label(img, f"{row['crop']} {row['seed']} {which}: {conf}, "
                                      f"visible {row[f'{which}_visible_fraction']:.2f}", scale=0.45))
