@@ -75,6 +75,17 @@ def slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
     return (np.sin((1 - s) * ang) * a + np.sin(s * ang) * b) / np.sin(ang)
 
 
+def path_schedule(travel_m: float, turn_rad: float, limits: MotionLimits, speed_fraction: float, ramp_s: float,
+                  dt: float) -> np.ndarray:
+    """Path parameters in (0, 1], one per control step, for a move of ``travel_m`` and
+    ``turn_rad`` on a smooth trapezoid whose plateau is ``speed_fraction`` of the limits."""
+    plateau = max(travel_m / (limits.max_linear_speed_mps * speed_fraction),
+                  turn_rad / (limits.max_angular_speed_rad_s * speed_fraction))
+    duration = max(plateau + ramp_s, 2 * dt)
+    n = int(np.ceil(duration / dt - 1e-9))
+    return smooth_trapezoid(n * dt, ramp_s, dt * np.arange(1, n + 1))
+
+
 @dataclass
 class ExpertPlan:
     start_step: int
@@ -230,12 +241,7 @@ class ScriptedExpert:
         # chord overestimates neither by much at these angles.
         travel = max(r0, r1) * np.arccos(np.clip(d0 @ d1, -1, 1)) + abs(r1 - r0)
         turn = rotation_angle(start[:3, :3].T @ goal[:3, :3])
-        f = self.config.speed_fraction
-        ramp = self.config.ramp_s
-        plateau = max(travel / (self.limits.max_linear_speed_mps * f), turn / (self.limits.max_angular_speed_rad_s * f))
-        duration = max(plateau + ramp, 2 * self.dt)
-        n = int(np.ceil(duration / self.dt - 1e-9))
-        s_k = smooth_trapezoid(n * self.dt, ramp, self.dt * np.arange(1, n + 1))
+        s_k = path_schedule(travel, turn, self.limits, self.config.speed_fraction, self.config.ramp_s, self.dt)
         poses = []
         for s in s_k:
             pos = target + (r0 + s * (r1 - r0)) * slerp(d0, d1, float(s))

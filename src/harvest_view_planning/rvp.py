@@ -43,7 +43,7 @@ import numpy as np
 
 from .camera import Intrinsics, camera_config_intrinsics
 from .errors import ConfigError
-from .expert import smooth_trapezoid
+from .expert import path_schedule
 from .geometry import invert_transform, look_at, rotation_angle, se3_exp, se3_log
 from .motion import MotionLimits
 
@@ -419,12 +419,7 @@ class RvpPlanner:
         """Straight line for the position, geodesic for the orientation, smooth trapezoid in time."""
         travel = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
         turn = rotation_angle(start[:3, :3].T @ goal[:3, :3])
-        f = self.config.speed_fraction
-        ramp = self.config.ramp_s
-        plateau = max(travel / (self.limits.max_linear_speed_mps * f), turn / (self.limits.max_angular_speed_rad_s * f))
-        duration = max(plateau + ramp, 2 * self.dt)
-        n = int(np.ceil(duration / self.dt - 1e-9))
-        s_k = smooth_trapezoid(n * self.dt, ramp, self.dt * np.arange(1, n + 1))
+        s_k = path_schedule(travel, turn, self.limits, self.config.speed_fraction, self.config.ramp_s, self.dt)
         xi = se3_log(invert_transform(start) @ goal)
         return [start @ se3_exp(s * xi) for s in s_k]
 
