@@ -11,17 +11,9 @@ import numpy as np
 
 from .crops import CROP_NAMES
 from .errors import HvpError
+from .jsonio import finite as _finite
 
 
-def _finite(obj):
-    """NaN and infinities are not JSON: write them as null."""
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def _print_json(obj) -> None:

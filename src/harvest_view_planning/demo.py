@@ -29,6 +29,7 @@ from .collect import CollectSpec
 from .config import SceneConfig
 from .episode import Episode
 from .errors import ConfigError
+from .jsonio import finite as _finite
 
 
 @dataclass
@@ -144,16 +145,6 @@ class EpisodeTrace:
 
 
 # --------------------------------------------------------------------------- files
-def _finite(obj):
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return _finite(obj.item())
-    return obj
 
 
 def write_results(out: str | Path, rows: list[dict], summary: dict) -> tuple[Path, Path]:

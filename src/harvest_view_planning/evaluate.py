@@ -20,6 +20,7 @@ import numpy as np
 
 from .collect import CollectSpec
 from .errors import HvpError
+from .jsonio import dumps
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -183,7 +184,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+        (out / "summary.json").write_text(dumps(summary, indent=2) + "\n")
         np.savez_compressed(out / "trajectories.npz", **trajectories)
         (out / "summary.md").write_text(markdown_table(summary))
     return summary

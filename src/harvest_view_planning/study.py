@@ -21,6 +21,7 @@ CHECKPOINT_NAME = "policy.pt"  # as act.train writes it (importing that would lo
 from .crops import CROP_NAMES
 from .dataset import episode_files
 from .errors import HvpError
+from .jsonio import dumps
 
 
 def _say(msg: str) -> None:
@@ -65,7 +66,7 @@ def _evaluate(ckpt: Path, out: Path, crop: str, scenes: int, seed: int, extra: d
     summary = evaluate(EvalSpec(planner="act", checkpoint=str(ckpt), scenes=scenes, seed=seed, crop=crop, out=out,
                                 training_seeds=seen))
     summary.update(extra)
-    summary_path.write_text(json.dumps(summary, indent=2, default=str))
+    summary_path.write_text(dumps(summary, indent=2) + "\n")
     return summary
 
 

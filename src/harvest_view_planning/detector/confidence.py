@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import HvpError
+from ..jsonio import finite as _finite
 from .boxes import MATCH_IOU, MIN_BOX_PIXELS, boxes_from_segmentation, match_target, projected_box
 
 DETECTED_AT = 0.25  # "detected" in the table: a matched score at least this (YOLO's default threshold)
@@ -172,14 +173,6 @@ def write_report(out: Path, rows: list[dict], summary: dict, shots) -> dict:
     return files
 
 
-def _finite(obj):
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def _bar_chart(summary: dict, path: Path) -> Path:
