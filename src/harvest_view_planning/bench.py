@@ -49,7 +49,7 @@ def run_benchmarks(quick: bool = False) -> dict:
     results: dict = {}
     sim = Simulator()
     try:
-        steps = tqdm(total=8, desc="bench", unit="part", file=__import__("sys").stderr)
+        steps = tqdm(total=10, desc="bench", unit="part", file=__import__("sys").stderr)
         t0 = time.perf_counter()
         resets = 2 if quick else 5
         for seed in range(resets):
@@ -96,6 +96,31 @@ def run_benchmarks(quick: bool = False) -> dict:
         results.update({k: pol[k] for k in ("policy_step_ms_p50", "policy_step_ms_p99", "parameters", "checkpoint_mb")})
         results["policy_checkpoint"] = "models/act_pepper50.pt" if SHIPPED.is_file() else "untrained default config"
         steps.update()
+        # One RVP-style planning iteration: fuse a depth image into the voxel map, then score
+        # every candidate viewpoint by ray casting and check the best ones' paths with the IK.
+        from .rvp import RvpPlanner
+        reset = sim.reset(1_000_000, SceneConfig(crop="pepper", occlusion="medium"), 0)
+        rvp = RvpPlanner()
+        frame = sim.render(policy_size=True)
+        pose, joints = sim.kinematics.fk(sim.joints), sim.joints
+
+        def plan_once():
+            rvp.reset(sim, reset)
+            rvp.integrate(frame.rgb, frame.depth, pose)
+            rvp.plan(pose, joints, 1)
+        _stats("rvp_plan_ms", _timeit(plan_once, 3 if quick else 10), results)
+        steps.update()
+        # The fruit detector on one 640x480 frame (letterboxed to its input), one thread.
+        import torch
+
+        from .detector.model import load_detector
+        from .detector.shipped import shipped_detector
+        torch.set_num_threads(1)
+        det = load_detector(shipped_detector())
+        big = sim.render().rgb
+        _stats("detector_ms", _timeit(lambda: det.detect(big), n), results)
+        results["detector_parameters"] = det.n_parameters
+        steps.update()
         steps.close()
     finally:
         sim.close()
@@ -112,6 +137,9 @@ ROWS = [
     ("Physics step (arm, 10 ms)", "physics_step_ms", "ms"),
     ("IK solve, camera pose near the seed (KDL LMA)", "ik_solve_ms", "ms"),
     ("ACT planner step, one CPU thread ({policy_checkpoint}, {parameters} parameters)", "policy_step_ms", "ms"),
+    ("RVP-style planning iteration (fuse one depth image, score all candidates, IK-check the path)", "rvp_plan_ms",
+     "ms"),
+    ("Fruit detector on a 640x480 frame, one CPU thread ({detector_parameters} parameters)", "detector_ms", "ms"),
 ]
 
 
