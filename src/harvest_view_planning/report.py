@@ -87,12 +87,30 @@ def table_one(runs: list[EvalRun]) -> str:
         lo, hi = s["success_rate_ci95"]
         scenes = s.get("scenes", {})
         where = f"{s['episodes']} unseen {scenes.get('crop', '')} (test seeds from {scenes.get('first_seed', '?')})"
-        lines.append(f"| {LABELS.get(run.planner, run.planner)} | {control} | {rate} | "
+        label = LABELS.get(run.planner, run.planner)
+        if run.planner == "act" and s.get("checkpoint"):
+            label = f"ACT (ours, {Path(s['checkpoint']).name if Path(s['checkpoint']).name != 'policy.pt' else Path(s['checkpoint']).parent.name})"
+        lines.append(f"| {label} | {control} | {rate} | "
                      f"{_fmt(s['mean_time_s'], '.2f', ' s')} (median {_fmt(s['median_time_s'], '.2f', ' s')}) | "
                      f"{s['successes']}/{s['episodes']} = {s['success_rate']:.0%} (95 % CI {lo:.0%}–{hi:.0%}) | "
                      f"{_fmt(s['mean_path_length_m'], '.2f', ' m')} | {_fmt(s['mean_joint_travel_rad'], '.1f', ' rad')} "
                      f"| {where} |")
     return "\n".join(lines) + "\n"
+
+
+def commands(runs: list[EvalRun]) -> str:
+    """The hvp evaluate command behind each row, from its summary."""
+    out = []
+    for run in runs:
+        s, sc = run.summary, run.summary.get("scenes", {})
+        ckpt = ""
+        if s.get("checkpoint"):
+            c = Path(s["checkpoint"])
+            ckpt = f" --checkpoint {os.path.relpath(c) if c.is_absolute() and Path.cwd() in c.parents else c}"
+        out.append(f"hvp evaluate --planner {s['planner']}{ckpt} --scenes {s['episodes']} "
+                   f"--seed {int(sc.get('first_seed', 1000000)) - 1000000} --crop {sc.get('crop', 'pepper')} "
+                   f"--out {run.folder}")
+    return "```\n" + "\n".join(out) + "\n```\n"
 
 
 def crop_table(runs: dict[str, EvalRun]) -> str:
@@ -140,7 +158,7 @@ def plot_success_vs_time(runs: list[EvalRun], path: Path) -> Path:
         ax.step(np.concatenate([[0.0], ts]), np.arange(len(ts) + 1) / n, where="post",
                 color=COLOURS.get(run.planner), label=f"{LABELS.get(run.planner, run.planner)}: {len(ts)}/{n}")
     ax.axvline(5.0, color="k", lw=0.8, ls=":")
-    ax.text(5.0, 0.02, " 50 steps at 10 Hz", fontsize=8)
+    ax.text(5.0, 1.0, " 5 s = 50 steps at 10 Hz", fontsize=8, va="top")
     ax.set_xscale("symlog", linthresh=5.0, linscale=2.0)
     ax.set_xlim(0, max(6.0, t_max * 1.1))
     ticks = [t for t in (0, 1, 2, 3, 4, 5, 10, 20, 50, 100) if t <= max(6.0, t_max * 1.1)]
@@ -278,7 +296,8 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
              "\nTime to the ideal view is simulated seconds from the first command to the first ideal step, "
              "over successful episodes; the RVP-style planner's own computing time beyond the 0.1 s control period "
              "counts, as the paper counts RVP's planning and motion. ACT, random and expert get 50 control steps "
-             "(5 s); RVP gets 50 planning iterations, each with its open-loop move (episodes capped at 120 s).\n"]
+             "(5 s); RVP gets 50 planning iterations, each with its open-loop move (episodes capped at 120 s).\n\n",
+             "Made by:\n\n", commands(loaded)]
     for fn, name, title in ((plot_success_vs_time, "report_success_vs_time.png", "Success vs time"),
                             (plot_time_distribution, "report_time_distribution.png", "Time distribution"),
                             (plot_trajectories, "report_trajectories.png", "Example camera paths")):
