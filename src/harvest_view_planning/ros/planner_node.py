@@ -65,6 +65,7 @@ class PlannerNode:
         self.tf_buffer = tf_buffer
         self._lock = threading.Lock()
         self._images = None  # (rgb, depth, stamp)
+        self._last_step_time = None  # ROS time of the last action
         self._prev_pose = None
         self._last_warning = ""
         self.state = "idle"
@@ -121,6 +122,7 @@ class PlannerNode:
         self.planner.reset(None, None)
         self.step = 0
         self._prev_pose = None
+        self._last_step_time = None
         self._t0 = rospy.Time.now()
         self.state = "running"
         self.message = ""
@@ -159,8 +161,11 @@ class PlannerNode:
             if images is None:
                 self._warn_once("waiting for synchronised colour and depth images")
                 return
+            now = rospy.Time.now()
+            if self._last_step_time is not None and now == self._last_step_time:
+                return  # the clock has not moved since the last step (a loaded machine caught up): one step per instant
             rgb, depth, stamp = images
-            age = (rospy.Time.now() - stamp).to_sec()
+            age = (now - stamp).to_sec()
             if age > self.config.max_image_age_s:
                 self._warn_once(f"newest image is {age:.2f} s old; waiting for fresh images")
                 return
@@ -168,7 +173,7 @@ class PlannerNode:
             if pose is None:
                 return
             dp = np.zeros(6) if self._prev_pose is None else delta_pose(self._prev_pose, pose)
-            obs = Observation(rgb, depth, dp, self.step, (rospy.Time.now() - self._t0).to_sec())
+            obs = Observation(rgb, depth, dp, self.step, (now - self._t0).to_sec(), camera_pose=pose)
             w0 = time.perf_counter()
             try:
                 twist = np.asarray(self.planner.act(obs), dtype=float)
@@ -179,7 +184,8 @@ class PlannerNode:
                 self._publish_state()
                 return
             self._prev_pose = pose
-            self.pub_action.publish(cv.view_action_msg(twist, rospy.Time.now(), self.config.camera_frame,
+            self._last_step_time = now
+            self.pub_action.publish(cv.view_action_msg(twist, now, self.config.camera_frame,
                                                        1.0 / self.config.rate_hz, self.step,
                                                        getattr(self.planner, "name", "planner")))
             self.step += 1
