@@ -24,7 +24,7 @@ APT_PACKAGES := python3-rospy python3-rosbag python3-rostest python3-roslaunch p
 
 CATKIN_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg srv/*.srv)
 
-.PHONY: setup apt demo test bench clean
+.PHONY: setup apt demo test bench model clean
 setup: apt $(STAMP)/venv $(STAMP)/catkin
 
 # Checks with dpkg-query (well under a second); installs only what is missing.
@@ -60,6 +60,17 @@ test: setup
 
 bench: setup
 	./env.sh hvp bench --write docs/BENCHMARKS.md
+
+# Remake models/act_pepper_dagger.pt (about an hour on 2 CPU cores, one thread per job): 100
+# expert demonstrations; a 50-demonstration policy; 100 recovery episodes in which the expert
+# takes over from where that policy brought the camera; then a policy on both. Deterministic.
+model: setup
+	./env.sh hvp collect --episodes 100 --seed 0 --crop pepper --out data/pepper100
+	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper100 --max-episodes 50 --out runs/pepper50 --steps 6000 --seed 0
+	OMP_NUM_THREADS=1 ./env.sh hvp collect --recovery runs/pepper50/policy.pt --episodes 100 --seed 1000 --crop pepper --out data/recovery100
+	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper100 --data data/recovery100 --out runs/dagger200 --steps 6000 --seed 0
+	cp runs/dagger200/policy.pt models/act_pepper_dagger.pt
+	cp runs/dagger200/metrics.json models/act_pepper_dagger.metrics.json
 
 clean:
 	rm -rf $(WS) $(STAMP) out

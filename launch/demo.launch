@@ -22,7 +22,7 @@
   <arg name="density" default="0" doc="initial viewpoints on the cap; 0 = the test density (72); viewpoint i is wrapped modulo the scene's count"/>
   <arg name="max_steps" default="50" doc="step budget of one episode (10 Hz: 5 s)"/>
   <arg name="planner" default="act" doc="act (the learned policy) or random (a seeded random walk)"/>
-  <arg name="checkpoint" default="" doc="ACT checkpoint file (absolute path); empty = the shipped models/act_pepper50.pt"/>
+  <arg name="checkpoint" default="" doc="ACT checkpoint file (absolute path); empty = the shipped models/act_pepper_dagger.pt"/>
   <arg name="out_dir" default="$(env PWD)/out/demo" doc="folder for the pictures, trajectories.png, episodes.csv and summary.json (absolute path)"/>
   <arg name="rviz" default="false" doc="open RViz with rviz/view_planning.rviz (needs rviz and a display; otherwise the demo runs headless and says so)"/>
   <arg name="record" default="false" doc="write a rosbag of the whole run (every topic) into bag_dir"/>

@@ -6,7 +6,7 @@
 -->
 <launch>
   <arg name="planner" default="act" doc="act (the learned policy) or random (a seeded random walk)"/>
-  <arg name="checkpoint" default="" doc="ACT checkpoint file; empty = the shipped models/act_pepper50.pt"/>
+  <arg name="checkpoint" default="" doc="ACT checkpoint file; empty = the shipped models/act_pepper_dagger.pt"/>
   <arg name="rate" default="10.0" doc="control rate, Hz (simulated time under use_sim_time)"/>
   <arg name="max_steps" default="50" doc="step budget of one episode"/>
   <arg name="autostart" default="true" doc="start as soon as images and tf arrive (else call planner/start)"/>

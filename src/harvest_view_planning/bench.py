@@ -94,7 +94,7 @@ def run_benchmarks(quick: bool = False) -> dict:
         from .act.shipped import SHIPPED
         pol = benchmark_policy_step(SHIPPED if SHIPPED.is_file() else None, n=50 if quick else 300)
         results.update({k: pol[k] for k in ("policy_step_ms_p50", "policy_step_ms_p99", "parameters", "checkpoint_mb")})
-        results["policy_checkpoint"] = "models/act_pepper50.pt" if SHIPPED.is_file() else "untrained default config"
+        results["policy_checkpoint"] = f"models/{SHIPPED.name}" if SHIPPED.is_file() else "untrained default config"
         steps.update()
         # One RVP-style planning iteration: fuse a depth image into the voxel map, then score
         # every candidate viewpoint by ray casting and check the best ones' paths with the IK.
