@@ -575,7 +575,8 @@ def build_parser() -> argparse.ArgumentParser:
     sk.add_argument("--demos", type=int, default=50)
     sk.add_argument("--out", default="runs/study_crops")
     for q in (sc, sk):
-        q.add_argument("--steps", type=int, default=None, help="training steps (default: config/act.yaml's 6000)")
+        q.add_argument("--steps", type=int, default=6000,
+                       help="training steps (default 6000, as every published checkpoint here)")
         q.add_argument("--scenes", type=int, default=None, help="test scenes per evaluation (default 100 curve, 50 crops)")
         q.add_argument("--seed", type=int, default=0, help="first train scene and first test scene offset")
         q.add_argument("--json", action="store_true")
