@@ -8,8 +8,9 @@ IK verdict, the simulator's ground truth) and turns it into the same
 :func:`~harvest_view_planning.evaluate.episode_row` and
 :func:`~harvest_view_planning.evaluate.summarise` give rows and summaries with exactly the
 fields of ``hvp evaluate``. A run folder holds ``episodes.csv``, ``summary.json``,
-``episode_NN_scene_S.png`` (before/after) and ``trajectories.png``; :func:`read_results` reads
-the first two back (for ``hvp evaluate --ros`` and the tests).
+``episode_NN_scene_S.png`` (before/after) and ``trajectories.png``; the first two are written
+and read back by :func:`evaluate.write_results` / :func:`evaluate.read_results`, as for
+``hvp evaluate``.
 
 Episode plan: episode ``i`` is episode ``first_episode + i`` of
 ``CollectSpec(episodes, seed, crop, occlusion, split="test")``, at the test viewpoint density
@@ -17,8 +18,6 @@ with the viewpoint index wrapped modulo the scene's count, as :func:`evaluate.ev
 """
 from __future__ import annotations
 
-import csv
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +28,6 @@ from .collect import CollectSpec
 from .config import SceneConfig
 from .episode import Episode
 from .errors import ConfigError
-from .jsonio import finite as _finite
 
 
 @dataclass
@@ -145,39 +143,6 @@ class EpisodeTrace:
 
 
 # --------------------------------------------------------------------------- files
-
-
-def write_results(out: str | Path, rows: list[dict], summary: dict) -> tuple[Path, Path]:
-    """episodes.csv (one row per episode, evaluate.episode_row's fields) and summary.json
-    (NaN written as null)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path, json_path = out / "episodes.csv", out / "summary.json"
-    with open(csv_path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    json_path.write_text(json.dumps(_finite(summary), indent=2, default=str, allow_nan=False) + "\n")
-    return csv_path, json_path
-
-
-def read_results(out: str | Path) -> tuple[list[dict], dict]:
-    """(rows with typed values, summary) of a run folder written by :func:`write_results`."""
-    out = Path(out)
-    types = {"seed": int, "viewpoint": int, "steps": int, "ik_failures": int,
-             "success": lambda v: v == "True"}
-    rows = []
-    with open(out / "episodes.csv", newline="") as f:
-        for r in csv.DictReader(f):
-            rows.append({k: types.get(k, _float_or_str)(v) for k, v in r.items()})
-    return rows, json.loads((out / "summary.json").read_text())
-
-
-def _float_or_str(v: str):
-    try:
-        return float(v)
-    except ValueError:
-        return v
 
 
 # --------------------------------------------------------------------------- pictures

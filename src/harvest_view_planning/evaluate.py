@@ -179,12 +179,40 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
                "wall_time_s": round(time.perf_counter() - t0, 1)}
     if spec.out:
         out = Path(spec.out)
-        out.mkdir(parents=True, exist_ok=True)
-        with open(out / "episodes.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        (out / "summary.json").write_text(dumps(summary, indent=2) + "\n")
+        write_results(out, rows, summary)
         np.savez_compressed(out / "trajectories.npz", **trajectories)
         (out / "summary.md").write_text(markdown_table(summary))
     return summary
+
+
+def write_results(out: str | Path, rows: list[dict], summary: dict) -> tuple[Path, Path]:
+    """episodes.csv (one row per episode, evaluate.episode_row's fields) and summary.json
+    (NaN written as null)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, json_path = out / "episodes.csv", out / "summary.json"
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    json_path.write_text(dumps(summary, indent=2) + "\n")
+    return csv_path, json_path
+
+
+def read_results(out: str | Path) -> tuple[list[dict], dict]:
+    """(rows with typed values, summary) of a run folder written by :func:`write_results`."""
+    out = Path(out)
+    types = {"seed": int, "viewpoint": int, "steps": int, "ik_failures": int,
+             "success": lambda v: v == "True"}
+    rows = []
+    with open(out / "episodes.csv", newline="") as f:
+        for r in csv.DictReader(f):
+            rows.append({k: types.get(k, _float_or_str)(v) for k, v in r.items()})
+    return rows, json.loads((out / "summary.json").read_text())
+
+
+def _float_or_str(v: str):
+    try:
+        return float(v)
+    except ValueError:
+        return v

@@ -6,8 +6,6 @@ episodes.csv and trajectories.npz. Nothing is typed in except the paper's own fi
 """
 from __future__ import annotations
 
-import csv
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -16,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import HvpError
+from .evaluate import read_results
 
 # Li & Kasaei, Table I (15 occluded test scenes, pepper): what they report.
 PAPER = {
@@ -41,25 +40,13 @@ class EvalRun:
         return self.summary["planner"]
 
 
-def _num(v: str):
-    if v in ("True", "False"):
-        return v == "True"
-    try:
-        f = float(v)
-    except ValueError:
-        return v
-    return int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
-
-
 def load_run(folder: str | Path) -> EvalRun:
     folder = Path(folder)
     summary_path, csv_path = folder / "summary.json", folder / "episodes.csv"
     if not summary_path.is_file() or not csv_path.is_file():
         raise HvpError(f"{folder} is not an evaluation folder (no summary.json / episodes.csv); "
                        f"make one with `hvp evaluate ... --out {folder}`")
-    summary = json.loads(summary_path.read_text())
-    with open(csv_path, newline="") as f:
-        rows = [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    rows, summary = read_results(folder)
     traj_path = folder / "trajectories.npz"
     trajectories = dict(np.load(traj_path)) if traj_path.is_file() else {}
     return EvalRun(folder, summary, rows, trajectories)

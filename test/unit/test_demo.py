@@ -5,8 +5,8 @@ import pytest
 
 from harvest_view_planning.collect import CollectSpec
 from harvest_view_planning.config import SceneConfig
-from harvest_view_planning.demo import (DemoSpec, EpisodeTrace, before_after_picture, read_results, trajectory_plot,
-                                        write_results)
+from harvest_view_planning.demo import DemoSpec, EpisodeTrace, before_after_picture, trajectory_plot
+from harvest_view_planning.evaluate import read_results, write_results
 from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
 from harvest_view_planning.errors import HvpError
 from harvest_view_planning.evaluate import episode_row, summarise

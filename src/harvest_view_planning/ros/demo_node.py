@@ -35,9 +35,9 @@ from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, 
 from harvest_view_planning.srv import ResetScene
 
 from ..config import ConfigError, SimConfig
-from ..demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot, write_results
+from ..demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot
 from ..errors import HvpError
-from ..evaluate import episode_row, summarise
+from ..evaluate import episode_row, summarise, write_results
 from ..images import write_png
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as cv

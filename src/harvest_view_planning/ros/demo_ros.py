@@ -16,7 +16,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..demo import read_results
+from ..evaluate import read_results
 from ..errors import HvpError
 
 #: Lines of roslaunch's output worth repeating when the launch fails.
