@@ -293,15 +293,8 @@ def cmd_train(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from .evaluate import EvalSpec, evaluate
-    training = set()
-    if args.planner == "act":
-        from .act.policy import load_checkpoint
-        from .act.shipped import shipped_checkpoint
-        ckpt = args.checkpoint or str(shipped_checkpoint())
-        meta = getattr(load_checkpoint(ckpt), "extra", {}) or {}
-        training = set(int(s) for s in meta.get("train_seeds", []))
-        args.checkpoint = ckpt
+    from .evaluate import EvalSpec, evaluate, training_seeds
+    training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros:
         return _evaluate_ros(args, training)
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,

@@ -91,6 +91,18 @@ def markdown_table(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def training_seeds(planner: str, checkpoint: str | None) -> tuple[set, str | None]:
+    """Scenes an ACT checkpoint was trained on (evaluation refuses them) and the checkpoint path
+    (the shipped one when none is given); other planners learned from no scenes."""
+    if planner != "act":
+        return set(), checkpoint
+    from .act.policy import load_checkpoint
+    from .act.shipped import shipped_checkpoint
+    ckpt = checkpoint or str(shipped_checkpoint())
+    meta = getattr(load_checkpoint(ckpt), "extra", {}) or {}
+    return set(int(s) for s in meta.get("train_seeds", [])), ckpt
+
+
 def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_views: int = 50):
     if name == "expert":
         from .expert import ScriptedExpert
@@ -154,6 +166,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
                            RunnerConfig(max_steps=spec.runner_max_steps, record_images=False))
     rows = []
     trajectories = {}
+    t_bw = np.linalg.inv(sim.robot.fk(np.zeros(6), "base_link", base="world"))  # world -> base_link
     t0 = time.perf_counter()
     bar = tqdm(range(spec.scenes), desc=f"evaluate {spec.planner}", unit="ep", file=sys.stderr, disable=not progress)
     try:
@@ -164,7 +177,6 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
             ep = runner.run(planner, seed, scene_cfg, vp, density, wrap_viewpoint=True)
             rows.append(episode_row(ep))
             # For the report's pictures: the camera's path and (ground truth) the fruit, in base_link.
-            t_bw = np.linalg.inv(sim.robot.fk(np.zeros(6), "base_link", base="world"))
             trajectories[f"camera_{seed}"] = ep.camera_pose[:, :3, 3].astype(np.float32)
             trajectories[f"target_{seed}"] = (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]
             if on_episode is not None:

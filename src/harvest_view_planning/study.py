@@ -56,12 +56,8 @@ def _evaluate(ckpt: Path, out: Path, crop: str, scenes: int, seed: int, extra: d
         if summary.get("episodes") == scenes:
             _say(f"{out}: already evaluated")
             return summary
-    import torch
-
-    from .act.policy import load_checkpoint
-    from .evaluate import EvalSpec, evaluate
-    torch.set_num_threads(1)
-    seen = set(int(s) for s in (load_checkpoint(ckpt).extra or {}).get("train_seeds", []))
+    from .evaluate import EvalSpec, evaluate, training_seeds
+    seen, _ = training_seeds("act", str(ckpt))
     _say(f"evaluating {ckpt} on {scenes} unseen {crop} scenes -> {out}")
     summary = evaluate(EvalSpec(planner="act", checkpoint=str(ckpt), scenes=scenes, seed=seed, crop=crop, out=out,
                                 training_seeds=seen))

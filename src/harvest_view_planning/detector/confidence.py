@@ -68,22 +68,11 @@ def view_confidence(world, t_world_cam: np.ndarray, detector, width: int, height
             "confidence": 0.0 if idx is None else float(dets[idx].score)}
 
 
-def training_seeds(planner: str, checkpoint: str | None) -> tuple[set, str | None]:
-    """Scenes an ACT checkpoint was trained on (evaluation refuses them) and the checkpoint path."""
-    if planner != "act":
-        return set(), checkpoint
-    from ..act.policy import load_checkpoint
-    from ..act.shipped import shipped_checkpoint
-    ckpt = checkpoint or str(shipped_checkpoint())
-    meta = getattr(load_checkpoint(ckpt), "extra", {}) or {}
-    return set(int(s) for s in meta.get("train_seeds", [])), ckpt
-
-
 def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
     """Run the episodes, score both ends of each; writes the report into ``spec.out`` if set."""
     import torch
 
-    from ..evaluate import EvalSpec, episode_row, evaluate
+    from ..evaluate import EvalSpec, episode_row, evaluate, training_seeds
     from .model import load_detector
     from .shipped import shipped_detector
     torch.set_num_threads(1)
