@@ -132,6 +132,13 @@ def _plt():
     return plt
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path)
+    _plt().close(fig)
+    return path
+
+
 def plot_success_vs_time(runs: list[EvalRun], path: Path) -> Path:
     """Fraction of episodes at the ideal view by simulated time (a survival curve)."""
     plt = _plt()
@@ -158,10 +165,7 @@ def plot_success_vs_time(runs: list[EvalRun], path: Path) -> Path:
     ax.set_title("Success vs time on the unseen test scenes")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_time_distribution(runs: list[EvalRun], path: Path) -> Path:
@@ -191,10 +195,7 @@ def plot_time_distribution(runs: list[EvalRun], path: Path) -> Path:
     ax.set_xlabel("simulated s to the ideal view (successes), log scale; triangle = mean")
     ax.set_title("Time distribution")
     ax.grid(alpha=0.3, axis="x")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_trajectories(runs: list[EvalRun], path: Path, n: int = 3) -> Path:
@@ -229,10 +230,7 @@ def plot_trajectories(runs: list[EvalRun], path: Path, n: int = 3) -> Path:
         axes[1, j].set_title("side view")
         axes[0, j].legend(fontsize=7, loc="best")
     fig.suptitle("Camera paths (dot = start, star = end, red = fruit)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
@@ -254,10 +252,7 @@ def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
     ax.set_title(f"Success vs number of demonstrations ({points[0][1].summary['episodes']} test scenes each)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 # --------------------------------------------------------------------------- the report

@@ -96,10 +96,11 @@ class VoxelMap:
     """Log-odds occupancy on a dense cube, plus ROI marks. ``observed`` tells unknown voxels
     (never touched by a ray) from ones that are uncertain after observation."""
 
-    def __init__(self, centre: np.ndarray, size_m: float, voxel_m: float, config: RvpConfig | None = None):
-        self.config = config or RvpConfig(voxel_m=voxel_m, map_size_m=size_m)
-        self.voxel_m = float(voxel_m)
-        self.n = int(np.ceil(size_m / voxel_m))
+    def __init__(self, centre: np.ndarray, config: RvpConfig | None = None):
+        """A cube of ``config.map_size_m`` at ``config.voxel_m`` resolution centred on ``centre``."""
+        self.config = config or RvpConfig()
+        self.voxel_m = float(self.config.voxel_m)
+        self.n = int(np.ceil(self.config.map_size_m / self.voxel_m))
         self.origin = np.asarray(centre, float) - 0.5 * self.n * self.voxel_m  # corner of voxel (0, 0, 0)
         shape = (self.n,) * 3
         self.log_odds = np.zeros(shape, np.float32)
@@ -307,7 +308,7 @@ class RvpPlanner:
             self.roi_centre = self._first_roi(fruit, pts, d, valid, rays, t_base_cam)
             self.roi_anchor = self.roi_centre.copy()
         if self.map is None:
-            self.map = VoxelMap(self.roi_centre, cfg.map_size_m, cfg.voxel_m, cfg)
+            self.map = VoxelMap(self.roi_centre, cfg)
         # The gate stays where the fruit was first found, so the ROI cannot creep onto a neighbour.
         gate = cfg.roi_gate_factor * self.fruit_size_m
         roi_pts = pts[fruit]

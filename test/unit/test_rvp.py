@@ -9,7 +9,7 @@ CFG = RvpConfig(voxel_m=0.01, map_size_m=0.4)
 
 
 def _map() -> VoxelMap:
-    return VoxelMap(np.zeros(3), CFG.map_size_m, CFG.voxel_m, CFG)
+    return VoxelMap(np.zeros(3), CFG)
 
 
 def _observe_wall(m: VoxelMap, x: float, times: int = 3) -> None:
