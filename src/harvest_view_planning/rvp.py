@@ -305,7 +305,7 @@ class RvpPlanner:
         pts = pts_cam @ r.T + t
         fruit = fruit_mask(rgb, self.fruit_rgb, cfg.hue_tolerance_deg, cfg.min_saturation, cfg.min_value) & valid
         if self.roi_centre is None:
-            self.roi_centre = self._first_roi(fruit, pts, d, valid, rays, t_base_cam)
+            self.roi_centre = self._first_roi(fruit, pts, d, valid, t_base_cam)
             self.roi_anchor = self.roi_centre.copy()
         if self.map is None:
             self.map = VoxelMap(self.roi_centre, cfg)
@@ -326,7 +326,7 @@ class RvpPlanner:
             away = surface - t
             self.roi_centre = surface + 0.6 * self.fruit_size_m * away / max(np.linalg.norm(away), 1e-9)
 
-    def _first_roi(self, fruit, pts, d, valid, rays, t_base_cam) -> np.ndarray:
+    def _first_roi(self, fruit, pts, d, valid, t_base_cam) -> np.ndarray:
         """The fruit-coloured blob nearest the image centre; without one, a point just behind
         whatever the optical axis hits (the initial views are aimed at the fruit)."""
         import cv2
