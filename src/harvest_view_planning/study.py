@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-CHECKPOINT_NAME = "policy.pt"  # as act.train writes it (importing that would load torch)
+from .act.config import CHECKPOINT_NAME
 from .crops import CROP_NAMES
 from .dataset import episode_files
 from .errors import HvpError

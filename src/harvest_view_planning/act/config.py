@@ -17,6 +17,8 @@ from ..config import load_config, require
 #: Dimensions of the pose change Δp and of an action (x, y, z, roll, pitch, yaw).
 STATE_DIM = 6
 ACTION_DIM = 6
+#: The checkpoint file hvp train writes into its run folder (here, so torch-free code can name it).
+CHECKPOINT_NAME = "policy.pt"
 
 
 def _is_int(v) -> bool:

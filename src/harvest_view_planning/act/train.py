@@ -23,10 +23,9 @@ import torch
 from ..config import load_config
 from ..dataset import DatasetError, EpisodeData, load_dataset
 from ..errors import ConfigError
-from .config import ACTConfig
+from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
 
-CHECKPOINT_NAME = "policy.pt"
 LOSS_PLOT_NAME = "loss.png"
 METRICS_NAME = "metrics.json"
 
