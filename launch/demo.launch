@@ -20,8 +20,9 @@
   <arg name="crop" default="pepper" doc="pepper, tomato, apple, orange, lemon, banana, strawberry, peach, eggplant, or all (the nine in turn)"/>
   <arg name="occlusion" default="mixed" doc="light, medium, heavy, or mixed (in turn, as hvp evaluate)"/>
   <arg name="density" default="0" doc="initial viewpoints on the cap; 0 = the test density (72); viewpoint i is wrapped modulo the scene's count"/>
-  <arg name="max_steps" default="50" doc="step budget of one episode (10 Hz: 5 s)"/>
-  <arg name="planner" default="act" doc="act (the learned policy) or random (a seeded random walk)"/>
+  <arg name="max_steps" default="50" doc="step budget of one episode (10 Hz: 5 s); for rvp give about 1200 (hvp evaluate --ros does)"/>
+  <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline) or random (a seeded random walk)"/>
+  <arg name="max_views" default="50" doc="rvp: planning iterations per episode"/>
   <arg name="checkpoint" default="" doc="ACT checkpoint file (absolute path); empty = the shipped models/act_pepper_dagger.pt"/>
   <arg name="out_dir" default="$(env PWD)/out/demo" doc="folder for the pictures, trajectories.png, episodes.csv and summary.json (absolute path)"/>
   <arg name="rviz" default="false" doc="open RViz with rviz/view_planning.rviz (needs rviz and a display; otherwise the demo runs headless and says so)"/>
@@ -45,6 +46,8 @@
     <arg name="planner" value="$(arg planner)"/>
     <arg name="checkpoint" value="$(arg checkpoint)"/>
     <arg name="max_steps" value="$(arg max_steps)"/>
+    <arg name="max_views" value="$(arg max_views)"/>
+    <arg name="crop" value="$(eval 'pepper' if arg('crop') == 'all' else arg('crop'))"/>
     <arg name="autostart" value="false"/>
     <arg name="image_width" value="$(arg width)"/>
     <arg name="image_height" value="$(arg height)"/>

@@ -5,10 +5,12 @@
   realsense2_camera) and include ik.launch with command_topic set to the arm's trajectory topic.
 -->
 <launch>
-  <arg name="planner" default="act" doc="act (the learned policy) or random (a seeded random walk)"/>
+  <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline: also reads camera/color/camera_info, joint_states, view_planner/ik_status) or random (a seeded random walk)"/>
   <arg name="checkpoint" default="" doc="ACT checkpoint file; empty = the shipped models/act_pepper_dagger.pt"/>
   <arg name="rate" default="10.0" doc="control rate, Hz (simulated time under use_sim_time)"/>
-  <arg name="max_steps" default="50" doc="step budget of one episode"/>
+  <arg name="max_steps" default="50" doc="step budget of one episode (commands at the control rate)"/>
+  <arg name="max_views" default="50" doc="rvp: planning iterations per episode, each followed by an open-loop move (give it max_steps of about 1200)"/>
+  <arg name="crop" default="pepper" doc="rvp: the crop whose fruit colour and size it looks for (view_planner/episode/crop overrides it per episode)"/>
   <arg name="autostart" default="true" doc="start as soon as images and tf arrive (else call planner/start)"/>
   <arg name="use_stop_rule" default="true" doc="end the episode when the planner's actions stay small"/>
   <arg name="color_topic" default="camera/color/image_raw" doc="colour image (rgb8 or bgr8)"/>
@@ -22,6 +24,8 @@
     <param name="checkpoint" value="$(arg checkpoint)"/>
     <param name="rate_hz" value="$(arg rate)"/>
     <param name="max_steps" value="$(arg max_steps)"/>
+    <param name="max_views" value="$(arg max_views)"/>
+    <param name="crop" value="$(arg crop)"/>
     <param name="autostart" value="$(arg autostart)"/>
     <param name="use_stop_rule" value="$(arg use_stop_rule)"/>
     <param name="image_width" value="$(arg image_width)"/>

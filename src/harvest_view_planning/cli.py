@@ -320,25 +320,34 @@ def cmd_evaluate(args) -> int:
 def _evaluate_ros(args, training: set) -> int:
     """hvp evaluate --ros: the same episodes through the live graph (demo.launch on a private
     master: sim_node, robot_state_publisher, ik_node, planner_node, demo_node judging each
-    episode by the simulator's ground truth), at full speed rather than paced to the wall clock."""
+    episode by the simulator's ground truth). ACT and random run at full speed; RVP runs paced to
+    the wall clock, so that its planning time passes in simulated time as the in-process runner
+    counts it (the arm waits while it plans)."""
     from .collect import CollectSpec
-    from .evaluate import markdown_table
+    from .evaluate import RVP_MAX_CONTROL_STEPS, markdown_table
     from .ros.demo_ros import run_demo_launch
-    if args.planner not in ("act", "random"):
-        raise HvpError(f"--ros runs the planners planner_node hosts (act, random), not {args.planner!r}; "
-                       "run it in-process (without --ros)")
+    if args.planner not in ("act", "rvp", "random"):
+        raise HvpError(f"--ros runs the planners planner_node hosts (act, rvp, random), not {args.planner!r}: the "
+                       "expert needs the simulator's ground truth; run it in-process (without --ros)")
     plan = CollectSpec(episodes=args.scenes, seed=args.seed, crop=args.crop, occlusion=args.occlusion, split="test")
     seen = sorted({plan.episode_plan(i)[0] for i in range(args.scenes)} & training)
     if seen:
         raise HvpError(f"scene {seen[0]} is in the checkpoint's training data; evaluation refuses it")
     out = Path(args.out or "out/evaluate_ros")
+    rvp = args.planner == "rvp"
     launch_args = {"episodes": args.scenes, "seed": args.seed, "crop": args.crop, "occlusion": args.occlusion,
-                   "density": args.density or 0, "max_steps": args.max_steps, "planner": args.planner,
+                   "density": args.density or 0, "planner": args.planner,
+                   "max_steps": RVP_MAX_CONTROL_STEPS if rvp else args.max_steps, "max_views": args.max_steps,
                    "checkpoint": str(Path(args.checkpoint).resolve()) if args.checkpoint else "",
-                   "real_time_factor": 0}
+                   "real_time_factor": 1 if rvp else 0, "episode_timeout": 600 if rvp else 180,
+                   "width": args.width, "height": args.height}
     result = run_demo_launch(out, launch_args, private_master=True, echo=False,
-                             timeout_s=600 + 120 * args.scenes)
+                             timeout_s=600 + (660 if rvp else 120) * args.scenes)
     summary = {**result["summary"], "ros": True, "wall_time_s": result["wall_time_s"]}
+    if rvp:  # as in-process: max_steps counts RVP's planning iterations
+        from .jsonio import dumps
+        summary.update(max_steps=args.max_steps, runner_max_steps=RVP_MAX_CONTROL_STEPS)
+        (Path(result["out"]) / "summary.json").write_text(dumps(summary, indent=2) + "\n")
     if args.json:
         _print_json(summary)
     else:
@@ -534,7 +543,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "its open-loop move (episodes capped at 120 s)")
     e.add_argument("--out", default=None, help="folder for episodes.csv and summary.json")
     e.add_argument("--ros", action="store_true",
-                   help="through the live ROS graph (demo.launch on a private master; act or random)")
+                   help="through the live ROS graph (demo.launch on a private master; act, rvp or random)")
+    e.add_argument("--width", type=int, default=128,
+                   help="--ros: published image width (default 128, the in-process size, so that both paths see "
+                        "the same pixels; 640 for RealSense-sized frames the planners resize)")
+    e.add_argument("--height", type=int, default=96, help="--ros: published image height (default 96)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate)
 

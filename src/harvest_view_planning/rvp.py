@@ -78,8 +78,12 @@ class RvpConfig:
     speed_fraction: float = 0.95
     ramp_s: float = 0.3
     seed: int = 0
+    work_width: int = 128  # images are fused at this size (larger ones, e.g. a RealSense's, are resized)
+    work_height: int = 96
 
     def __post_init__(self):
+        if self.work_width < 16 or self.work_height < 12:
+            raise ConfigError(f"rvp work size must be at least 16x12, got {self.work_width}x{self.work_height}")
         if not 0.002 <= self.voxel_m <= 0.05:
             raise ConfigError(f"rvp voxel_m must be in [0.002, 0.05], got {self.voxel_m}")
         if self.map_size_m / self.voxel_m > 200:
@@ -90,6 +94,13 @@ class RvpConfig:
             raise ConfigError(f"rvp max_views must be >= 1, got {self.max_views}")
         self.radii_m = tuple(float(r) for r in self.radii_m)
         self.gain_rays = tuple(int(v) for v in self.gain_rays)
+
+
+def scale_intrinsics(k: Intrinsics, width: int, height: int) -> Intrinsics:
+    """The same camera seen through an image resized to ``width`` x ``height`` (ROS pixel
+    convention: the centre of the top-left pixel is (0, 0))."""
+    sx, sy = width / k.width, height / k.height
+    return Intrinsics(width, height, k.fx * sx, k.fy * sy, (k.cx + 0.5) * sx - 0.5, (k.cy + 0.5) * sy - 0.5)
 
 
 class VoxelMap:
@@ -242,22 +253,37 @@ class RvpPlanner:
         self.dt = 1.0 / control_rate_hz
         self.map: VoxelMap | None = None
         self.move: RvpMove | None = None
-        self.views = 0
-        self.stopped = False
         self.roi_centre: np.ndarray | None = None
         self.roi_anchor: np.ndarray | None = None
         self.history: list[dict] = []
+        self._forget()
 
     # ----------------------------------------------------------------- Planner API
     def reset(self, sim, reset) -> None:
         """Keeps only what a real RVP is configured with: the robot's kinematics, the camera
-        intrinsics, and the crop's nominal fruit colour and size (never the scene itself)."""
-        self.kinematics = sim.kinematics
-        self.intrinsics = camera_config_intrinsics(sim.config.camera, policy=True)
-        crop = reset.scene.crop
+        intrinsics, and the crop's nominal fruit colour and size (never the scene itself).
+        ``reset(None, None)`` only forgets the last episode; :meth:`begin` must follow."""
+        self._forget()
+        if sim is not None:
+            self.begin(sim.kinematics, camera_config_intrinsics(sim.config.camera, policy=True), reset.scene.crop,
+                       int(reset.scene.seed))
+
+    def begin(self, kinematics, camera: Intrinsics, crop, episode_seed: int = 0) -> None:
+        """Start an episode from what a real arm has (planner_node calls this): the arm's
+        kinematics, the camera's intrinsics (camera_info; images of that size), the crop (a
+        :class:`~harvest_view_planning.crops.CropSpec`: nominal colour and size) and a seed for
+        the frontier sampling."""
+        self._forget()
+        self.kinematics = kinematics
+        self.camera = camera
+        self.intrinsics = scale_intrinsics(camera, self.config.work_width, self.config.work_height)
         self.fruit_rgb = crop.rgb
         self.fruit_size_m = max(crop.radius_m, 0.5 * crop.length_m)
-        self.rng = np.random.default_rng([self.config.seed, int(reset.scene.seed)])
+        self.rng = np.random.default_rng([self.config.seed, int(episode_seed)])
+        self._ready = True
+
+    def _forget(self) -> None:
+        self._ready = False
         self.map = None
         self.move = None
         self.views = 0
@@ -269,6 +295,8 @@ class RvpPlanner:
     def act(self, obs) -> np.ndarray:
         if self.stopped:
             return np.zeros(6)
+        if not self._ready:
+            raise ValueError("the RVP planner was not started: reset() with the simulator, or begin()")
         if obs.camera_pose is None or obs.joints is None:
             raise ValueError("the RVP planner needs the camera pose and the joint angles in each observation")
         current = obs.camera_pose
@@ -280,7 +308,7 @@ class RvpPlanner:
                 return se3_log(invert_transform(current) @ self.move.waypoints[k]) / self.dt
             self.move = None  # arrived: the open-loop move is over
         # Perceive, then plan the next viewpoint.
-        self.integrate(obs.rgb, obs.depth, current)
+        self.integrate(*self._work_images(obs.rgb, obs.depth), current)
         if self.views >= self.config.max_views:
             self.stopped = True
             return np.zeros(6)
@@ -293,6 +321,18 @@ class RvpPlanner:
 
     def done(self) -> bool:
         return self.stopped
+
+    def _work_images(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cam, k = self.camera, self.intrinsics
+        if rgb.shape[:2] != (cam.height, cam.width) or depth.shape[:2] != (cam.height, cam.width):
+            raise ValueError(f"the RVP planner was started for {cam.width}x{cam.height} images, got "
+                             f"{rgb.shape[1]}x{rgb.shape[0]} colour and {depth.shape[1]}x{depth.shape[0]} depth")
+        if (cam.width, cam.height) == (k.width, k.height):
+            return rgb, depth
+        import cv2
+        size = (k.width, k.height)
+        return (cv2.resize(rgb, size, interpolation=cv2.INTER_AREA),
+                cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST))  # no invented surfaces at edges
 
     # ----------------------------------------------------------------- perception
     def integrate(self, rgb: np.ndarray, depth: np.ndarray, t_base_cam: np.ndarray) -> None:

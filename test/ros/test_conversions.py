@@ -50,6 +50,15 @@ def test_camera_info_is_consistent_with_the_intrinsics():
     assert abs(k.vfov_deg - 42.0) < 1e-9
 
 
+def test_camera_info_reads_back_as_intrinsics_and_an_empty_one_is_refused():
+    import pytest
+    from sensor_msgs.msg import CameraInfo
+    k = intrinsics(640, 480, 42.0)
+    assert cv.msg_to_intrinsics(cv.camera_info_msg(k, rospy.Time(1), "cam")) == k
+    with pytest.raises(ValueError, match="no usable camera model"):
+        cv.msg_to_intrinsics(CameraInfo())  # a driver that has not been calibrated publishes zeros
+
+
 def test_trajectory_and_transform_conversions():
     msg = JointTrajectory()
     msg.joint_names = ["a", "b"]

@@ -34,3 +34,23 @@ def test_act_reaches_the_ideal_view_in_process_and_through_ros(tmp_path):
     assert a["success"] and b["success"], (a, b)
     assert sa["success_rate"] == sb["success_rate"] == 1.0
     assert not math.isnan(b["time_s"]) and b["time_s"] <= 5.0
+
+
+def test_rvp_reaches_the_ideal_view_in_process_and_through_ros(tmp_path):
+    """``hvp evaluate --planner rvp --ros``: planner_node hosts the RVP-style planner (camera_info,
+    joint_states, ik_status, the crop from demo_node's episode parameters), paced to the wall
+    clock so its planning time passes. Test scene 1000002 (pepper, heavy occlusion, viewpoint 0):
+    one planned view reaches the ideal view on both paths (published at the in-process 128x96,
+    so both see the same pixels)."""
+    import json
+
+    from harvest_view_planning.cli import main
+    args = ["evaluate", "--planner", "rvp", "--scenes", "1", "--seed", "2", "--occlusion", "heavy", "--json"]
+    assert main(args + ["--out", str(tmp_path / "inproc")]) == 0
+    assert main(args + ["--ros", "--out", str(tmp_path / "ros")]) == 0
+    from harvest_view_planning.report import load_run
+    a, b = load_run(tmp_path / "inproc").rows[0], load_run(tmp_path / "ros").rows[0]
+    assert (a["seed"], a["viewpoint"], a["planner"]) == (b["seed"], b["viewpoint"], b["planner"]) == (1000002, 0, "rvp")
+    assert a["success"] and b["success"], (a, b)
+    summary = json.loads((tmp_path / "ros" / "summary.json").read_text())
+    assert summary["ros"] and summary["planner"] == "rvp"

@@ -85,3 +85,37 @@ def test_rvp_through_the_runner_finds_the_ideal_view(sim):
     t_bw = np.linalg.inv(sim.robot.fk(np.zeros(6), "base_link", base="world"))
     target = (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]
     assert np.linalg.norm(planner.roi_centre - target) < 0.05
+
+
+def test_intrinsics_scale_to_the_work_size_as_the_renderer_would_make_them():
+    from harvest_view_planning.camera import intrinsics
+    from harvest_view_planning.rvp import scale_intrinsics
+    big, small = intrinsics(640, 480, 42.0), intrinsics(128, 96, 42.0)
+    k = scale_intrinsics(big, 128, 96)
+    assert (k.width, k.height) == (128, 96)
+    assert np.allclose([k.fx, k.fy, k.cx, k.cy], [small.fx, small.fy, small.cx, small.cy])
+
+
+def test_rvp_started_for_a_full_size_camera_finds_the_same_fruit(sim):
+    """As planner_node starts it on a 640x480 camera (camera_info): the first view's ROI estimate
+    matches the one from the 128x96 render, and images of another size are refused by name."""
+    from harvest_view_planning.camera import camera_config_intrinsics
+    from harvest_view_planning.collect import CollectSpec
+    from harvest_view_planning.episode import Observation
+    seed, cfg, vp = CollectSpec(episodes=7, seed=0, crop="pepper", split="test").episode_plan(6)
+    reset = sim.reset(seed, cfg, vp, 72, wrap_viewpoint=True)
+    pose = sim.kinematics.fk(sim.joints)  # base_link, as the runner and tf give it
+    estimates = []
+    for policy in (True, False):
+        planner = RvpPlanner()
+        with pytest.raises(ValueError, match="not started"):
+            planner.act(Observation(np.zeros((96, 128, 3), np.uint8), np.zeros((96, 128), np.float32), np.zeros(6), 0,
+                                    0.0, camera_pose=pose, joints=sim.joints))
+        planner.begin(sim.kinematics, camera_config_intrinsics(sim.config.camera, policy=policy), reset.scene.crop, seed)
+        frame = sim.render(policy_size=policy)
+        planner.integrate(*planner._work_images(frame.rgb, frame.depth), pose)
+        estimates.append(planner.roi_centre)
+        if not policy:
+            with pytest.raises(ValueError, match="640x480"):
+                planner._work_images(np.zeros((96, 128, 3), np.uint8), np.zeros((96, 128), np.float32))
+    assert np.linalg.norm(estimates[0] - estimates[1]) < 0.02

@@ -64,6 +64,15 @@ def camera_info_msg(k: Intrinsics, stamp: rospy.Time, frame_id: str) -> CameraIn
     return msg
 
 
+def msg_to_intrinsics(msg: CameraInfo) -> Intrinsics:
+    """sensor_msgs/CameraInfo -> Intrinsics (K of the image as published; distortion ignored,
+    as a RealSense's aligned colour stream has none to speak of)."""
+    k = [float(v) for v in msg.K]
+    if msg.width < 1 or msg.height < 1 or len(k) != 9 or not all(np.isfinite(k)) or k[0] <= 0 or k[4] <= 0:
+        raise ValueError(f"no usable camera model: {msg.width}x{msg.height}, K={list(msg.K)}")
+    return Intrinsics(int(msg.width), int(msg.height), k[0], k[4], k[2], k[5])
+
+
 def joint_state_msg(names, positions, velocities, stamp: rospy.Time) -> JointState:
     msg = JointState()
     msg.header = header(stamp, "")

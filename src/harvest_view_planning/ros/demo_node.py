@@ -2,7 +2,9 @@
 
 For each episode of the plan (:class:`~harvest_view_planning.demo.DemoSpec`: the test scenes,
 viewpoints and density of ``hvp evaluate``) it resets sim_node (``sim/reset``, viewpoint
-wrapped), resets and starts planner_node (``planner/reset``, ``planner/start``), and watches:
+wrapped), resets and starts planner_node (``planner/reset``, ``planner/start``; before the start
+it sets ``view_planner/episode/crop`` and ``view_planner/episode/seed``, what the RVP-style
+planner may know of the episode: the crop it looks for, a seed), and watches:
 ``view_planner/action`` (one trace row per command: tf ``base_frame -> camera_frame``,
 ``joint_states``, the newest ground truth), ``view_planner/ik_status`` (refused commands),
 ``view_planner/state`` (the planner's own stop, its compute time per step) and
@@ -266,6 +268,9 @@ class DemoNode:
             self._action_stamps, self._step_row, self._last_compute_step = [], {}, -1
             self._t_start = rospy.Time.now()
             self._publish_path_clear()
+        # What a planner may know of the episode (rvp: the crop's colour and size; a seed).
+        rospy.set_param("view_planner/episode/crop", scene_cfg.crop)
+        rospy.set_param("view_planner/episode/seed", int(seed))
         r = self.srv_start()
         if not r.success:
             raise HvpError(f"planner/start: {r.message}")

@@ -3,7 +3,11 @@
 Inputs: colour and aligned depth images, time-synchronised with message_filters (remap them to
 a RealSense's ``/camera/color/image_raw`` and ``/camera/aligned_depth_to_color/image_raw``; 16UC1
 depth in mm is converted), and tf ``base_frame -> camera_frame`` for the pose change Δp between
-steps. Output: ViewAction on ``view_planner/action``; its state on ``view_planner/state``
+steps. The RVP-style planner (``planner:=rvp``) also reads ``camera/color/camera_info`` (its
+intrinsics), ``joint_states`` (the arm's joints, for its IK checks) and ``view_planner/ik_status``
+(a refused step makes it look and plan again); it looks for the fruit colour and size of the
+``crop`` parameter, which ``view_planner/episode/crop`` overrides per episode (demo_node sets it,
+with ``view_planner/episode/seed`` for its frontier sampling). Output: ViewAction on ``view_planner/action``; its state on ``view_planner/state``
 (PlannerState). Services ``planner/start``, ``planner/stop``, ``planner/reset``
 (std_srvs/Trigger). With ``autostart`` the first episode starts as soon as images and tf arrive.
 
@@ -22,16 +26,16 @@ import message_filters
 import numpy as np
 import rospy
 import tf2_ros
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_srvs.srv import Trigger, TriggerResponse
 
-from harvest_view_planning.msg import PlannerState, ViewAction
+from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
 
 from ..config import ConfigError
 from ..episode import Observation
 from ..errors import HvpError
 from ..motion import delta_pose
-from ..robot import BASE_FRAME, CAMERA_FRAME
+from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as cv
 
 
@@ -50,18 +54,25 @@ class PlannerNodeConfig:
     seed: int = 0  # for the random planner
     image_width: int = 0  # the camera's image size, checked against the policy at start-up (0 = not checked)
     image_height: int = 0
+    crop: str = "pepper"  # rvp: the crop whose fruit colour and size it looks for
+    max_views: int = 50  # rvp: planning iterations per episode (each followed by an open-loop move)
 
     def __post_init__(self):
         if not 0.5 <= self.rate_hz <= 100:
             raise ConfigError(f"rate_hz must be in [0.5, 100], got {self.rate_hz}")
         if self.max_steps < 1:
             raise ConfigError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.max_views < 1:
+            raise ConfigError(f"max_views must be >= 1, got {self.max_views}")
+        from ..crops import get_crop
+        get_crop(self.crop)  # an unknown crop fails at start-up, naming the choices
 
 
 class PlannerNode:
-    def __init__(self, config: PlannerNodeConfig, planner, tf_buffer: tf2_ros.Buffer):
+    def __init__(self, config: PlannerNodeConfig, planner, tf_buffer: tf2_ros.Buffer, kinematics=None):
         self.config = config
         self.planner = planner
+        self.kinematics = kinematics  # rvp: the arm's IK for its reachability checks
         self.tf_buffer = tf_buffer
         self._lock = threading.Lock()
         self._images = None  # (rgb, depth, stamp)
@@ -73,12 +84,20 @@ class PlannerNode:
         self._t0 = None
         self.message = ""
         self._compute_s = 0.0
+        self._joints = None  # (6,) from joint_states, ARM_JOINTS order
+        self._last_ok = True  # ik_node's verdict on the last action
+        self._intrinsics = None  # from camera_info
+        self._needs_begin = False  # rvp: begin() waits for camera_info and joints
         self.pub_action = rospy.Publisher("view_planner/action", ViewAction, queue_size=5)
         self.pub_state = rospy.Publisher("view_planner/state", PlannerState, queue_size=5, latch=True)
         rgb = message_filters.Subscriber("camera/color/image_raw", Image)
         depth = message_filters.Subscriber("camera/aligned_depth_to_color/image_raw", Image)
         self._sync = message_filters.ApproximateTimeSynchronizer([rgb, depth], queue_size=5, slop=config.sync_slop_s)
         self._sync.registerCallback(self._on_images)
+        if hasattr(planner, "begin"):  # rvp: the planner needs the arm and the camera model
+            rospy.Subscriber("camera/color/camera_info", CameraInfo, self._on_info, queue_size=2)
+            rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
+            rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=10)
         self.srv_start = rospy.Service("planner/start", Trigger, self._on_start)
         self.srv_stop = rospy.Service("planner/stop", Trigger, self._on_stop)
         self.srv_reset = rospy.Service("planner/reset", Trigger, self._on_reset)
@@ -104,6 +123,47 @@ class PlannerNode:
         with self._lock:
             self._images = (rgb, depth, rgb_msg.header.stamp)
 
+    def _on_info(self, msg: CameraInfo) -> None:
+        try:
+            k = cv.msg_to_intrinsics(msg)
+        except ValueError as err:
+            self._warn_once(f"camera_info refused: {err}")
+            return
+        self._intrinsics = k
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            q = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS], dtype=float)
+        except (ValueError, IndexError):
+            return  # another group's joint_states (e.g. a gripper): not the arm
+        if np.all(np.isfinite(q)):
+            self._joints = q
+
+    def _on_ik(self, msg: IkStatus) -> None:
+        self._last_ok = bool(msg.success)
+
+    def _episode_settings(self) -> tuple[str, int]:
+        """The crop and seed of this episode: demo_node's per-episode parameters, else the node's."""
+        from ..crops import get_crop
+        crop = str(rospy.get_param("view_planner/episode/crop", self.config.crop))
+        try:
+            get_crop(crop)
+        except HvpError as err:
+            self._warn_once(f"{err}; looking for {self.config.crop} instead")
+            crop = self.config.crop
+        return crop, int(rospy.get_param("view_planner/episode/seed", self.config.seed))
+
+    def _begin_rvp(self) -> bool:
+        """rvp: hand the planner the camera model, the arm and the crop once they are known."""
+        if self._intrinsics is None or self._joints is None:
+            self._warn_once("rvp waits for camera/color/camera_info and joint_states")
+            return False
+        from ..crops import get_crop
+        crop, seed = self._episode_settings()
+        self.planner.begin(self.kinematics, self._intrinsics, get_crop(crop), seed)
+        self._needs_begin = False
+        return True
+
     def _camera_pose(self):
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0))
@@ -120,6 +180,8 @@ class PlannerNode:
 
     def _begin(self) -> None:
         self.planner.reset(None, None)
+        self._needs_begin = hasattr(self.planner, "begin")
+        self._last_ok = True
         self.step = 0
         self._prev_pose = None
         self._last_step_time = None
@@ -172,13 +234,16 @@ class PlannerNode:
             pose = self._camera_pose()
             if pose is None:
                 return
+            if self._needs_begin and not self._begin_rvp():
+                return
             dp = np.zeros(6) if self._prev_pose is None else delta_pose(self._prev_pose, pose)
-            obs = Observation(rgb, depth, dp, self.step, (now - self._t0).to_sec(), camera_pose=pose)
+            obs = Observation(rgb, depth, dp, self.step, (now - self._t0).to_sec(), last_action_ok=self._last_ok,
+                              camera_pose=pose, joints=self._joints)
             w0 = time.perf_counter()
             try:
                 twist = np.asarray(self.planner.act(obs), dtype=float)
                 self._compute_s = time.perf_counter() - w0
-            except HvpError as err:
+            except (HvpError, ValueError) as err:
                 self.state, self.message = "aborted", str(err)
                 rospy.logerr("planner_node: planner failed, aborting the episode: %s", err)
                 self._publish_state()
@@ -228,7 +293,10 @@ def build_planner(config: PlannerNodeConfig):
     if config.planner == "random":
         from ..baselines import RandomPlanner
         return RandomPlanner(seed=config.seed)
-    raise ConfigError(f"unknown planner {config.planner!r}; choose act or random")
+    if config.planner == "rvp":
+        from ..rvp import RvpConfig, RvpPlanner
+        return RvpPlanner(RvpConfig(seed=config.seed, max_views=config.max_views))
+    raise ConfigError(f"unknown planner {config.planner!r}; choose act, rvp or random")
 
 
 def main() -> None:
@@ -243,7 +311,12 @@ def main() -> None:
         raise SystemExit(1)
     buffer = tf2_ros.Buffer()
     tf2_ros.TransformListener(buffer)
-    node = PlannerNode(config, planner, buffer)
+    kinematics = None
+    if hasattr(planner, "begin"):
+        from ..kinematics import Kinematics
+        from ..robot import default_robot
+        kinematics = Kinematics(default_robot())
+    node = PlannerNode(config, planner, buffer, kinematics)
     rospy.loginfo("planner_node: %s planner at %.1f Hz%s", config.planner, config.rate_hz,
                   " (autostart)" if config.autostart else "; call planner/start")
     node.spin()
