@@ -250,7 +250,9 @@ class PlannerNode:
                 return
             self._prev_pose = pose
             self._last_step_time = now
-            self.pub_action.publish(cv.view_action_msg(twist, now, self.config.camera_frame,
+            # Stamped when issued, not when observed: a planner that thinks for a while (RVP:
+            # ~0.3 s per view, the arm waiting) would otherwise send commands ik_node finds stale.
+            self.pub_action.publish(cv.view_action_msg(twist, rospy.Time.now(), self.config.camera_frame,
                                                        1.0 / self.config.rate_hz, self.step,
                                                        getattr(self.planner, "name", "planner")))
             self.step += 1
