@@ -255,6 +255,33 @@ def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
     return _save(fig, path)
 
 
+def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
+    """Success per crop with its 95 % interval, against the paper's ACT figure and the target."""
+    plt = _plt()
+    names = list(runs)
+    fig, ax = plt.subplots(figsize=(max(5.5, 0.75 * len(names) + 1.5), 4.4), dpi=110)
+    rates = np.array([runs[c].summary["success_rate"] for c in names])
+    ci = np.array([runs[c].summary["success_rate_ci95"] for c in names])
+    x = np.arange(len(names))
+    ax.bar(x, 100 * rates, color="tab:green", alpha=0.75, label="ACT, own demonstrations per crop")
+    ax.errorbar(x, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt="none", ecolor="k",
+                capsize=4, lw=1, label="95 % CI")
+    for xi, c in zip(x, names):
+        s = runs[c].summary
+        ax.text(xi, 2, f"{s['successes']}/{s['episodes']}", ha="center", va="bottom", fontsize=7)
+    ax.axhline(86.7, color="tab:blue", ls="--", lw=1, label="paper: ACT on pepper (15 scenes)")
+    ax.axhline(90, color="k", ls=":", lw=1, label="target 90 % per crop")
+    ax.set_xticks(x)
+    ax.set_xticklabels(names, rotation=30, ha="right")
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("success on unseen scenes, %")
+    demos = sorted({str(runs[c].summary.get("demos", "?")) for c in names})
+    ax.set_title(f"One policy per crop ({'/'.join(demos)} demonstrations each)")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.28), ncol=2, frameon=False)
+    return _save(fig, path)
+
+
 # --------------------------------------------------------------------------- the report
 def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
                  curve: list[str | Path] | None = None, crops: list[str | Path] | None = None,
@@ -307,6 +334,11 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
         for folder in crops:
             run = load_run(folder)
             per[run.summary.get("scenes", {}).get("crop", Path(folder).name)] = run
-        parts += ["\n## Generalisation: one policy per crop\n\n", crop_table(per)]
+        p = plot_crops(per, images / "report_crops.png")
+        written["images"].append(str(p))
+        met = [c for c, r in per.items() if r.summary["success_rate"] >= 0.9]
+        parts += ["\n## Generalisation: one policy per crop\n\n", crop_table(per),
+                  f"\n{len(met)} of {len(per)} crops reach the 90 % target{': ' + ', '.join(met) if met else ''}.\n",
+                  f"\n![Success per crop]({img('report_crops.png')})\n"]
     out_md.write_text("".join(parts))
     return written

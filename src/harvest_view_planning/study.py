@@ -4,7 +4,7 @@
   the first N of them for each N (10, 25, 50, 100 by default), evaluate each on the same unseen
   test scenes, and tabulate and plot success against N.
 * ``hvp study crops``: for each crop, collect its own demonstrations, train, evaluate on that
-  crop's unseen test scenes, and tabulate.
+  crop's unseen test scenes, and tabulate (crops.md) and plot (crops.png).
 
 Every stage writes into its own folder and is skipped when its output is already there, so an
 interrupted study resumes where it stopped (training alone takes ~20 minutes on 2 CPU cores).
@@ -97,7 +97,9 @@ def run_crops(out: str | Path, crops=CROP_NAMES, demos: int = 50, steps: int | N
         _collect(out / c / "demos", c, demos, seed)
         ckpt = _train(out / c / "demos", out / c / "train", steps, seed, demos)
         results[c] = _evaluate(ckpt, out / c / "eval", c, scenes, seed, {"demos": demos})
-    from .report import crop_table, load_run
-    (out / "crops.md").write_text(crop_table({c: load_run(out / c / "eval") for c in crops}))
+    from .report import crop_table, load_run, plot_crops
+    runs = {c: load_run(out / c / "eval") for c in crops}
+    (out / "crops.md").write_text(crop_table(runs))
+    plot_crops(runs, out / "crops.png")
     return {"out": str(out), "crops": {c: {k: r[k] for k in ("success_rate", "success_rate_ci95", "mean_time_s",
                                                              "episodes")} for c, r in results.items()}}

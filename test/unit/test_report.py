@@ -38,13 +38,15 @@ def test_report_writes_markdown_and_pictures(folders, tmp_path):
         (d / "summary.json").write_text(json.dumps({**s, "demos": n}))
         curve.append(d)
     written = build_report([folders["expert"], folders["random"]], tmp_path / "docs" / "RESULTS.md",
-                           tmp_path / "docs" / "images", curve=curve)
+                           tmp_path / "docs" / "images", curve=curve, crops=[folders["expert"], folders["random"]])
     md = (tmp_path / "docs" / "RESULTS.md").read_text()
     assert "## Table I" in md and "## Success vs number of demonstrations" in md
-    assert "](images/report_success_vs_time.png)" in md
+    assert "](images/report_success_vs_time.png)" in md and "](images/report_crops.png)" in md
+    # Both folders are pepper runs, so the crop table keeps the last; 0/2 is below the target.
+    assert "| pepper | ? | 0/2 = 0%" in md and "0 of 1 crops reach the 90 % target." in md
     for p in written["images"]:
         assert (tmp_path / "docs" / "images" / p.split("/")[-1]).stat().st_size > 10_000
-    assert len(written["images"]) == 4
+    assert len(written["images"]) == 5
 
 
 def test_report_refuses_a_folder_that_is_not_an_evaluation(tmp_path):

@@ -27,3 +27,4 @@ def test_crops_study_trains_one_policy_per_crop(tmp_path):
     summary = json.loads((tmp_path / "crops" / "tomato" / "eval" / "summary.json").read_text())
     assert summary["per_crop"] == {"tomato": {"success_rate": summary["success_rate"], "episodes": 1}}
     assert "| tomato |" in (tmp_path / "crops" / "crops.md").read_text()
+    assert (tmp_path / "crops" / "crops.png").stat().st_size > 10_000
