@@ -11,7 +11,7 @@
   Train another model with `hvp detect train` and pass it as model:=/path/to/detector.pt.
 -->
 <launch>
-  <arg name="model" default="" doc="detector model file; empty = the shipped models/detector.pt"/>
+  <arg name="model" default="" doc="detector model file; empty = the shipped models/detector.pt (optional: roslaunch --ros-args lists every arg with an empty default as required)"/>
   <arg name="min_score" default="0.25" doc="report detections at least this confident (0-1)"/>
   <arg name="max_detections" default="20" doc="at most this many detections per image"/>
   <arg name="max_rate" default="10.0" doc="detect on at most this many images per second (ROS time); 0 = every image"/>
