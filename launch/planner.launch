@@ -15,6 +15,7 @@
   <arg name="use_stop_rule" default="true" doc="end the episode when the planner's actions stay small"/>
   <arg name="color_topic" default="camera/color/image_raw" doc="colour image (rgb8 or bgr8)"/>
   <arg name="depth_topic" default="camera/aligned_depth_to_color/image_raw" doc="depth aligned to colour (32FC1 m or 16UC1 mm)"/>
+  <arg name="info_topic" default="camera/color/camera_info" doc="rvp: the colour camera's camera_info (its intrinsics)"/>
   <arg name="image_width" default="0" doc="the camera's image width: checked against the policy at start-up (0 = at the first image)"/>
   <arg name="image_height" default="0" doc="the camera's image height (with image_width)"/>
   <arg name="required" default="false" doc="end the whole launch when planner_node exits (e.g. it cannot load its checkpoint)"/>
@@ -32,5 +33,6 @@
     <param name="image_height" value="$(arg image_height)"/>
     <remap from="camera/color/image_raw" to="$(arg color_topic)"/>
     <remap from="camera/aligned_depth_to_color/image_raw" to="$(arg depth_topic)"/>
+    <remap from="camera/color/camera_info" to="$(arg info_topic)"/>
   </node>
 </launch>
