@@ -1,0 +1,31 @@
+"""Every launch file documents its args (roslaunch --ros-args shows the docs), and every
+planner_node parameter the launch files set is one planner_node reads."""
+import xml.etree.ElementTree as ET
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+LAUNCH = sorted((Path(__file__).resolve().parents[2] / "launch").glob("*.launch"))
+
+
+def test_there_are_launch_files():
+    assert {p.name for p in LAUNCH} >= {"demo.launch", "planner.launch", "sim.launch", "ik.launch"}
+
+
+@pytest.mark.parametrize("path", LAUNCH, ids=lambda p: p.name)
+def test_every_declared_arg_has_a_doc(path):
+    root = ET.parse(path).getroot()
+    declared = root.findall("arg")  # top-level: the file's own args (an include's <arg value=> passes one on)
+    undocumented = [a.get("name") for a in declared if not (a.get("doc") or "").strip()]
+    assert not undocumented, f"{path.name}: args without doc=: {undocumented}"
+
+
+def test_planner_launch_sets_only_parameters_planner_node_reads():
+    pytest.importorskip("rospy")  # planner_node's module imports rospy (a sourced workspace)
+    from harvest_view_planning.ros.planner_node import PlannerNodeConfig
+    root = ET.parse(next(p for p in LAUNCH if p.name == "planner.launch")).getroot()
+    node = root.find("node")
+    params = {p.get("name") for p in node.findall("param")}
+    assert params <= {f.name for f in fields(PlannerNodeConfig)}, params - {f.name for f in fields(PlannerNodeConfig)}
+    assert {"planner", "crop", "max_views", "max_steps"} <= params
