@@ -296,10 +296,13 @@ def cmd_evaluate(args) -> int:
     from .evaluate import EvalSpec, evaluate, training_seeds
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros:
+        if args.temporal_ensemble is not None:
+            raise HvpError("--temporal-ensemble is in-process only: planner_node runs the checkpoint's own setting")
         return _evaluate_ros(args, training)
+    ensemble = {"on": True, "off": False}.get(args.temporal_ensemble)
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
-                    out=Path(args.out) if args.out else None, training_seeds=training)
+                    out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble)
     summary = evaluate(spec)
     if args.json:
         _print_json(summary)
@@ -542,6 +545,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="step budget: control steps at 10 Hz; for rvp, planning iterations (views), each with "
                         "its open-loop move (episodes capped at 120 s)")
     e.add_argument("--out", default=None, help="folder for episodes.csv and summary.json")
+    e.add_argument("--temporal-ensemble", choices=("on", "off"), default=None,
+                   help="act: ensemble overlapping action chunks (on, the paper's) or run the newest chunk's "
+                        "first action (off); default: the checkpoint's setting (off for the shipped one)")
     e.add_argument("--ros", action="store_true",
                    help="through the live ROS graph (demo.launch on a private master; act, rvp or random)")
     e.add_argument("--width", type=int, default=128,

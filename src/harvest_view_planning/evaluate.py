@@ -103,7 +103,8 @@ def training_seeds(planner: str, checkpoint: str | None) -> tuple[set, str | Non
     return set(int(s) for s in meta.get("train_seeds", [])), ckpt
 
 
-def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_views: int = 50):
+def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_views: int = 50,
+                 temporal_ensemble: bool | None = None):
     if name == "expert":
         from .expert import ScriptedExpert
         return ScriptedExpert()
@@ -121,7 +122,7 @@ def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_vi
         # One thread: the policy step is ~4 ms that way; two threads contending with the
         # renderer on a 2-core machine made its p99 exceed a second.
         torch.set_num_threads(1)
-        return ActPlanner(load_checkpoint(checkpoint or shipped_checkpoint()))
+        return ActPlanner(load_checkpoint(checkpoint or shipped_checkpoint()), temporal_ensemble=temporal_ensemble)
     raise HvpError(f"unknown planner {name!r}; choose act, rvp, random or expert")
 
 
@@ -137,6 +138,7 @@ class EvalSpec:
     max_steps: int = 50
     out: Path | None = None
     training_seeds: set = field(default_factory=set)
+    temporal_ensemble: bool | None = None  # act: override the checkpoint's setting (None = keep it)
 
     @property
     def runner_max_steps(self) -> int:
@@ -161,7 +163,8 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
                        split="test")
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
-    planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps)
+    planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
+                           temporal_ensemble=spec.temporal_ensemble)
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
                            RunnerConfig(max_steps=spec.runner_max_steps, record_images=False))
     rows = []
@@ -187,7 +190,9 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
     summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density,
                "scenes": {"first_seed": plan.episode_plan(0)[0], "count": spec.scenes, "crop": spec.crop,
                           "occlusion": spec.occlusion},
-               "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps, **summarise(rows),
+               "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps,
+               **({"temporal_ensemble": planner.config.temporal_ensemble} if spec.planner == "act" else {}),
+               **summarise(rows),
                "wall_time_s": round(time.perf_counter() - t0, 1)}
     if spec.out:
         out = Path(spec.out)

@@ -47,9 +47,32 @@ def load_run(folder: str | Path) -> EvalRun:
         raise HvpError(f"{folder} is not an evaluation folder (no summary.json / episodes.csv); "
                        f"make one with `hvp evaluate ... --out {folder}`")
     rows, summary = read_results(folder)
+    if summary.get("planner") == "act" and ("temporal_ensemble" not in summary or "demos" not in summary):
+        for key, value in _checkpoint_facts(summary.get("checkpoint")).items():
+            summary.setdefault(key, value)  # folders written before evaluate recorded them
     traj_path = folder / "trajectories.npz"
     trajectories = dict(np.load(traj_path)) if traj_path.is_file() else {}
     return EvalRun(folder, summary, rows, trajectories)
+
+
+def _checkpoint_facts(checkpoint: str | None) -> dict:
+    """How the checkpoint acts (temporal ensemble or not) and how many demonstrations trained
+    it, read from the checkpoint itself; {} when it is not there."""
+    if not checkpoint or not Path(checkpoint).is_file():
+        return {}
+    import torch
+    try:
+        payload = torch.load(checkpoint, map_location="cpu", weights_only=True)
+        extra = payload.get("extra") or {}
+        return {"temporal_ensemble": bool(payload["config"]["temporal_ensemble"]),
+                "demos": int(extra["train_episodes"]) + int(extra["val_episodes"])}
+    except Exception:  # a foreign or older file: the report just shows less
+        return {}
+
+
+def _actions(summary: dict) -> str:
+    te = summary.get("temporal_ensemble")
+    return "?" if te is None else ("temporal ensemble" if te else "newest chunk")
 
 
 def _fmt(v, fmt: str, unit: str = "") -> str:
@@ -77,6 +100,8 @@ def table_one(runs: list[EvalRun]) -> str:
         label = LABELS.get(run.planner, run.planner)
         if run.planner == "act" and s.get("checkpoint"):
             label = f"ACT (ours, {Path(s['checkpoint']).name if Path(s['checkpoint']).name != 'policy.pt' else Path(s['checkpoint']).parent.name})"
+        if run.planner == "act" and s.get("temporal_ensemble") is not None:
+            label = label[:-1] + (", temporal ensemble)" if s["temporal_ensemble"] else ", newest chunk)")
         lines.append(f"| {label} | {control} | {rate} | "
                      f"{_fmt(s['mean_time_s'], '.2f', ' s')} (median {_fmt(s['median_time_s'], '.2f', ' s')}) | "
                      f"{s['successes']}/{s['episodes']} = {s['success_rate']:.0%} (95 % CI {lo:.0%}–{hi:.0%}) | "
@@ -94,7 +119,8 @@ def commands(runs: list[EvalRun]) -> str:
         if s.get("checkpoint"):
             c = Path(s["checkpoint"])
             ckpt = f" --checkpoint {os.path.relpath(c) if c.is_absolute() and Path.cwd() in c.parents else c}"
-        out.append(f"hvp evaluate --planner {s['planner']}{ckpt} --scenes {s['episodes']} "
+        ens = "" if s.get("temporal_ensemble") is None else f" --temporal-ensemble {'on' if s['temporal_ensemble'] else 'off'}"
+        out.append(f"hvp evaluate --planner {s['planner']}{ckpt}{ens} --scenes {s['episodes']} "
                    f"--seed {int(sc.get('first_seed', 1000000)) - 1000000} --crop {sc.get('crop', 'pepper')} "
                    f"--out {run.folder}")
     return "```\n" + "\n".join(out) + "\n```\n"
@@ -102,12 +128,12 @@ def commands(runs: list[EvalRun]) -> str:
 
 def crop_table(runs: dict[str, EvalRun]) -> str:
     """Per-crop results of ``hvp study crops``: one policy per crop, its own demonstrations."""
-    lines = ["| crop | demos | success (95 % CI) | mean time | joint travel | scenes |",
-             "| --- | ---: | --- | ---: | ---: | ---: |"]
+    lines = ["| crop | demos | actions | success (95 % CI) | mean time | joint travel | scenes |",
+             "| --- | ---: | --- | --- | ---: | ---: | ---: |"]
     for crop, run in runs.items():
         s = run.summary
         lo, hi = s["success_rate_ci95"]
-        lines.append(f"| {crop} | {s.get('demos', '?')} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} "
+        lines.append(f"| {crop} | {s.get('demos', '?')} | {_actions(s)} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} "
                      f"({lo:.0%}–{hi:.0%}) | {_fmt(s['mean_time_s'], '.2f', ' s')} | "
                      f"{_fmt(s['mean_joint_travel_rad'], '.1f', ' rad')} | {s['episodes']} |")
     return "\n".join(lines) + "\n"
@@ -256,26 +282,42 @@ def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
 
 
 def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
-    """Success per crop with its 95 % interval, against the paper's ACT figure and the target."""
+    """Success per crop with its 95 % interval, against the paper's ACT figure and the target;
+    side-by-side bars where a crop was evaluated both with and without the temporal ensemble."""
     plt = _plt()
-    names = list(runs)
-    fig, ax = plt.subplots(figsize=(max(5.5, 0.75 * len(names) + 1.5), 4.4), dpi=110)
-    rates = np.array([runs[c].summary["success_rate"] for c in names])
-    ci = np.array([runs[c].summary["success_rate_ci95"] for c in names])
-    x = np.arange(len(names))
-    ax.bar(x, 100 * rates, color="tab:green", alpha=0.75, label="ACT, own demonstrations per crop")
-    ax.errorbar(x, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt="none", ecolor="k",
-                capsize=4, lw=1, label="95 % CI")
-    for xi, c in zip(x, names):
-        s = runs[c].summary
-        ax.text(xi, 2, f"{s['successes']}/{s['episodes']}", ha="center", va="bottom", fontsize=7)
+    def group(label: str) -> str:  # "tomato, newest chunk" -> "tomato"
+        for setting in ("newest chunk", "temporal ensemble"):
+            label = label.removesuffix(f", {setting}")
+        return label
+    crops = list(dict.fromkeys(group(k) for k in runs))
+    settings = list(dict.fromkeys(_actions(r.summary) for r in runs.values()))
+    fig, ax = plt.subplots(figsize=(max(5.5, 0.75 * len(crops) * len(settings) + 1.5), 4.4), dpi=110)
+    width = 0.8 / len(settings)
+    colours = {"newest chunk": "tab:green", "temporal ensemble": "tab:olive", "?": "tab:green"}
+    for j, setting in enumerate(settings):
+        xs, rates, ci, counts = [], [], [], []
+        for i, crop in enumerate(crops):
+            run = next((r for k, r in runs.items() if group(k) == crop and _actions(r.summary) == setting), None)
+            if run is None:
+                continue
+            xs.append(i + (j - (len(settings) - 1) / 2) * width)
+            rates.append(run.summary["success_rate"])
+            ci.append(run.summary["success_rate_ci95"])
+            counts.append(f"{run.summary['successes']}/{run.summary['episodes']}")
+        rates, ci = np.array(rates), np.array(ci).reshape(-1, 2)
+        label = "ACT, own demonstrations per crop" + (f" ({setting})" if setting != "?" else "")
+        ax.bar(xs, 100 * rates, width=width * 0.95, color=colours.get(setting, "tab:green"), alpha=0.8, label=label)
+        ax.errorbar(xs, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt="none",
+                    ecolor="k", capsize=3, lw=1, label="95 % CI" if j == 0 else None)
+        for x, c in zip(xs, counts):
+            ax.text(x, 2, c, ha="center", va="bottom", fontsize=6, rotation=90 if len(settings) > 1 else 0)
     ax.axhline(86.7, color="tab:blue", ls="--", lw=1, label="paper: ACT on pepper (15 scenes)")
     ax.axhline(90, color="k", ls=":", lw=1, label="target 90 % per crop")
-    ax.set_xticks(x)
-    ax.set_xticklabels(names, rotation=30, ha="right")
+    ax.set_xticks(np.arange(len(crops)))
+    ax.set_xticklabels(crops, rotation=30, ha="right")
     ax.set_ylim(0, 100)
     ax.set_ylabel("success on unseen scenes, %")
-    demos = sorted({str(runs[c].summary.get("demos", "?")) for c in names})
+    demos = sorted({str(r.summary.get("demos", "?")) for r in runs.values()})
     ax.set_title(f"One policy per crop ({'/'.join(demos)} demonstrations each)")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.28), ncol=2, frameon=False)
@@ -330,10 +372,13 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
         parts += ["\n## Success vs number of demonstrations (pepper)\n\n", curve_table(points),
                   f"\n![Success vs demonstrations]({img('report_demos_curve.png')})\n"]
     if crops:
-        per = {}
-        for folder in crops:
-            run = load_run(folder)
-            per[run.summary.get("scenes", {}).get("crop", Path(folder).name)] = run
+        loaded_crops = [load_run(folder) for folder in crops]
+        names = [r.summary.get("scenes", {}).get("crop", Path(r.folder).name) for r in loaded_crops]
+        per = {}  # a crop evaluated twice (with and without the temporal ensemble) gets a row each
+        for name, run in zip(names, loaded_crops):
+            if names.count(name) > 1:
+                name = f"{name}, {_actions(run.summary)}" if _actions(run.summary) != "?" else f"{name} ({run.folder.name})"
+            per[name] = run
         p = plot_crops(per, images / "report_crops.png")
         written["images"].append(str(p))
         met = [c for c, r in per.items() if r.summary["success_rate"] >= 0.9]

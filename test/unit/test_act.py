@@ -95,7 +95,8 @@ def tiny_policy():
 # --------------------------------------------------------------------------- config
 def test_config_defaults_are_the_papers_and_match_the_yaml():
     cfg = ACTConfig()
-    assert (cfg.chunk_size, cfg.kl_weight, cfg.ensemble_decay, cfg.temporal_ensemble) == (5, 10.0, 0.01, True)
+    assert (cfg.chunk_size, cfg.kl_weight, cfg.ensemble_decay) == (5, 10.0, 0.01)
+    assert cfg.temporal_ensemble is False  # the paper ensembles; measured worse here (docs/BENCHMARKS.md)
     assert (cfg.latent_dim, cfg.image_width, cfg.image_height, cfg.image_channels) == (32, 128, 96, 4)
     assert (cfg.backbone_width, cfg.max_depth_m) == (16, 3.0)
     assert load_config(ACTConfig, CONFIG_DIR / "act.yaml") == cfg
@@ -342,6 +343,29 @@ def test_checkpoint_round_trip_gives_identical_actions(tiny_policy, tmp_path):
         planner.reset(None, None)
     for i in range(ep.length):
         np.testing.assert_array_equal(a.act(obs_of(ep, i)), b.act(obs_of(ep, i)))
+
+
+def test_planner_overrides_the_checkpoints_temporal_ensemble(tiny_policy, tmp_path):
+    """off: each step runs the newest chunk's first action; on: later steps average the chunks
+    that overlap them, so the two differ from the second step on."""
+    path = save_checkpoint(tmp_path / "p.pt", tiny_policy)
+    ep = make_episode(6, seed=3)
+    newest, ensembled = ActPlanner(path, temporal_ensemble=False), ActPlanner(path, temporal_ensemble=True)
+    assert (newest.config.temporal_ensemble, ensembled.config.temporal_ensemble) == (False, True)
+    assert ActPlanner(path).config.temporal_ensemble == tiny_policy.config.temporal_ensemble  # None keeps it
+    raw = load_checkpoint(path)
+    for planner in (newest, ensembled):
+        planner.reset(None, None)
+    differ = 0
+    for i in range(ep.length):
+        o = obs_of(ep, i)
+        a, b = newest.act(o), ensembled.act(o)
+        image = torch.from_numpy(preprocess_rgbd(o.rgb, o.depth, raw.config))[None]
+        with torch.no_grad():
+            first = raw.predict_action_chunk(image, torch.from_numpy(np.asarray(o.delta_pose, np.float32))[None])[0, 0]
+        np.testing.assert_allclose(a, first.numpy(), rtol=1e-5, atol=1e-6)
+        differ += not np.allclose(a, b)
+    assert differ >= ep.length - 2
 
 
 @pytest.mark.filterwarnings("ignore:Detected pickle protocol")

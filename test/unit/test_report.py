@@ -42,8 +42,9 @@ def test_report_writes_markdown_and_pictures(folders, tmp_path):
     md = (tmp_path / "docs" / "RESULTS.md").read_text()
     assert "## Table I" in md and "## Success vs number of demonstrations" in md
     assert "](images/report_success_vs_time.png)" in md and "](images/report_crops.png)" in md
-    # Both folders are pepper runs, so the crop table keeps the last; 0/2 is below the target.
-    assert "| pepper | ? | 0/2 = 0%" in md and "0 of 1 crops reach the 90 % target." in md
+    # Both folders are pepper runs: a row each, named by folder; only the expert meets the target.
+    assert "| pepper (random) | ? | ? | 0/2 = 0%" in md and "| pepper (expert) | ? | ? | 2/2 = 100%" in md
+    assert "1 of 2 crops reach the 90 % target: pepper (expert)." in md
     for p in written["images"]:
         assert (tmp_path / "docs" / "images" / p.split("/")[-1]).stat().st_size > 10_000
     assert len(written["images"]) == 5
@@ -52,3 +53,19 @@ def test_report_writes_markdown_and_pictures(folders, tmp_path):
 def test_report_refuses_a_folder_that_is_not_an_evaluation(tmp_path):
     with pytest.raises(HvpError, match="not an evaluation folder"):
         build_report([tmp_path], tmp_path / "R.md", tmp_path / "img")
+
+
+def test_a_crop_evaluated_with_and_without_the_temporal_ensemble_gets_a_row_each(folders, tmp_path):
+    runs = []
+    for te in (False, True):
+        s = json.loads((folders["expert"] / "summary.json").read_text())
+        d = tmp_path / f"eval_te{int(te)}"
+        d.mkdir()
+        (d / "episodes.csv").write_bytes((folders["expert"] / "episodes.csv").read_bytes())
+        (d / "summary.json").write_text(json.dumps({**s, "planner": "act", "temporal_ensemble": te, "demos": 50}))
+        runs.append(d)
+    build_report([folders["expert"]], tmp_path / "R.md", tmp_path / "img", crops=runs)
+    md = (tmp_path / "R.md").read_text()
+    assert "| pepper, newest chunk | 50 | newest chunk | 2/2 = 100%" in md
+    assert "| pepper, temporal ensemble | 50 | temporal ensemble | 2/2 = 100%" in md
+    assert (tmp_path / "img" / "report_crops.png").stat().st_size > 10_000

@@ -33,7 +33,10 @@ def _is_num(v) -> bool:
 class ACTConfig:
     # Action chunking and temporal ensemble
     chunk_size: int = 5  # k
-    temporal_ensemble: bool = True
+    # Off by default, unlike the paper: on 200 unseen pepper scenes the shipped policy reached the
+    # ideal view in 152 with the newest chunk's first action and 135 with the ensemble (which
+    # averages predictions up to 0.4 s old and lags the closed loop); docs/BENCHMARKS.md.
+    temporal_ensemble: bool = False
     ensemble_decay: float = 0.01  # m in w_i = exp(-m i)
 
     # Observation

@@ -339,7 +339,7 @@ class ActPlanner:
     name = "act"
 
     def __init__(self, policy: ACTPolicy | str | Path, device: str | torch.device = "cpu",
-                 num_threads: int | None = 1):
+                 num_threads: int | None = 1, temporal_ensemble: bool | None = None):
         """
         Args:
             policy: a policy or a checkpoint path.
@@ -348,6 +348,8 @@ class ActPlanner:
                 leaves torch's setting. One by default: next to the simulator or other nodes on
                 a small machine, more threads made single steps take up to a second (measured
                 on 2 cores: 5 ms at p50 with 1 thread; 13 ms to 1 s with 2).
+            temporal_ensemble: ensemble overlapping chunks (True) or execute the newest chunk's
+                first action (False); ``None`` keeps the checkpoint's setting.
         """
         if num_threads is not None and (not isinstance(num_threads, int) or num_threads < 1):
             raise ValueError(f"num_threads must be a positive integer or None, got {num_threads!r}")
@@ -355,6 +357,10 @@ class ActPlanner:
         if not isinstance(policy, ACTPolicy):
             policy = load_checkpoint(policy, device)
         self.policy = policy.to(device).eval()
+        if temporal_ensemble is not None and bool(temporal_ensemble) != policy.config.temporal_ensemble:
+            c = policy.config
+            c.temporal_ensemble = bool(temporal_ensemble)
+            policy.ensembler = TemporalEnsembler(c.chunk_size, c.ensemble_decay, c.temporal_ensemble)
         self.config = policy.config
         self._below = 0
         self._done = False
