@@ -140,12 +140,12 @@ def crop_table(runs: dict[str, EvalRun]) -> str:
 
 
 def curve_table(points: list[tuple[int, EvalRun]]) -> str:
-    lines = ["| demonstrations | success (95 % CI) | mean time | IK refusals | scenes |",
-             "| ---: | --- | ---: | ---: | ---: |"]
+    lines = ["| demonstrations | actions | success (95 % CI) | mean time | IK refusals | scenes |",
+             "| ---: | --- | --- | ---: | ---: | ---: |"]
     for n, run in points:
         s = run.summary
         lo, hi = s["success_rate_ci95"]
-        lines.append(f"| {n} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} ({lo:.0%}–{hi:.0%}) | "
+        lines.append(f"| {n} | {_actions(s)} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} ({lo:.0%}–{hi:.0%}) | "
                      f"{_fmt(s['mean_time_s'], '.2f', ' s')} | {s['ik_failures']} | {s['episodes']} |")
     return "\n".join(lines) + "\n"
 
@@ -260,13 +260,20 @@ def plot_trajectories(runs: list[EvalRun], path: Path, n: int = 3) -> Path:
 
 
 def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
+    """Success against demonstrations, one line per way of acting (newest chunk, ensemble)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 3.8), dpi=110)
-    ns = [n for n, _ in points]
-    rates = np.array([r.summary["success_rate"] for _, r in points])
-    ci = np.array([r.summary["success_rate_ci95"] for _, r in points])
-    ax.errorbar(ns, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt="o-", capsize=4,
-                color="tab:blue", label="ACT, this project (95 % CI)")
+    ns = sorted({n for n, _ in points})
+    styles = {"newest chunk": ("o-", "tab:blue"), "temporal ensemble": ("s--", "tab:cyan"), "?": ("o-", "tab:blue")}
+    for setting in dict.fromkeys(_actions(r.summary) for _, r in points):
+        series = sorted((n, r) for n, r in points if _actions(r.summary) == setting)
+        xs = [n for n, _ in series]
+        rates = np.array([r.summary["success_rate"] for _, r in series])
+        ci = np.array([r.summary["success_rate_ci95"] for _, r in series])
+        fmt, colour = styles.get(setting, ("o-", "tab:blue"))
+        label = "ACT, this project" + (f", {setting}" if setting != "?" else "") + " (95 % CI)"
+        ax.errorbar(xs, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt=fmt, capsize=4,
+                    color=colour, label=label)
     ax.axhline(86.7, color="tab:blue", ls="--", lw=1, label="paper: ACT, 50 demos (15 scenes)")
     ax.axhline(95, color="k", ls=":", lw=1, label="target 95 %")
     ax.set_xscale("log")
@@ -277,7 +284,7 @@ def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
     ax.set_ylabel("success on unseen scenes, %")
     ax.set_title(f"Success vs number of demonstrations ({points[0][1].summary['episodes']} test scenes each)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=7, loc="lower right")
     return _save(fig, path)
 
 
@@ -366,7 +373,7 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
             if n is None:
                 raise HvpError(f"{folder}: summary.json has no 'demos' count; curves come from `hvp study curve`")
             points.append((int(n), run))
-        points.sort(key=lambda p: p[0])
+        points.sort(key=lambda p: (p[0], _actions(p[1].summary)))
         p = plot_curve(points, images / "report_demos_curve.png")
         written["images"].append(str(p))
         parts += ["\n## Success vs number of demonstrations (pepper)\n\n", curve_table(points),
