@@ -64,8 +64,8 @@ def _checkpoint_facts(checkpoint: str | None) -> dict:
     try:
         payload = torch.load(checkpoint, map_location="cpu", weights_only=True)
         extra = payload.get("extra") or {}
-        return {"temporal_ensemble": bool(payload["config"]["temporal_ensemble"]),
-                "demos": int(extra["train_episodes"]) + int(extra["val_episodes"])}
+        count = [len(v) if isinstance(v, list) else int(v) for v in (extra["train_episodes"], extra["val_episodes"])]
+        return {"temporal_ensemble": bool(payload["config"]["temporal_ensemble"]), "demos": sum(count)}
     except Exception:  # a foreign or older file: the report just shows less
         return {}
 
