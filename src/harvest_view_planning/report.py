@@ -81,6 +81,18 @@ def _fmt(v, fmt: str, unit: str = "") -> str:
     return format(v, fmt) + unit
 
 
+def run_label(run: EvalRun) -> str:
+    """The planner, and for ACT its checkpoint and how it acts: "ACT (ours, pepper50, newest chunk)"."""
+    s = run.summary
+    label = LABELS.get(run.planner, run.planner)
+    if run.planner == "act" and s.get("checkpoint"):
+        c = Path(s["checkpoint"])
+        label = f"ACT (ours, {c.name if c.name != 'policy.pt' else c.parent.name})"
+    if run.planner == "act" and s.get("temporal_ensemble") is not None:
+        label = label[:-1] + (", temporal ensemble)" if s["temporal_ensemble"] else ", newest chunk)")
+    return label
+
+
 def table_one(runs: list[EvalRun]) -> str:
     """The paper's Table I (control type, control frequency, average time, success rate), with
     this project's rows measured on its own unseen scenes, plus path, joint travel and scenes."""
@@ -97,12 +109,7 @@ def table_one(runs: list[EvalRun]) -> str:
         lo, hi = s["success_rate_ci95"]
         scenes = s.get("scenes", {})
         where = f"{s['episodes']} unseen {scenes.get('crop', '')} (test seeds from {scenes.get('first_seed', '?')})"
-        label = LABELS.get(run.planner, run.planner)
-        if run.planner == "act" and s.get("checkpoint"):
-            label = f"ACT (ours, {Path(s['checkpoint']).name if Path(s['checkpoint']).name != 'policy.pt' else Path(s['checkpoint']).parent.name})"
-        if run.planner == "act" and s.get("temporal_ensemble") is not None:
-            label = label[:-1] + (", temporal ensemble)" if s["temporal_ensemble"] else ", newest chunk)")
-        lines.append(f"| {label} | {control} | {rate} | "
+        lines.append(f"| {run_label(run)} | {control} | {rate} | "
                      f"{_fmt(s['mean_time_s'], '.2f', ' s')} (median {_fmt(s['median_time_s'], '.2f', ' s')}) | "
                      f"{s['successes']}/{s['episodes']} = {s['success_rate']:.0%} (95 % CI {lo:.0%}–{hi:.0%}) | "
                      f"{_fmt(s['mean_path_length_m'], '.2f', ' m')} | {_fmt(s['mean_joint_travel_rad'], '.1f', ' rad')} "
@@ -176,7 +183,7 @@ def plot_success_vs_time(runs: list[EvalRun], path: Path) -> Path:
         t_max = max(t_max, float(times.max()) if len(times) else 0.0)
         ts = np.sort(times)
         ax.step(np.concatenate([[0.0], ts]), np.arange(len(ts) + 1) / n, where="post",
-                color=COLOURS.get(run.planner), label=f"{LABELS.get(run.planner, run.planner)}: {len(ts)}/{n}")
+                color=COLOURS.get(run.planner), label=f"{run_label(run)}: {len(ts)}/{n}")
     ax.axvline(5.0, color="k", lw=0.8, ls=":")
     ax.text(5.0, 1.0, " 5 s = 50 steps at 10 Hz", fontsize=8, va="top")
     ax.set_xscale("symlog", linthresh=5.0, linscale=2.0)
@@ -202,7 +209,7 @@ def plot_time_distribution(runs: list[EvalRun], path: Path) -> Path:
         times = [r["time_s"] for r in run.rows if r["success"]]
         if times:
             data.append(times)
-            labels.append(f"{LABELS.get(run.planner, run.planner)}\n(n={len(times)})")
+            labels.append(f"{run_label(run)}\n(n={len(times)})")
     if data:
         parts = ax.boxplot(data, orientation="horizontal", tick_labels=labels, showmeans=True, patch_artist=True)
         for patch, run in zip(parts["boxes"], [r for r in runs if any(x["success"] for x in r.rows)]):
@@ -240,7 +247,7 @@ def plot_trajectories(runs: list[EvalRun], path: Path, n: int = 3) -> Path:
             p = run.trajectories[f"camera_{seed}"] - target
             row = next((r for r in run.rows if int(r["seed"]) == seed), {})
             ok = "ideal" if row.get("success") else "not reached"
-            label = f"{LABELS.get(run.planner, run.planner)} ({ok})"
+            label = f"{run_label(run)} ({ok})"
             for i, (a, b, names) in enumerate(((0, 1, ("x", "y")), (0, 2, ("x", "z")))):
                 ax = axes[i, j]
                 ax.plot(p[:, a], p[:, b], "-", color=COLOURS.get(run.planner), lw=1.4, label=label if i == 0 else None)
@@ -356,13 +363,15 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
              "counts, as the paper counts RVP's planning and motion. ACT, random and expert get 50 control steps "
              "(5 s); RVP gets 50 planning iterations, each with its open-loop move (episodes capped at 120 s).\n\n",
              "Made by:\n\n", commands(loaded)]
+    # The pictures show the first folder of each planner (the table shows them all): one line per planner.
+    plotted = [r for i, r in enumerate(loaded) if r.planner not in {q.planner for q in loaded[:i]}]
     for fn, name, title in ((plot_success_vs_time, "report_success_vs_time.png", "Success vs time"),
                             (plot_time_distribution, "report_time_distribution.png", "Time distribution"),
                             (plot_trajectories, "report_trajectories.png", "Example camera paths")):
-        if fn is plot_trajectories and not any(r.trajectories for r in loaded):
+        if fn is plot_trajectories and not any(r.trajectories for r in plotted):
             parts.append(f"\n### {title}\n\n(no trajectories.npz in the folders: re-run hvp evaluate with --out)\n")
             continue
-        p = fn(loaded, images / name)
+        p = fn(plotted, images / name)
         written["images"].append(str(p))
         parts.append(f"\n### {title}\n\n![{title}]({img(name)})\n")
     if curve:
