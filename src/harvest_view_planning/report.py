@@ -70,6 +70,13 @@ def _checkpoint_facts(checkpoint: str | None) -> dict:
         return {}
 
 
+def _crop_of(label: str) -> str:
+    """A per-crop row's crop: "tomato, newest chunk" -> "tomato"."""
+    for setting in ("newest chunk", "temporal ensemble"):
+        label = label.removesuffix(f", {setting}")
+    return label
+
+
 def _actions(summary: dict) -> str:
     te = summary.get("temporal_ensemble")
     return "?" if te is None else ("temporal ensemble" if te else "newest chunk")
@@ -137,10 +144,11 @@ def crop_table(runs: dict[str, EvalRun]) -> str:
     """Per-crop results of ``hvp study crops``: one policy per crop, its own demonstrations."""
     lines = ["| crop | demos | actions | success (95 % CI) | mean time | joint travel | scenes |",
              "| --- | ---: | --- | --- | ---: | ---: | ---: |"]
-    for crop, run in runs.items():
+    order = list(dict.fromkeys(_crop_of(k) for k in runs))  # a crop's rows together
+    for crop, run in sorted(runs.items(), key=lambda kv: order.index(_crop_of(kv[0]))):
         s = run.summary
         lo, hi = s["success_rate_ci95"]
-        lines.append(f"| {crop} | {s.get('demos', '?')} | {_actions(s)} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} "
+        lines.append(f"| {_crop_of(crop)} | {s.get('demos', '?')} | {_actions(s)} | {s['successes']}/{s['episodes']} = {s['success_rate']:.0%} "
                      f"({lo:.0%}–{hi:.0%}) | {_fmt(s['mean_time_s'], '.2f', ' s')} | "
                      f"{_fmt(s['mean_joint_travel_rad'], '.1f', ' rad')} | {s['episodes']} |")
     return "\n".join(lines) + "\n"
@@ -203,7 +211,7 @@ def plot_success_vs_time(runs: list[EvalRun], path: Path) -> Path:
 
 def plot_time_distribution(runs: list[EvalRun], path: Path) -> Path:
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.8), dpi=110)
+    fig, ax = plt.subplots(figsize=(9, 3.8), dpi=110)
     data, labels = [], []
     for run in runs:
         times = [r["time_s"] for r in run.rows if r["success"]]
@@ -299,10 +307,7 @@ def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
     """Success per crop with its 95 % interval, against the paper's ACT figure and the target;
     side-by-side bars where a crop was evaluated both with and without the temporal ensemble."""
     plt = _plt()
-    def group(label: str) -> str:  # "tomato, newest chunk" -> "tomato"
-        for setting in ("newest chunk", "temporal ensemble"):
-            label = label.removesuffix(f", {setting}")
-        return label
+    group = _crop_of
     crops = list(dict.fromkeys(group(k) for k in runs))
     settings = list(dict.fromkeys(_actions(r.summary) for r in runs.values()))
     fig, ax = plt.subplots(figsize=(max(5.5, 0.75 * len(crops) * len(settings) + 1.5), 4.4), dpi=110)
@@ -397,9 +402,15 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
             per[name] = run
         p = plot_crops(per, images / "report_crops.png")
         written["images"].append(str(p))
-        met = [c for c, r in per.items() if r.summary["success_rate"] >= 0.9]
-        parts += ["\n## Generalisation: one policy per crop\n\n", crop_table(per),
-                  f"\n{len(met)} of {len(per)} crops reach the 90 % target{': ' + ', '.join(met) if met else ''}.\n",
+        verdicts = []
+        for setting in dict.fromkeys(_actions(r.summary) for r in per.values()):
+            these = {c: r for c, r in per.items() if _actions(r.summary) == setting}
+            met = [_crop_of(c) for c, r in these.items() if r.summary["success_rate"] >= 0.9]
+            best = max(these, key=lambda c: these[c].summary["success_rate"])
+            verdicts.append(f"{'' if setting == '?' else setting + ': '}{len(met)} of {len(these)} crops reach the "
+                            f"90 % target{' (' + ', '.join(met) + ')' if met else ''}; best {_crop_of(best)} "
+                            f"{these[best].summary['success_rate']:.0%}.")
+        parts += ["\n## Generalisation: one policy per crop\n\n", crop_table(per), "\n" + "\n".join(verdicts) + "\n",
                   f"\n![Success per crop]({img('report_crops.png')})\n"]
     out_md.write_text("".join(parts))
     return written

@@ -44,7 +44,7 @@ def test_report_writes_markdown_and_pictures(folders, tmp_path):
     assert "](images/report_success_vs_time.png)" in md and "](images/report_crops.png)" in md
     # Both folders are pepper runs: a row each, named by folder; only the expert meets the target.
     assert "| pepper (random) | ? | ? | 0/2 = 0%" in md and "| pepper (expert) | ? | ? | 2/2 = 100%" in md
-    assert "1 of 2 crops reach the 90 % target: pepper (expert)." in md
+    assert "1 of 2 crops reach the 90 % target (pepper (expert)); best pepper (expert) 100%." in md
     for p in written["images"]:
         assert (tmp_path / "docs" / "images" / p.split("/")[-1]).stat().st_size > 10_000
     assert len(written["images"]) == 5
@@ -66,6 +66,6 @@ def test_a_crop_evaluated_with_and_without_the_temporal_ensemble_gets_a_row_each
         runs.append(d)
     build_report([folders["expert"]], tmp_path / "R.md", tmp_path / "img", crops=runs)
     md = (tmp_path / "R.md").read_text()
-    assert "| pepper, newest chunk | 50 | newest chunk | 2/2 = 100%" in md
-    assert "| pepper, temporal ensemble | 50 | temporal ensemble | 2/2 = 100%" in md
+    assert "| pepper | 50 | newest chunk | 2/2 = 100%" in md and "| pepper | 50 | temporal ensemble | 2/2 = 100%" in md
+    assert "newest chunk: 1 of 1 crops reach the 90 % target (pepper)" in md
     assert (tmp_path / "img" / "report_crops.png").stat().st_size > 10_000
