@@ -287,7 +287,7 @@ def plot_curve(points: list[tuple[int, EvalRun]], path: Path) -> Path:
         ci = np.array([r.summary["success_rate_ci95"] for _, r in series])
         fmt, colour = styles.get(setting, ("o-", "tab:blue"))
         label = "ACT, this project" + (f", {setting}" if setting != "?" else "") + " (95 % CI)"
-        ax.errorbar(xs, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt=fmt, capsize=4,
+        ax.errorbar(xs, 100 * rates, yerr=100 * np.vstack([rates - ci[:, 0], ci[:, 1] - rates]), fmt=fmt, capsize=4,
                     color=colour, label=label)
     ax.axhline(86.7, color="tab:blue", ls="--", lw=1, label="paper: ACT, 50 demos (15 scenes)")
     ax.axhline(95, color="k", ls=":", lw=1, label="target 95 %")
@@ -326,7 +326,7 @@ def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
         rates, ci = np.array(rates), np.array(ci).reshape(-1, 2)
         label = "ACT, own demonstrations per crop" + (f" ({setting})" if setting != "?" else "")
         ax.bar(xs, 100 * rates, width=width * 0.95, color=colours.get(setting, "tab:green"), alpha=0.8, label=label)
-        ax.errorbar(xs, 100 * rates, yerr=[100 * (rates - ci[:, 0]), 100 * (ci[:, 1] - rates)], fmt="none",
+        ax.errorbar(xs, 100 * rates, yerr=100 * np.vstack([rates - ci[:, 0], ci[:, 1] - rates]), fmt="none",
                     ecolor="k", capsize=3, lw=1, label="95 % CI" if j == 0 else None)
         for x, c in zip(xs, counts):
             ax.text(x, 2, c, ha="center", va="bottom", fontsize=6, rotation=90 if len(settings) > 1 else 0)
