@@ -13,6 +13,15 @@ KIND_COLOURS = {  # RGB
 }
 
 
+def resize_rgbd(rgb: np.ndarray, depth: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """An RGB-D pair at ``width`` x ``height``: colour area-averaged, depth nearest-neighbour (no
+    invented surfaces at edges); unchanged when already that size."""
+    if depth.shape[:2] == (height, width):
+        return rgb, depth
+    return (cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA),
+            cv2.resize(depth, (width, height), interpolation=cv2.INTER_NEAREST))
+
+
 def colourize_depth(depth: np.ndarray, max_m: float | None = None) -> np.ndarray:
     """(H, W) metres -> (H, W, 3) RGB with the turbo colour map; NaN (no return) black."""
     valid = np.isfinite(depth)

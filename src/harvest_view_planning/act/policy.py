@@ -57,14 +57,10 @@ def _target_size(height: int, width: int, config: ACTConfig) -> None:
 
 def resize_rgbd(rgb: np.ndarray, depth: np.ndarray, config: ACTConfig) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) + (H, W) at any size of the policy's aspect ratio -> the policy's size."""
+    from ..images import resize_rgbd as resize
     h, w = depth.shape[-2:]
     _target_size(h, w, config)
-    if (h, w) == (config.image_height, config.image_width):
-        return rgb, depth
-    import cv2
-    size = (config.image_width, config.image_height)
-    return (cv2.resize(rgb, size, interpolation=cv2.INTER_AREA),
-            cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST))  # no invented surfaces at edges
+    return resize(rgb, depth, config.image_width, config.image_height)
 
 
 def preprocess_rgbd(rgb: np.ndarray, depth: np.ndarray, config: ACTConfig) -> np.ndarray:
