@@ -251,11 +251,6 @@ class RvpPlanner:
         self.config = config or RvpConfig()
         self.limits = limits or MotionLimits()
         self.dt = 1.0 / control_rate_hz
-        self.map: VoxelMap | None = None
-        self.move: RvpMove | None = None
-        self.roi_centre: np.ndarray | None = None
-        self.roi_anchor: np.ndarray | None = None
-        self.history: list[dict] = []
         self._forget()
 
     # ----------------------------------------------------------------- Planner API
@@ -283,9 +278,10 @@ class RvpPlanner:
         self._ready = True
 
     def _forget(self) -> None:
+        """Drop the last episode's map, move and ROI; act() refuses until begin()."""
         self._ready = False
-        self.map = None
-        self.move = None
+        self.map: VoxelMap | None = None
+        self.move: RvpMove | None = None
         self.views = 0
         self.stopped = False
         self.roi_centre = None
@@ -327,12 +323,8 @@ class RvpPlanner:
         if rgb.shape[:2] != (cam.height, cam.width) or depth.shape[:2] != (cam.height, cam.width):
             raise ValueError(f"the RVP planner was started for {cam.width}x{cam.height} images, got "
                              f"{rgb.shape[1]}x{rgb.shape[0]} colour and {depth.shape[1]}x{depth.shape[0]} depth")
-        if (cam.width, cam.height) == (k.width, k.height):
-            return rgb, depth
-        import cv2
-        size = (k.width, k.height)
-        return (cv2.resize(rgb, size, interpolation=cv2.INTER_AREA),
-                cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST))  # no invented surfaces at edges
+        from .images import resize_rgbd
+        return resize_rgbd(rgb, depth, k.width, k.height)
 
     # ----------------------------------------------------------------- perception
     def integrate(self, rgb: np.ndarray, depth: np.ndarray, t_base_cam: np.ndarray) -> None:

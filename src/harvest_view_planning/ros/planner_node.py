@@ -142,15 +142,15 @@ class PlannerNode:
     def _on_ik(self, msg: IkStatus) -> None:
         self._last_ok = bool(msg.success)
 
-    def _episode_settings(self) -> tuple[str, int]:
-        """The crop and seed of this episode: demo_node's per-episode parameters, else the node's."""
+    def _episode_settings(self):
+        """The crop (CropSpec) and seed of this episode: demo_node's per-episode parameters, else the node's."""
         from ..crops import get_crop
-        crop = str(rospy.get_param("view_planner/episode/crop", self.config.crop))
+        name = str(rospy.get_param("view_planner/episode/crop", self.config.crop))
         try:
-            get_crop(crop)
+            crop = get_crop(name)
         except HvpError as err:
             self._warn_once(f"{err}; looking for {self.config.crop} instead")
-            crop = self.config.crop
+            crop = get_crop(self.config.crop)
         return crop, int(rospy.get_param("view_planner/episode/seed", self.config.seed))
 
     def _begin_rvp(self) -> bool:
@@ -158,9 +158,8 @@ class PlannerNode:
         if self._intrinsics is None or self._joints is None:
             self._warn_once("rvp waits for camera/color/camera_info and joint_states")
             return False
-        from ..crops import get_crop
         crop, seed = self._episode_settings()
-        self.planner.begin(self.kinematics, self._intrinsics, get_crop(crop), seed)
+        self.planner.begin(self.kinematics, self._intrinsics, crop, seed)
         self._needs_begin = False
         return True
 
