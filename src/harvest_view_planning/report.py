@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .act.config import CHECKPOINT_NAME
 from .errors import HvpError
 from .evaluate import read_results
 
@@ -94,9 +95,9 @@ def run_label(run: EvalRun) -> str:
     label = LABELS.get(run.planner, run.planner)
     if run.planner == "act" and s.get("checkpoint"):
         c = Path(s["checkpoint"])
-        label = f"ACT (ours, {c.name if c.name != 'policy.pt' else c.parent.name})"
+        label = f"ACT (ours, {c.name if c.name != CHECKPOINT_NAME else c.parent.name})"
     if run.planner == "act" and s.get("temporal_ensemble") is not None:
-        label = label[:-1] + (", temporal ensemble)" if s["temporal_ensemble"] else ", newest chunk)")
+        label = f"{label[:-1]}, {_actions(s)})"
     return label
 
 
@@ -307,8 +308,7 @@ def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
     """Success per crop with its 95 % interval, against the paper's ACT figure and the target;
     side-by-side bars where a crop was evaluated both with and without the temporal ensemble."""
     plt = _plt()
-    group = _crop_of
-    crops = list(dict.fromkeys(group(k) for k in runs))
+    crops = list(dict.fromkeys(_crop_of(k) for k in runs))
     settings = list(dict.fromkeys(_actions(r.summary) for r in runs.values()))
     fig, ax = plt.subplots(figsize=(max(5.5, 0.75 * len(crops) * len(settings) + 1.5), 4.4), dpi=110)
     width = 0.8 / len(settings)
@@ -316,7 +316,7 @@ def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
     for j, setting in enumerate(settings):
         xs, rates, ci, counts = [], [], [], []
         for i, crop in enumerate(crops):
-            run = next((r for k, r in runs.items() if group(k) == crop and _actions(r.summary) == setting), None)
+            run = next((r for k, r in runs.items() if _crop_of(k) == crop and _actions(r.summary) == setting), None)
             if run is None:
                 continue
             xs.append(i + (j - (len(settings) - 1) / 2) * width)
