@@ -219,7 +219,8 @@ def cmd_demo_in_process(args) -> int:
 def cmd_collect(args) -> int:
     from .collect import CollectSpec, collect
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
-                       density=args.density, out=Path(args.out), bags=args.bags)
+                       density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
+                       goal_depth=args.goal_depth)
     if args.recovery:
         if args.ros or args.bags:
             raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
@@ -296,13 +297,16 @@ def cmd_evaluate(args) -> int:
     from .evaluate import EvalSpec, evaluate, training_seeds
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros:
+        if args.ablate or args.split != "test":
+            raise HvpError("--ablate and --split are in-process only (hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
             raise HvpError("--temporal-ensemble is in-process only: planner_node runs the checkpoint's own setting")
         return _evaluate_ros(args, training)
     ensemble = {"on": True, "off": False}.get(args.temporal_ensemble)
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
-                    out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble)
+                    out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble,
+                    split=args.split, ablation=args.ablate)
     summary = evaluate(spec)
     if args.json:
         _print_json(summary)
@@ -313,6 +317,11 @@ def cmd_evaluate(args) -> int:
               f"{summary['median_time_s']:.2f} s), {summary['mean_steps']:.1f} steps, path "
               f"{summary['mean_path_length_m']:.3f} m, joint travel {summary['mean_joint_travel_rad']:.2f} rad, "
               f"IK failures {summary['ik_failures']}")
+        if spec.run_on:
+            slo, shi = summary["stopped_at_ideal_ci95"]
+            _info(f"  stopped at ideal {summary['stopped_at_ideal']}/{summary['episodes']} = "
+                  f"{summary['stopped_at_ideal_rate']:.1%} (95 % CI {slo:.1%}-{shi:.1%}), mean time to the stop "
+                  f"{summary['mean_time_to_stop_s']:.2f} s; {summary['stopped']} stopped on their own")
         for crop, v in summary["per_crop"].items():
             _info(f"  {crop:<11s} {v['success_rate']:.1%} of {v['episodes']}")
         from .evaluate import markdown_table
@@ -503,6 +512,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--recovery", metavar="CHECKPOINT", default=None,
                    help="DAgger-style recovery demonstrations: this ACT checkpoint drives until the expert takes over "
                         "(at a seeded step 3-25 or the first refused action); only the expert's part is written")
+    c.add_argument("--noise", type=float, default=0.0,
+                   help="DART: seeded, correlated noise on the expert's commands (1 = 0.025 m/s, 0.125 rad/s std, "
+                        "each episode draws its scale in [0, NOISE]); labels are the expert's clean commands")
+    c.add_argument("--goal-depth", type=float, default=0.0,
+                   help="end the expert's paths this fraction further inside the ideal region (0..1)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=cmd_collect)
 
@@ -548,6 +562,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--temporal-ensemble", choices=("on", "off"), default=None,
                    help="act: ensemble overlapping action chunks (on, the paper's) or run the newest chunk's "
                         "first action (off); default: the checkpoint's setting (off for the shipped one)")
+    e.add_argument("--split", choices=("test", "val"), default="test",
+                   help="test: scenes from 1000000 (the reported figures); val: the reserved validation scenes "
+                        "from 900000 (all tuning, ablations, checkpoint selection)")
+    from .ablation import ABLATIONS
+    e.add_argument("--ablate", choices=ABLATIONS, default=None,
+                   help="doctor what the planner sees: frozen-image (the first frame throughout), blank-image "
+                        "(grey, 0.3 m depth) or zero-dp (pose change forced to zero)")
     e.add_argument("--ros", action="store_true",
                    help="through the live ROS graph (demo.launch on a private master; act, rvp or random)")
     e.add_argument("--width", type=int, default=128,

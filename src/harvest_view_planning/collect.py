@@ -5,6 +5,13 @@ Episode i uses train scene ``seed + i``, the crop given (or the nine in turn wit
 the occlusion level given (or light/medium/heavy in turn with ``mixed``) and initial viewpoint
 ``i`` modulo the scene's count at the given density. Failed episodes are kept with
 success = false; training skips them by default.
+
+``--noise SCALE`` injects seeded, temporally correlated noise into the expert's commands while it
+demonstrates (DART, Laskey et al. 2017): the camera drifts off the expert's path, the expert's
+closed loop corrects it, and the training label of each step is the expert's own (clean,
+speed-limited) command in the state actually reached. The pose change Δp then shows the noisy
+motion, not the label, so a learner cannot copy its last motion; the correction can only be read
+from the image. ``--goal-depth`` makes the expert end its paths deeper inside the ideal region.
 """
 from __future__ import annotations
 
@@ -33,6 +40,9 @@ class CollectSpec:
     hold_steps: int = 3
     max_steps: int = 50
     split: str = "train"
+    noise: float = 0.0  # DART noise scale: 1 = OU noise of 0.025 m/s and 0.125 rad/s (stationary std)
+    goal_depth: float = 0.0  # ExpertConfig.goal_depth
+
 
     def __post_init__(self):
         if self.episodes < 1:
@@ -41,12 +51,62 @@ class CollectSpec:
             raise SceneError(f"unknown crop {self.crop!r}; choose all or one of {', '.join(CROP_NAMES)}")
         if self.occlusion != "mixed" and self.occlusion not in OCCLUSION_LEVELS:
             raise SceneError(f"unknown occlusion {self.occlusion!r}; choose mixed or one of {', '.join(OCCLUSION_LEVELS)}")
+        if not 0 <= self.noise <= 3:
+            raise SceneError(f"--noise must be in [0, 3], got {self.noise}")
+        if not 0 <= self.goal_depth <= 1:
+            raise SceneError(f"--goal-depth must be in [0, 1], got {self.goal_depth}")
         self.out = Path(self.out)
 
     def episode_plan(self, i: int) -> tuple[int, SceneConfig, int]:
         crop = CROP_NAMES[i % len(CROP_NAMES)] if self.crop == "all" else self.crop
         occ = OCCLUSION_LEVELS[i % 3] if self.occlusion == "mixed" else self.occlusion
         return scene_seed(self.split, self.seed + i), SceneConfig(crop=crop, occlusion=occ), i
+
+
+class NoisyExpert:
+    """The expert with DART noise on its commands: ``act`` returns the expert's twist plus an
+    Ornstein-Uhlenbeck perturbation (correlation ``rho`` per step), seeded per episode by
+    ``(seed, scene seed)``; every episode draws its own scale in [0, ``scale``]. No noise while
+    the expert holds still (so its stop is kept). ``labels`` holds the clean commands, scaled to
+    the motion limits as the executor scales them, one per step."""
+
+    name = "expert"
+    LINEAR_STD_MPS = 0.025
+    ANGULAR_STD_RAD_S = 0.125
+
+    def __init__(self, expert, scale: float, seed: int = 0, rho: float = 0.8):
+        self.expert, self.scale, self.seed, self.rho = expert, float(scale), int(seed), float(rho)
+        self.labels: list[np.ndarray] = []
+
+    def reset(self, sim, reset) -> None:
+        self.expert.reset(sim, reset)
+        self.rng = np.random.default_rng([self.seed, int(reset.scene.seed), 7])
+        self.episode_scale = self.scale * float(self.rng.uniform(0.0, 1.0))
+        self.state = np.zeros(6)
+        self.labels = []
+
+    def act(self, obs) -> np.ndarray:
+        clean = np.asarray(self.expert.act(obs), dtype=float)
+        lim = self.expert.limits
+        v, w = np.linalg.norm(clean[:3]), np.linalg.norm(clean[3:])
+        k = min(1.0, lim.max_linear_speed_mps / v if v > 0 else 1.0, lim.max_angular_speed_rad_s / w if w > 0 else 1.0)
+        self.labels.append(clean * k)
+        if not np.any(clean) or self.episode_scale == 0:
+            self.state[:] = 0.0
+            return clean
+        std = np.array([self.LINEAR_STD_MPS] * 3 + [self.ANGULAR_STD_RAD_S] * 3) * self.episode_scale
+        self.state = self.rho * self.state + np.sqrt(1 - self.rho ** 2) * std * self.rng.standard_normal(6)
+        return clean + self.state
+
+    def done(self) -> bool:
+        return self.expert.done()
+
+    def episode_labels(self, length: int) -> np.ndarray:
+        """(length, 6): the clean commands, zero for the last observation (nothing follows)."""
+        out = np.zeros((length, 6))
+        n = min(len(self.labels), length - 1)
+        out[:n] = np.array(self.labels[:n]).reshape(-1, 6)
+        return out
 
 
 def collect(spec: CollectSpec, progress: bool = True) -> dict:
@@ -56,13 +116,14 @@ def collect(spec: CollectSpec, progress: bool = True) -> dict:
     from tqdm import tqdm
 
     from .episode import EpisodeRunner, RunnerConfig
-    from .expert import ScriptedExpert
+    from .expert import ExpertConfig, ScriptedExpert
     from .motion import MotionExecutor
     from .sim import Simulator
     sim = Simulator()
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
                            RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps))
-    expert = ScriptedExpert()
+    expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth))
+    noisy = NoisyExpert(expert, spec.noise, spec.seed) if spec.noise > 0 else None
     write_bag = None
     if spec.bags:
         from .ros.bags import write_episode_bag as write_bag
@@ -72,9 +133,15 @@ def collect(spec: CollectSpec, progress: bool = True) -> dict:
     try:
         for i in bar:
             seed, scene_cfg, vp = spec.episode_plan(i)
-            ep = runner.run(expert, seed, scene_cfg, vp, spec.density, demonstrator="expert", wrap_viewpoint=True)
+            extra = {"dart_noise": spec.noise, "goal_depth": spec.goal_depth}
+            ep = runner.run(noisy or expert, seed, scene_cfg, vp, spec.density, demonstrator="expert",
+                            wrap_viewpoint=True, extra_metadata=extra)
             name = f"episode_{i:04d}"
-            write_episode(spec.out / f"{name}.hdf5", ep)
+            if noisy is not None:
+                ep.metadata["dart_episode_scale"] = noisy.episode_scale
+                write_episode(spec.out / f"{name}.hdf5", ep, actions=noisy.episode_labels(ep.length))
+            else:
+                write_episode(spec.out / f"{name}.hdf5", ep)
             if write_bag is not None:
                 write_bag(spec.out / "bags" / f"{name}.bag", ep, sim.config.camera.vfov_deg)
             m = ep.metadata
@@ -91,5 +158,6 @@ def collect(spec: CollectSpec, progress: bool = True) -> dict:
         "mean_time_to_ideal_s": float(np.mean([r["time_to_ideal_s"] for r in ok])) if ok else float("nan"),
         "failed": [{"seed": r["seed"], "crop": r["crop"], "occlusion": r["occlusion"], "viewpoint": r["viewpoint"]}
                    for r in rows if not r["success"]],
-        "out": str(spec.out), "bags": spec.bags, "wall_time_s": round(wall, 1),
+        "out": str(spec.out), "bags": spec.bags, "noise": spec.noise, "goal_depth": spec.goal_depth,
+        "wall_time_s": round(wall, 1),
     }

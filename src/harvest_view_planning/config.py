@@ -20,6 +20,9 @@ OCCLUSION_LEVELS = ("light", "medium", "heavy")
 
 #: Scene seeds below this are the train split, seeds at or above it the test split.
 TEST_SEED_OFFSET = 1_000_000
+#: Seeds from here up to TEST_SEED_OFFSET form the validation split: a reserved block of the old
+#: train range that no demonstration, recovery or DAgger episode uses (all tuning happens on it).
+VAL_SEED_OFFSET = 900_000
 
 
 def require(cond: bool, msg: str) -> None:

@@ -124,9 +124,15 @@ def _resize_stack(rgb: np.ndarray, depth: np.ndarray, width: int, height: int) -
 
 
 def write_episode(path: str | Path, episode, width: int | None = None, height: int | None = None,
-                  sigma_steps: float = DEFAULT_SIGMA_STEPS) -> Path:
+                  sigma_steps: float = DEFAULT_SIGMA_STEPS, actions: np.ndarray | None = None) -> Path:
     """Write an :class:`~harvest_view_planning.episode.Episode` as one ACT-layout HDF5 file,
-    resizing images to (width, height) when given."""
+    resizing images to (width, height) when given.
+
+    Args:
+        actions: (T, 6) training labels to store instead of the twists recomputed from the
+            smoothed trajectory (DART collection labels each step with the expert's clean
+            command, as the trajectory itself carries the injected noise).
+    """
     import h5py
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -138,8 +144,14 @@ def write_episode(path: str | Path, episode, width: int | None = None, height: i
     if width and height:
         rgb, depth = _resize_stack(rgb, depth, width, height)
     meta["image_width"], meta["image_height"] = int(rgb.shape[2]), int(rgb.shape[1])
-    smoothed = smooth_poses(episode.camera_pose, sigma_steps)
-    action = actions_from_poses(smoothed, dt)
+    if actions is None:
+        action = actions_from_poses(smooth_poses(episode.camera_pose, sigma_steps), dt)
+        meta["action_source"] = "smoothed_trajectory"
+    else:
+        action = np.asarray(actions, dtype=float)
+        if action.shape != (episode.length, 6) or not np.all(np.isfinite(action)):
+            raise DatasetError(f"{path.name}: actions must be ({episode.length}, 6) finite values, got {action.shape}")
+        meta["action_source"] = "expert_commands"
     tmp = path.with_suffix(".tmp")
     with h5py.File(tmp, "w") as f:
         obs = f.create_group("observations")
@@ -170,6 +182,7 @@ class EpisodeData:
     delta_pose: np.ndarray  # (T, 6) float32
     action: np.ndarray  # (T, 6) float32
     metadata: dict
+    ideal_view: np.ndarray | None = None  # (T,) bool ground truth (labels the done head)
 
     @property
     def length(self) -> int:
@@ -193,8 +206,9 @@ def load_episode(path: str | Path) -> EpisodeData:
             meta = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
             if meta.get("format_version") != FORMAT_VERSION:
                 raise DatasetError(f"{path}: format_version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
+            ideal = f["observations/ideal_view"][()].astype(bool) if "observations/ideal_view" in f else None
             data = EpisodeData(path, f["observations/images"][()], f["observations/delta_pose"][()],
-                               f["action"][()], meta)
+                               f["action"][()], meta, ideal)
     except (OSError, KeyError) as err:
         raise DatasetError(f"{path}: not a complete episode file ({err})") from err
     t = data.length

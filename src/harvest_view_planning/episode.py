@@ -7,6 +7,12 @@ ground truth), stop if the view is ideal, ask the planner for a twist, execute i
 :class:`~harvest_view_planning.motion.MotionExecutor` (speed limits, IK, swing rejection) and
 advance the simulator by one control period.
 
+Two outcomes per episode: *reached* (``success``, the paper's figure: an ideal view within the
+step budget, at the first ideal step) and *stopped at ideal* (the planner itself declared it was
+done and the view then was ideal: what counts on a real arm, where nothing else ends an episode).
+With ``stop_on_success`` the episode ends at the first ideal step (collection, the RVP-style
+baseline); without it, it runs on until the planner stops or the budget ends, so both are judged.
+
 Time to the ideal view is simulated seconds from the first command to the first ideal step;
 a planner's own computing time (the CPU time of its step, so that the load of the machine does
 not change the figure) is added when it exceeds the control period.
@@ -136,6 +142,7 @@ class EpisodeRunner:
         ik_failures = 0
         failure_reasons: list[str] = []
         planner_stopped = False
+        stop_step = None
         last_ok = True
         wall_steps = []
         step = 0
@@ -159,8 +166,9 @@ class EpisodeRunner:
             wall_steps.append(time.perf_counter() - w0)
             # The planner's own CPU time, not the wall clock: a loaded machine must not change results.
             compute = time.thread_time() - c0
-            if planner.done() and not np.any(twist) and success_step is None:
+            if planner.done() and not np.any(twist) and (success_step is None or not cfg.stop_on_success):
                 planner_stopped = True  # gave up or thinks it is there: observed once more, then the end
+                stop_step = step
             held = held + 1 if (success_step is not None and not np.any(twist)) else 0
             plan = self.executor.plan(ViewCommand(twist, dt, step=step, source=planner.name), joints, camera_pose=pose)
             last_ok = plan.success
@@ -188,6 +196,11 @@ class EpisodeRunner:
             "success": success_step is not None,
             "success_step": -1 if success_step is None else int(success_step),
             "time_to_ideal_s": float(success_step * dt + compute_overflow) if success_step is not None else float("nan"),
+            "stopped": bool(planner_stopped),
+            "stop_step": -1 if stop_step is None else int(stop_step),
+            # the view observed after the planner's stop (the arm held still for one period)
+            "stopped_at_ideal": bool(planner_stopped and log.ideal_view[-1]),
+            "time_to_stop_s": float(stop_step * dt + compute_overflow) if stop_step is not None else float("nan"),
             "steps": int(step), "ik_failures": int(ik_failures), "ik_failure_reasons": failure_reasons, "planner_stopped": planner_stopped,
             "control_rate_hz": cfg.control_rate_hz, "max_steps": cfg.max_steps,
             "initial_visible_fraction": float(log.visible_fraction[0]),

@@ -1,7 +1,14 @@
-"""Evaluation on unseen test scenes: success rate (with a Wilson 95 % interval), time to the
+"""Evaluation on unseen scenes: success rate (with a Wilson 95 % interval), time to the
 ideal view, steps, camera path length, joint travel, IK failures, per episode and overall.
 
-Episode i uses test scene ``TEST_SEED_OFFSET + seed + i`` (never a training scene), the test
+Two success figures: *reached* (``success``, the paper's: an ideal view within the budget, timed
+at the first ideal step) and *stopped at ideal* (the planner declared itself done within the
+budget and the view then was ideal, timed at its stop). The episode runs on after the first ideal
+step until the planner stops or the budget ends; only the RVP-style baseline, whose one stop rule
+is its view budget, ends at the first ideal step (its stopped-at-ideal figure is not measured).
+
+Episode i uses scene ``seed + i`` of the split (test: ``TEST_SEED_OFFSET + seed + i``, the
+reported figures; val: ``VAL_SEED_OFFSET + seed + i``, for tuning; never a training scene), the test
 viewpoint density (72 by default, the training data uses 50, as the paper uses another density
 for testing) and viewpoint i modulo the scene's count; crops and occlusion levels cycle as in
 ``hvp collect``. Every planner runs through the same EpisodeRunner and MotionExecutor.
@@ -40,6 +47,8 @@ def episode_row(ep) -> dict:
         "seed": m["seed"], "crop": m["crop"], "occlusion": m["occlusion"], "viewpoint": m["viewpoint"],
         "planner": m["planner"], "success": bool(m["success"]), "time_s": m["time_to_ideal_s"],
         "success_step": m.get("success_step", -1),
+        "stopped": bool(m.get("stopped", False)), "stopped_at_ideal": bool(m.get("stopped_at_ideal", False)),
+        "stop_step": m.get("stop_step", -1), "time_to_stop_s": m.get("time_to_stop_s", float("nan")),
         "steps": m["steps"], "path_length_m": float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1))),
         "joint_travel_rad": float(np.sum(np.abs(np.diff(ep.joints, axis=0)))),
         "ik_failures": m["ik_failures"], "initial_visible_fraction": m["initial_visible_fraction"],
@@ -52,6 +61,9 @@ def summarise(rows: list[dict]) -> dict:
     ok = [r for r in rows if r["success"]]
     lo, hi = wilson_interval(len(ok), n)
     times = [r["time_s"] for r in ok]
+    stopped_ok = [r for r in rows if r.get("stopped_at_ideal")]
+    slo, shi = wilson_interval(len(stopped_ok), n)
+    stop_times = [r["time_to_stop_s"] for r in stopped_ok]
 
     def mean(key, subset=rows):
         return float(np.mean([r[key] for r in subset])) if subset else float("nan")
@@ -65,6 +77,10 @@ def summarise(rows: list[dict]) -> dict:
         "success_rate_ci95": [lo, hi],
         "mean_time_s": float(np.mean(times)) if times else float("nan"),
         "median_time_s": float(np.median(times)) if times else float("nan"),
+        "stopped_at_ideal": len(stopped_ok), "stopped_at_ideal_rate": len(stopped_ok) / n if n else float("nan"),
+        "stopped_at_ideal_ci95": [slo, shi],
+        "stopped": int(sum(bool(r.get("stopped")) for r in rows)),
+        "mean_time_to_stop_s": float(np.mean(stop_times)) if stop_times else float("nan"),
         "mean_steps": mean("steps"), "mean_path_length_m": mean("path_length_m"),
         "mean_joint_travel_rad": mean("joint_travel_rad"), "ik_failures": int(sum(r["ik_failures"] for r in rows)),
         "wall_time_per_step_ms": 1000 * mean("wall_time_per_step_s"),
@@ -77,12 +93,17 @@ def markdown_table(summary: dict) -> str:
     def f(v, fmt):
         return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
     lo, hi = summary["success_rate_ci95"]
-    lines = ["| planner | scenes | success (95 % CI) | mean / median time to ideal view | steps | path | "
-             "joint travel | IK refusals | wall per step |",
-             "| --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: |",
-             f"| {summary['planner']} | {summary['episodes']} | {summary['successes']}/{summary['episodes']} = "
+    slo, shi = summary.get("stopped_at_ideal_ci95", [float("nan")] * 2)
+    stopped = (f"{summary['stopped_at_ideal']}/{summary['episodes']} = {f(summary['stopped_at_ideal_rate'], '.0%')} "
+               f"({slo:.0%}–{shi:.0%}), {f(summary.get('mean_time_to_stop_s'), '.2f')} s"
+               if summary.get("run_on", True) and "stopped_at_ideal" in summary else "not measured")
+    lines = ["| planner | scenes | reached (95 % CI) | mean / median time to ideal view | stopped at ideal, time | "
+             "steps | path | joint travel | IK refusals | wall per step |",
+             "| --- | ---: | --- | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+             f"| {summary['planner']}{' (' + summary['ablation'] + ')' if summary.get('ablation') else ''} | "
+             f"{summary['episodes']} | {summary['successes']}/{summary['episodes']} = "
              f"{f(summary['success_rate'], '.0%')} ({lo:.0%}–{hi:.0%}) | {f(summary['mean_time_s'], '.2f')} s / "
-             f"{f(summary['median_time_s'], '.2f')} s | {f(summary['mean_steps'], '.1f')} | "
+             f"{f(summary['median_time_s'], '.2f')} s | {stopped} | {f(summary['mean_steps'], '.1f')} | "
              f"{f(summary['mean_path_length_m'], '.2f')} m | {f(summary['mean_joint_travel_rad'], '.1f')} rad | "
              f"{summary['ik_failures']} | {f(summary['wall_time_per_step_ms'], '.1f')} ms |"]
     if len(summary.get("per_crop", {})) > 1:
@@ -139,6 +160,15 @@ class EvalSpec:
     out: Path | None = None
     training_seeds: set = field(default_factory=set)
     temporal_ensemble: bool | None = None  # act: override the checkpoint's setting (None = keep it)
+    split: str = "test"  # test: the reported figures; val: tuning, ablations, checkpoint selection
+    ablation: str | None = None  # ablation.ABLATIONS: doctor what the planner sees
+    run_on: bool | None = None  # run on after the first ideal step (None: all but rvp)
+
+    def __post_init__(self):
+        if self.split not in ("val", "test"):
+            raise HvpError(f"evaluation runs on the val or test split, not {self.split!r} (train scenes are seen)")
+        if self.run_on is None:
+            self.run_on = self.planner != "rvp"
 
     @property
     def runner_max_steps(self) -> int:
@@ -160,13 +190,18 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
     from .motion import MotionExecutor
     from .sim import Simulator
     plan = CollectSpec(episodes=spec.scenes, seed=spec.seed, crop=spec.crop, occlusion=spec.occlusion,
-                       split="test")
+                       split=spec.split)
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
     planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
                            temporal_ensemble=spec.temporal_ensemble)
+    acting = planner
+    if spec.ablation:
+        from .ablation import AblatedPlanner
+        acting = AblatedPlanner(planner, spec.ablation)
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
-                           RunnerConfig(max_steps=spec.runner_max_steps, record_images=False))
+                           RunnerConfig(max_steps=spec.runner_max_steps, record_images=False,
+                                        stop_on_success=not spec.run_on))
     rows = []
     trajectories = {}
     t_bw = np.linalg.inv(sim.robot.fk(np.zeros(6), "base_link", base="world"))  # world -> base_link
@@ -177,19 +212,21 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
             seed, scene_cfg, vp = plan.episode_plan(i)
             if seed in spec.training_seeds:
                 raise HvpError(f"scene {seed} is in the checkpoint's training data; evaluation refuses it")
-            ep = runner.run(planner, seed, scene_cfg, vp, density, wrap_viewpoint=True)
+            ep = runner.run(acting, seed, scene_cfg, vp, density, wrap_viewpoint=True)
             rows.append(episode_row(ep))
             # For the report's pictures: the camera's path and (ground truth) the fruit, in base_link.
             trajectories[f"camera_{seed}"] = ep.camera_pose[:, :3, 3].astype(np.float32)
             trajectories[f"target_{seed}"] = (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]
             if on_episode is not None:
                 on_episode(ep, sim)
-            bar.set_postfix(success=f"{sum(r['success'] for r in rows)}/{len(rows)}")
+            bar.set_postfix(reached=f"{sum(r['success'] for r in rows)}/{len(rows)}",
+                            stopped_ok=sum(r["stopped_at_ideal"] for r in rows))
     finally:
         sim.close()
     summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density,
+               "split": spec.split, "ablation": spec.ablation, "run_on": spec.run_on,
                "scenes": {"first_seed": plan.episode_plan(0)[0], "count": spec.scenes, "crop": spec.crop,
-                          "occlusion": spec.occlusion},
+                          "occlusion": spec.occlusion, "split": spec.split},
                "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps,
                **({"temporal_ensemble": planner.config.temporal_ensemble} if spec.planner == "act" else {}),
                **summarise(rows),
@@ -220,7 +257,8 @@ def read_results(out: str | Path) -> tuple[list[dict], dict]:
     """(rows with typed values, summary) of a run folder written by :func:`write_results`."""
     out = Path(out)
     types = {"seed": int, "viewpoint": int, "steps": int, "ik_failures": int,
-             "success": lambda v: v == "True"}
+             "success": lambda v: v == "True", "stopped": lambda v: v == "True",
+             "stopped_at_ideal": lambda v: v == "True"}
     rows = []
     with open(out / "episodes.csv", newline="") as f:
         for r in csv.DictReader(f):

@@ -36,6 +36,10 @@ class ExpertConfig:
     speed_fraction: float = 0.95  # of the motion limits, on the profile's plateau
     ramp_s: float = 0.3  # smooth (cosine) acceleration and deceleration at each end of the path
     max_replans: int = 3
+    # > 0: end the path deeper inside the ideal region than the first ideal candidate, this
+    # fraction further along the same orbit (kept only when that pose is ideal and reachable too),
+    # so that a learner that stops a little short still ends in an ideal view.
+    goal_depth: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.max_cone_deg <= self.wide_cone_deg <= 120:
@@ -43,6 +47,8 @@ class ExpertConfig:
                               f"{self.max_cone_deg}, {self.wide_cone_deg}")
         if self.azimuths < 4 or self.ring_step_deg <= 0:
             raise ConfigError(f"expert azimuths must be >= 4 and ring_step_deg > 0, got {self.azimuths}, {self.ring_step_deg}")
+        if not 0 <= self.goal_depth <= 1:
+            raise ConfigError(f"goal_depth must be in [0, 1], got {self.goal_depth}")
         if not 0 < self.speed_fraction <= 1:
             raise ConfigError(f"speed_fraction must be in (0, 1], got {self.speed_fraction}")
         self.radius_offsets_m = tuple(float(v) for v in self.radius_offsets_m)
@@ -210,8 +216,14 @@ class ScriptedExpert:
             evaluated += 1
             if not world.visibility(look_at(target + r_more * d_more, target)).ideal_view:
                 continue
-            ik = sim.kinematics.ik(t_bw @ pose, sim.joints)
-            if not ik.success or np.max(np.abs(ik.joints - sim.joints)) > cfg.max_joint_travel_rad:
+            if cfg.goal_depth > 0:
+                d_deep = axis_angle_to_matrix(axis, np.radians(alpha * cfg.goal_depth)) @ d
+                r_deep = r + (r - r0) * cfg.goal_depth
+                pose_deep = look_at(target + r_deep * d_deep, target)
+                evaluated += 1
+                if world.visibility(pose_deep).ideal_view and self._reachable(pose_deep, t_bw):
+                    pose, d, r = pose_deep, d_deep, r_deep
+            if not self._reachable(pose, t_bw):
                 continue
             path = self._path(start, target, d0, r0, d, r)
             if not self._trackable(path, t_bw):
@@ -220,6 +232,10 @@ class ScriptedExpert:
             return ExpertPlan(step, path, pose, evaluated)
         self.evaluated += evaluated
         return None
+
+    def _reachable(self, pose: np.ndarray, t_bw: np.ndarray) -> bool:
+        ik = self.sim.kinematics.ik(t_bw @ pose, self.sim.joints)
+        return bool(ik.success and np.max(np.abs(ik.joints - self.sim.joints)) <= self.config.max_joint_travel_rad)
 
     def _trackable(self, path: list[np.ndarray], t_bw: np.ndarray) -> bool:
         """Every waypoint solvable from the previous one within the per-step swing bound (with

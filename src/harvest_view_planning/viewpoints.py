@@ -6,8 +6,9 @@ when the arm can reach it (IK from the home pose) and when the target is occlude
 (visible_fraction below ``max_visible_fraction``), so every episode starts with a real occlusion.
 The paper used 50 viewpoints at one density for training and another density for testing.
 
-Scene seeds below ``TEST_SEED_OFFSET`` form the train split, seeds at or above it the test
-split; the two never overlap.
+Scene seeds below ``VAL_SEED_OFFSET`` (900 000) form the train split, seeds from there up to
+``TEST_SEED_OFFSET`` (1 000 000) the validation split (tuning, ablations, checkpoint selection),
+seeds from ``TEST_SEED_OFFSET`` on the test split (the reported figures); the three never overlap.
 """
 from __future__ import annotations
 
@@ -15,30 +16,37 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import TEST_SEED_OFFSET, ViewpointConfig
+from .config import TEST_SEED_OFFSET, VAL_SEED_OFFSET, ViewpointConfig
 from .errors import SceneError
 from .geometry import axis_angle_to_matrix, invert_transform, look_at
 from .kinematics import Kinematics
 from .robot import BASE_FRAME
 from .world import HarvestWorld
 
-SPLITS = ("train", "test")
+SPLITS = ("train", "val", "test")
+_SPLIT_OFFSET = {"train": 0, "val": VAL_SEED_OFFSET, "test": TEST_SEED_OFFSET}
+_SPLIT_SIZE = {"train": VAL_SEED_OFFSET, "val": TEST_SEED_OFFSET - VAL_SEED_OFFSET, "test": TEST_SEED_OFFSET}
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
 
 def split_of(seed: int) -> str:
     if seed < 0:
         raise SceneError(f"scene seeds are non-negative integers, got {seed}")
-    return "train" if seed < TEST_SEED_OFFSET else "test"
+    if seed < VAL_SEED_OFFSET:
+        return "train"
+    return "val" if seed < TEST_SEED_OFFSET else "test"
 
 
 def scene_seed(split: str, index: int) -> int:
-    """The ``index``-th scene seed of ``split``."""
+    """The ``index``-th scene seed of ``split`` (train: 0..899 999, val: 900 000..999 999,
+    test: from 1 000 000)."""
     if split not in SPLITS:
-        raise SceneError(f"unknown split {split!r}; choose train or test")
-    if not 0 <= index < TEST_SEED_OFFSET:
-        raise SceneError(f"scene index must be in 0..{TEST_SEED_OFFSET - 1}, got {index}")
-    return index if split == "train" else TEST_SEED_OFFSET + index
+        raise SceneError(f"unknown split {split!r}; choose {', '.join(SPLITS)}")
+    size = _SPLIT_SIZE[split]
+    if not 0 <= index < size:
+        raise SceneError(f"{split} scene index must be in 0..{size - 1}, got {index}"
+                         + (" (seeds from 900000 are the reserved validation split)" if split == "train" else ""))
+    return _SPLIT_OFFSET[split] + index
 
 
 @dataclass

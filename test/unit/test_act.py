@@ -150,7 +150,8 @@ def test_network_shapes_and_padded_actions_are_not_attended():
     actions = torch.randn(3, 5, 6)  # (B, k, 6)
     is_pad = torch.tensor([[0, 0, 0, 0, 0], [0, 0, 1, 1, 1], [0, 1, 1, 1, 1]], dtype=torch.bool)
     with torch.no_grad():
-        pred, mu, logvar = model.forward_train(image, dp, actions, is_pad)
+        pred, mu, logvar, done = model.forward_train(image, dp, actions, is_pad)
+        assert done is None  # no done head by default
         assert pred.shape == (3, 5, 6) and mu.shape == (3, 8) and logvar.shape == (3, 8)
         assert model.forward_inference(image, dp).shape == (3, 5, 6)
         junk = actions.clone()

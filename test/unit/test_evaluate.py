@@ -44,17 +44,25 @@ def test_evaluation_refuses_training_scenes():
 def test_markdown_table_of_a_summary():
     from harvest_view_planning.evaluate import markdown_table
     rows = [dict(crop="pepper", success=True, time_s=1.5, steps=15, path_length_m=0.1, joint_travel_rad=1.0,
-                 ik_failures=0, wall_time_per_step_s=0.004),
+                 ik_failures=0, wall_time_per_step_s=0.004, stopped=True, stopped_at_ideal=True, time_to_stop_s=1.7),
             dict(crop="apple", success=False, time_s=float("nan"), steps=50, path_length_m=0.3, joint_travel_rad=3.0,
-                 ik_failures=1, wall_time_per_step_s=0.006)]
-    md = markdown_table({"planner": "act", **summarise(rows)})
-    assert "| act | 2 | 1/2 = 50% (9%–91%) | 1.50 s / 1.50 s | 32.5 | 0.20 m | 2.0 rad | 1 | 5.0 ms |" in md
+                 ik_failures=1, wall_time_per_step_s=0.006, stopped=True, stopped_at_ideal=False,
+                 time_to_stop_s=2.0)]
+    summary = summarise(rows)
+    assert summary["stopped"] == 2 and summary["stopped_at_ideal"] == 1 and summary["mean_time_to_stop_s"] == 1.7
+    md = markdown_table({"planner": "act", **summary})
+    assert ("| act | 2 | 1/2 = 50% (9%–91%) | 1.50 s / 1.50 s | 1/2 = 50% (9%–91%), 1.70 s | 32.5 | 0.20 m | 2.0 rad "
+            "| 1 | 5.0 ms |") in md
     assert "| apple | 1 | 0% |" in md and "| pepper | 1 | 100% |" in md
 
 
 def test_the_expert_through_the_harness_succeeds_on_three_scenes(tmp_path):
     summary = evaluate(EvalSpec(planner="expert", scenes=3, out=tmp_path), progress=False)
     assert summary["successes"] == 3 and summary["ik_failures"] == 0
+    # the episode ran on after the first ideal view and the expert's own stop ended it, in an ideal view
+    assert summary["run_on"] and summary["stopped_at_ideal"] == 3
+    rows = list(csv.DictReader(open(tmp_path / "episodes.csv")))
+    assert all(int(r["stop_step"]) >= int(r["success_step"]) for r in rows)
     assert 0 < summary["mean_time_s"] <= 5.0
     traj = np.load(tmp_path / "trajectories.npz")
     assert traj[f"camera_{TEST_SEED_OFFSET}"].shape[1] == 3

@@ -60,6 +60,22 @@ class ACTConfig:
     # Loss
     kl_weight: float = 10.0  # beta
 
+    # "Done" head: P(ideal view) from the image features alone (pooled backbone map), trained
+    # with binary cross-entropy on the dataset's ground-truth ideal-view labels; the planner's
+    # stop rule when present (ground truth labels training data only, never the planner).
+    done_head: bool = False
+    done_weight: float = 1.0  # weight of the done head's cross-entropy in the loss
+    done_threshold: float = 0.5  # stop when P(ideal view) exceeds this ...
+    done_patience: int = 2  # ... for this many consecutive steps
+
+    # Inputs and augmentation (training only; a closed loop must read the image, not copy Δp)
+    use_delta_pose: bool = True  # false: Δp is zero in training and at inference
+    delta_pose_dropout: float = 0.0  # probability that a training sample's Δp is zeroed
+    delta_pose_noise: float = 0.0  # Gaussian noise on Δp, in units of its dataset std
+    augment_shift_px: int = 0  # random image shift (edge padding), up to this many pixels
+    augment_colour: float = 0.0  # brightness/contrast jitter amplitude (0.2: x0.8..1.2, +-0.04)
+    augment_depth_noise_m: float = 0.0  # Gaussian depth noise (m) on valid pixels, plus 1 % scale jitter
+
     # Optimisation
     lr: float = 1e-4
     lr_backbone: float = 1e-4
@@ -74,6 +90,9 @@ class ACTConfig:
     # Stop rule of the planner
     stop_threshold: float = 0.005  # norm of the (6,) twist, m/s and rad/s together
     stop_patience: int = 3  # consecutive steps
+    # After a refused action the twist is scaled by this per refusal in a row (1 = re-sent as is:
+    # the arm did not move, so the image and Δp are unchanged and so is the network's output)
+    refusal_backoff: float = 1.0
 
     def __post_init__(self):
         for name, lo, hi in (("chunk_size", 1, 100), ("image_width", 16, 4096), ("image_height", 16, 4096),
@@ -81,7 +100,8 @@ class ACTConfig:
                              ("n_encoder_layers", 1, 32), ("n_decoder_layers", 1, 32),
                              ("n_vae_encoder_layers", 1, 32), ("feedforward_dim", 8, 65536),
                              ("latent_dim", 1, 1024), ("batch_size", 1, 65536), ("steps", 1, 10_000_000),
-                             ("val_every", 1, 10_000_000), ("stop_patience", 1, 10000)):
+                             ("val_every", 1, 10_000_000), ("stop_patience", 1, 10000),
+                             ("done_patience", 1, 10000), ("augment_shift_px", 0, 64)):
             v = getattr(self, name)
             require(_is_int(v) and lo <= v <= hi, f"act.{name} must be an integer in {lo}..{hi}, got {v!r}")
         require(self.image_channels == 4,
@@ -90,10 +110,11 @@ class ACTConfig:
                f"act.hidden_dim ({self.hidden_dim}) must be divisible by act.n_heads ({self.n_heads})")
         require(self.hidden_dim % 4 == 0, f"act.hidden_dim must be a multiple of 4 (2-D sine positions), got {self.hidden_dim}")
         require(_is_int(self.seed) and self.seed >= 0, f"act.seed must be an integer >= 0, got {self.seed!r}")
-        for name in ("temporal_ensemble", "pre_norm"):
+        for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose"):
             require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
-                     "grad_clip_norm", "val_fraction", "stop_threshold"):
+                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "done_weight", "done_threshold",
+                     "delta_pose_dropout", "delta_pose_noise", "augment_colour", "augment_depth_noise_m"):
             require(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
         require(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
         require(0 < self.max_depth_m <= 100, f"act.max_depth_m must be in (0, 100], got {self.max_depth_m!r}")
@@ -105,6 +126,13 @@ class ACTConfig:
         require(self.grad_clip_norm >= 0, f"act.grad_clip_norm must be >= 0, got {self.grad_clip_norm!r}")
         require(0 <= self.val_fraction < 1, f"act.val_fraction must be in [0, 1), got {self.val_fraction!r}")
         require(self.stop_threshold >= 0, f"act.stop_threshold must be >= 0, got {self.stop_threshold!r}")
+        require(0 < self.refusal_backoff <= 1, f"act.refusal_backoff must be in (0, 1], got {self.refusal_backoff!r}")
+        require(self.done_weight >= 0, f"act.done_weight must be >= 0, got {self.done_weight!r}")
+        require(0 < self.done_threshold < 1, f"act.done_threshold must be in (0, 1), got {self.done_threshold!r}")
+        require(0 <= self.delta_pose_dropout <= 1,
+                f"act.delta_pose_dropout must be in [0, 1], got {self.delta_pose_dropout!r}")
+        for name in ("delta_pose_noise", "augment_colour", "augment_depth_noise_m"):
+            require(0 <= getattr(self, name) <= 1, f"act.{name} must be in [0, 1], got {getattr(self, name)!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

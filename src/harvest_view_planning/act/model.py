@@ -221,6 +221,9 @@ class ACT(nn.Module):
         self.query_pos = nn.Parameter(torch.zeros(1, c.chunk_size, d))  # the k learned queries
         self.decoder = Decoder(c.n_decoder_layers, *layer_args)
         self.head = nn.Sequential(nn.Linear(d, d), nn.ReLU(inplace=True), nn.Linear(d, ACTION_DIM))
+        # P(ideal view) from the pooled image features only (no z, no Δp): what the image shows
+        self.done_head = (nn.Sequential(nn.Linear(self.backbone.out_channels, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
+                          if c.done_head else None)
         self.feature_size = feature_map_size(c.image_height, c.image_width)
         # A buffer, not a cache filled lazily: a tensor first made under inference_mode could
         # not be used for training afterwards.
@@ -288,11 +291,17 @@ class ACT(nn.Module):
         Returns:
             (B, k, 6) normalised actions.
         """
+        return self.decode_with_done(image, delta_pose, z)[0]
+
+    def decode_with_done(self, image: Tensor, delta_pose: Tensor, z: Tensor) -> tuple[Tensor, Tensor | None]:
+        """:meth:`decode` plus the done head's logit (B,), or None without a done head."""
         b = image.shape[0]
         # Plain NCHW: a channels-last view (e.g. an HWC array's transpose) sends small convs to
         # kernels that corrupted the heap in backward (torch 2.14.1 CPU, widths 4 and 8).
         image = image.contiguous()
-        feat = self.image_proj(self.backbone(image))  # (B, D, h, w)
+        fmap = self.backbone(image)  # (B, 8w, h, w)
+        done = self.done_head(fmap.mean(dim=(2, 3)))[:, 0] if self.done_head is not None else None  # (B,)
+        feat = self.image_proj(fmap)  # (B, D, h, w)
         h, w = feat.shape[-2:]
         img_tokens = feat.flatten(2).transpose(1, 2)  # (B, h*w, D)
         tokens = torch.cat([self.latent_proj(z)[:, None],  # (B, 1, D)
@@ -302,22 +311,27 @@ class ACT(nn.Module):
         memory = self.encoder(tokens, pos)  # (B, 2 + h*w, D)
         queries = self.query_pos.expand(b, -1, -1)  # (B, k, D)
         out = self.decoder(torch.zeros_like(queries), queries, memory, pos)  # (B, k, D)
-        return self.head(out)  # (B, k, 6)
+        return self.head(out), done  # (B, k, 6), (B,) or None
 
     forward = decode  # nn.Module's call: explicit z, no mode switch
 
     def forward_train(self, image: Tensor, delta_pose: Tensor, actions: Tensor,
-                      is_pad: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+                      is_pad: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
         """Training pass: z sampled from the posterior (reparameterised).
 
         Returns:
-            pred (B, k, 6), mu (B, latent_dim), logvar (B, latent_dim).
+            pred (B, k, 6), mu (B, latent_dim), logvar (B, latent_dim), done logit (B,) or None.
         """
         mu, logvar = self.encode_latent(delta_pose, actions, is_pad)
         z = mu + torch.exp(0.5 * logvar) * torch.randn_like(mu)  # (B, latent)
-        return self.decode(image, delta_pose, z), mu, logvar
+        pred, done = self.decode_with_done(image, delta_pose, z)
+        return pred, mu, logvar, done
 
     def forward_inference(self, image: Tensor, delta_pose: Tensor) -> Tensor:
         """Inference pass: z = 0 (the prior's mean). Returns (B, k, 6)."""
+        return self.forward_inference_with_done(image, delta_pose)[0]
+
+    def forward_inference_with_done(self, image: Tensor, delta_pose: Tensor) -> tuple[Tensor, Tensor | None]:
+        """Inference pass with the done head's logit: (B, k, 6), (B,) or None."""
         z = torch.zeros(image.shape[0], self.config.latent_dim, device=image.device, dtype=image.dtype)
-        return self.decode(image, delta_pose, z)
+        return self.decode_with_done(image, delta_pose, z)

@@ -104,7 +104,8 @@ def _check_delta_pose(delta_pose) -> np.ndarray:
 
 # --------------------------------------------------------------------------- loss
 def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: Tensor,
-             kl_weight: float) -> tuple[Tensor, dict[str, float]]:
+             kl_weight: float, done_logit: Tensor | None = None, done_target: Tensor | None = None,
+             done_weight: float = 0.0) -> tuple[Tensor, dict[str, float]]:
     """L1 over the real (unpadded) chunk entries + ``kl_weight`` * KL(q(z) || N(0, I)).
 
     Args:
@@ -112,15 +113,22 @@ def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: T
         is_pad: (B, k) True past the episode end; those entries do not count.
         mu, logvar: (B, L) posterior of z.
     Returns:
-        loss (scalar tensor) and {"l1", "kl", "loss"} as floats. L1 is the mean over real
-        entries; KL is summed over z's dimensions and averaged over the batch.
+        loss (scalar tensor) and {"l1", "kl", "loss"} as floats (and "done", the done head's
+        binary cross-entropy, when ``done_logit`` is given). L1 is the mean over real entries;
+        KL is summed over z's dimensions and averaged over the batch.
     """
     valid = (~is_pad.bool()).to(pred.dtype)[..., None]  # (B, k, 1)
     n = (valid.sum() * pred.shape[-1]).clamp_min(1.0)
     l1 = (torch.abs(pred - target) * valid).sum() / n
     kl = (-0.5 * (1.0 + logvar - mu.pow(2) - logvar.exp())).sum(dim=1).mean()
     loss = l1 + kl_weight * kl
-    return loss, {"loss": float(loss.detach()), "l1": float(l1.detach()), "kl": float(kl.detach())}
+    parts = {"l1": float(l1.detach()), "kl": float(kl.detach())}
+    if done_logit is not None and done_target is not None:
+        bce = nn.functional.binary_cross_entropy_with_logits(done_logit, done_target.to(done_logit.dtype))
+        loss = loss + done_weight * bce
+        parts["done"] = float(bce.detach())
+    parts["loss"] = float(loss.detach())
+    return loss, parts
 
 
 def compute_stats(delta_pose: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]:
@@ -149,6 +157,7 @@ class ACTPolicy(nn.Module):
             self.set_stats(stats)
         self.ensembler = TemporalEnsembler(config.chunk_size, config.ensemble_decay, config.temporal_ensemble)
         self.extra: dict = {}  # what the checkpoint carried besides the weights
+        self.last_done_probability: float | None = None  # P(ideal view) of the last select_action
 
     # ------------------------------------------------------------------ statistics
     def set_stats(self, stats: dict) -> None:
@@ -186,20 +195,26 @@ class ACTPolicy(nn.Module):
 
         Args:
             batch: ``image`` (B, 4, H, W), ``delta_pose`` (B, 6), ``action`` (B, k, 6),
-                ``action_is_pad`` (B, k) bool.
+                ``action_is_pad`` (B, k) bool; with a done head also ``done`` (B,) (1 = the
+                view of this sample is ideal).
         Returns:
-            loss and its parts {"loss", "l1", "kl"}.
+            loss and its parts {"loss", "l1", "kl"} (and "done").
         """
-        dp = self._norm_delta_pose(batch["delta_pose"])  # (B, 6)
+        dp = self._norm_delta_pose(self._delta_pose_input(batch["delta_pose"]))  # (B, 6)
         target = self._norm_action(batch["action"])  # (B, k, 6)
         is_pad = batch["action_is_pad"]  # (B, k)
-        pred, mu, logvar = self.model.forward_train(batch["image"], dp, target, is_pad)  # (B, k, 6), (B, L), (B, L)
-        return act_loss(pred, target, is_pad, mu, logvar, self.config.kl_weight)
+        pred, mu, logvar, done = self.model.forward_train(batch["image"], dp, target, is_pad)  # (B, k, 6), (B, L) x2, (B,)
+        return act_loss(pred, target, is_pad, mu, logvar, self.config.kl_weight, done, batch.get("done"),
+                        self.config.done_weight)
+
+    def _delta_pose_input(self, dp: Tensor) -> Tensor:
+        """Δp as the network sees it: zero when the config does not use it."""
+        return dp if self.config.use_delta_pose else torch.zeros_like(dp)
 
     @torch.no_grad()
     def inference_l1(self, batch: dict[str, Tensor]) -> float:
         """Masked L1 (normalised units) of the z = 0 predictions: the error at deployment."""
-        dp = self._norm_delta_pose(batch["delta_pose"])  # (B, 6)
+        dp = self._norm_delta_pose(self._delta_pose_input(batch["delta_pose"]))  # (B, 6)
         target = self._norm_action(batch["action"])  # (B, k, 6)
         pred = self.model.forward_inference(batch["image"], dp)  # (B, k, 6)
         valid = (~batch["action_is_pad"].bool()).to(pred.dtype)[..., None]  # (B, k, 1)
@@ -210,9 +225,14 @@ class ACTPolicy(nn.Module):
     def predict_action_chunk(self, image: Tensor, delta_pose: Tensor) -> Tensor:
         """(B, 4, H, W) + (B, 6) -> (B, k, 6) actions in m/s and rad/s, z = 0. Runs the network
         in its current mode: call ``.eval()`` first (``select_action`` does)."""
-        dp = self._norm_delta_pose(delta_pose.to(self.device, torch.float32))  # (B, 6)
-        pred = self.model.forward_inference(image.to(self.device, torch.float32), dp)  # (B, k, 6)
-        return self._unnorm_action(pred)
+        return self.predict_with_done(image, delta_pose)[0]
+
+    @torch.inference_mode()
+    def predict_with_done(self, image: Tensor, delta_pose: Tensor) -> tuple[Tensor, Tensor | None]:
+        """:meth:`predict_action_chunk` plus P(ideal view) (B,) from the done head (None without one)."""
+        dp = self._norm_delta_pose(self._delta_pose_input(delta_pose.to(self.device, torch.float32)))  # (B, 6)
+        pred, done = self.model.forward_inference_with_done(image.to(self.device, torch.float32), dp)  # (B, k, 6), (B,)
+        return self._unnorm_action(pred), (torch.sigmoid(done) if done is not None else None)
 
     def reset(self) -> None:
         """Start an episode: forget the chunks of the last one."""
@@ -230,8 +250,9 @@ class ACTPolicy(nn.Module):
             self.eval()
         image = torch.from_numpy(preprocess_rgbd(rgb, depth, self.config))[None]  # (1, 4, H, W)
         dp = torch.from_numpy(_check_delta_pose(delta_pose))[None]  # (1, 6)
-        chunk = self.predict_action_chunk(image, dp)[0].cpu().numpy()  # (k, 6)
-        return self.ensembler.update(chunk)  # (6,)
+        chunk, done = self.predict_with_done(image, dp)
+        self.last_done_probability = None if done is None else float(done[0])
+        return self.ensembler.update(chunk[0].cpu().numpy())  # (k, 6) -> (6,)
 
 
 # --------------------------------------------------------------------------- checkpoints
@@ -327,9 +348,15 @@ def _torch_threads(n: int | None):
 class ActPlanner:
     """The learned planner for the episode runner and planner_node.
 
-    Stop rule: when the twist's norm (m/s and rad/s together) stays below ``stop_threshold``
-    for ``stop_patience`` consecutive steps, the planner considers the view reached: that step
-    and every later one return exactly zero and :meth:`done` is true.
+    Stop rule: with a done head (``config.done_head``), when P(ideal view) from the image exceeds
+    ``done_threshold`` for ``done_patience`` consecutive steps; without one, when the twist's norm
+    (m/s and rad/s together) stays below ``stop_threshold`` for ``stop_patience`` consecutive
+    steps. From then on every step returns exactly zero and :meth:`done` is true.
+
+    After a refused action (``obs.last_action_ok`` false: the arm did not move, so Δp is zero and
+    the image unchanged, and the network would send the same twist again) the twist is scaled by
+    ``config.refusal_backoff`` for every refusal in a row, so that an IK swing near a singularity
+    is not re-sent unchanged (1, the default of older checkpoints, re-sends it).
     """
 
     name = "act"
@@ -360,6 +387,7 @@ class ActPlanner:
         self.config = policy.config
         self._below = 0
         self._done = False
+        self._refusals = 0
         self.last_action = np.zeros(ACTION_DIM)
 
     @classmethod
@@ -373,20 +401,27 @@ class ActPlanner:
         self.policy.reset()
         self._below = 0
         self._done = False
+        self._refusals = 0
         self.last_action = np.zeros(ACTION_DIM)
 
     def act(self, obs) -> np.ndarray:
         """(6,) twist for an :class:`~harvest_view_planning.episode.Observation` (rgb, depth,
-        delta_pose)."""
+        delta_pose, last_action_ok)."""
         if self._done:
             return np.zeros(ACTION_DIM)
         with _torch_threads(self.num_threads):
             twist = self.policy.select_action(obs.rgb, obs.depth, obs.delta_pose)  # (6,)
-        if float(np.linalg.norm(twist)) < self.config.stop_threshold:
-            self._below += 1
+        p_done = self.policy.last_done_probability
+        if p_done is not None:
+            below = p_done > self.config.done_threshold
         else:
-            self._below = 0
-        if self._below >= self.config.stop_patience:
+            below = float(np.linalg.norm(twist)) < self.config.stop_threshold
+        self._below = self._below + 1 if below else 0
+        self._refusals = 0 if getattr(obs, "last_action_ok", True) else self._refusals + 1
+        if self._refusals:
+            twist = twist * self.config.refusal_backoff ** min(self._refusals, 10)
+        patience = self.config.done_patience if p_done is not None else self.config.stop_patience
+        if self._below >= patience:
             self._done = True
             twist = np.zeros(ACTION_DIM)
         self.last_action = twist

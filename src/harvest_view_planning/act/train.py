@@ -46,14 +46,15 @@ class ChunkDataset:
 
     Attributes (N = total steps):
         images (N, H, W, 4) uint16; delta_pose (N, 6); action (N, k, 6), zero past the episode
-        end; is_pad (N, k) bool, True there; episode (N,) and step (N,) indices.
+        end; is_pad (N, k) bool, True there; done (N,) float32, 1 where the observed view is
+        ideal (ground truth; 0 for episodes recorded without it); episode (N,) and step (N,) indices.
     """
 
     def __init__(self, episodes: list[EpisodeData], config: ACTConfig):
         self.config = config
         k = config.chunk_size
         cw, ch = config.image_width, config.image_height
-        images, dps, actions, pads, ep_idx, steps = [], [], [], [], [], []
+        images, dps, actions, pads, ep_idx, steps, dones = [], [], [], [], [], [], []
         for i, ep in enumerate(episodes):
             t_len = ep.length
             imgs = ep.images
@@ -72,6 +73,7 @@ class ChunkDataset:
             pads.append(offsets >= t_len)  # (T, k)
             ep_idx.append(np.full(t_len, i))
             steps.append(np.arange(t_len))
+            dones.append(np.zeros(t_len, np.float32) if ep.ideal_view is None else ep.ideal_view.astype(np.float32))
         empty = len(episodes) == 0
         self.images = np.zeros((0, ch, cw, 4), np.uint16) if empty else np.concatenate(images)
         self.delta_pose = np.zeros((0, 6), np.float32) if empty else np.concatenate(dps)
@@ -79,19 +81,68 @@ class ChunkDataset:
         self.is_pad = np.zeros((0, k), bool) if empty else np.concatenate(pads)
         self.episode = np.zeros(0, int) if empty else np.concatenate(ep_idx)
         self.step = np.zeros(0, int) if empty else np.concatenate(steps)
+        self.done = np.zeros(0, np.float32) if empty else np.concatenate(dones)
 
     def __len__(self) -> int:
         return len(self.delta_pose)
 
-    def batch(self, indices: np.ndarray, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
-        """The samples at ``indices`` as the tensors ``ACTPolicy.forward`` takes."""
+    def batch(self, indices: np.ndarray, device: torch.device | str = "cpu",
+              augment: np.random.Generator | None = None, dp_std: np.ndarray | None = None) -> dict[str, torch.Tensor]:
+        """The samples at ``indices`` as the tensors ``ACTPolicy.forward`` takes; with
+        ``augment`` (a seeded generator, training only) the config's augmentation is applied:
+        image shift, colour and depth jitter, Δp dropout and noise (``dp_std``: Δp's std)."""
         idx = np.asarray(indices)
+        image = images_to_input(self.images[idx], self.config)  # (B, 4, H, W)
+        dp = self.delta_pose[idx].copy()  # (B, 6)
+        if augment is not None:
+            image = augment_images(image, self.config, augment)
+            dp = augment_delta_pose(dp, self.config, augment, dp_std)
         return {
-            "image": torch.from_numpy(images_to_input(self.images[idx], self.config)).to(device),  # (B, 4, H, W)
-            "delta_pose": torch.from_numpy(self.delta_pose[idx]).to(device),  # (B, 6)
+            "image": torch.from_numpy(image).to(device),  # (B, 4, H, W)
+            "delta_pose": torch.from_numpy(dp).to(device),  # (B, 6)
             "action": torch.from_numpy(self.action[idx]).to(device),  # (B, k, 6)
             "action_is_pad": torch.from_numpy(self.is_pad[idx]).to(device),  # (B, k)
+            "done": torch.from_numpy(self.done[idx]).to(device),  # (B,)
         }
+
+
+def augment_images(x: np.ndarray, config: ACTConfig, rng: np.random.Generator) -> np.ndarray:
+    """(B, 4, H, W) network inputs -> augmented copies: a random shift of up to
+    ``augment_shift_px`` (edges replicated), brightness/contrast jitter of the colour channels,
+    depth scale jitter and Gaussian depth noise on pixels with a return. Values stay in [0, 1]."""
+    x = np.array(x, dtype=np.float32, copy=True)
+    b, _, h, w = x.shape
+    s = config.augment_shift_px
+    if s > 0:
+        padded = np.pad(x, ((0, 0), (0, 0), (s, s), (s, s)), mode="edge")
+        dy, dx = rng.integers(0, 2 * s + 1, size=(2, b))
+        for i in range(b):
+            x[i] = padded[i, :, dy[i]:dy[i] + h, dx[i]:dx[i] + w]
+    c = config.augment_colour
+    if c > 0:
+        gain = rng.uniform(1 - c, 1 + c, size=(b, 1, 1, 1)).astype(np.float32)
+        offset = rng.uniform(-c / 5, c / 5, size=(b, 3, 1, 1)).astype(np.float32)  # per channel: a colour cast
+        x[:, :3] = np.clip(x[:, :3] * gain + offset, 0.0, 1.0)
+    n = config.augment_depth_noise_m
+    if n > 0:
+        d = x[:, 3]
+        valid = d > 0
+        scale = rng.uniform(0.99, 1.01, size=(b, 1, 1)).astype(np.float32)
+        noisy = d * scale + rng.normal(0.0, n / config.max_depth_m, size=d.shape).astype(np.float32)
+        x[:, 3] = np.where(valid, np.clip(noisy, 1e-6, 1.0), 0.0)
+    return x
+
+
+def augment_delta_pose(dp: np.ndarray, config: ACTConfig, rng: np.random.Generator,
+                       dp_std: np.ndarray | None) -> np.ndarray:
+    """(B, 6) Δp -> Gaussian noise of ``delta_pose_noise`` x its std, then each sample zeroed
+    with probability ``delta_pose_dropout`` (as the zero-dp ablation and a refused step show it)."""
+    dp = np.array(dp, dtype=np.float32, copy=True)
+    if config.delta_pose_noise > 0 and dp_std is not None:
+        dp += (rng.standard_normal(dp.shape) * config.delta_pose_noise * np.asarray(dp_std)).astype(np.float32)
+    if config.delta_pose_dropout > 0:
+        dp[rng.random(len(dp)) < config.delta_pose_dropout] = 0.0
+    return dp
 
 
 def split_episodes(n: int, val_fraction: float, rng: np.random.Generator) -> tuple[list[int], list[int]]:
@@ -151,7 +202,7 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
     was_training = policy.training
     policy.eval()
     devices = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
-    sums = {"l1": 0.0, "kl": 0.0, "l1_infer": 0.0}
+    sums = {"l1": 0.0, "kl": 0.0, "l1_infer": 0.0, "done": 0.0}
     n_valid, n = 0.0, 0
     with torch.random.fork_rng(devices=devices), torch.no_grad():
         torch.manual_seed(seed)
@@ -163,11 +214,15 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
             sums["l1"] += parts["l1"] * valid
             sums["l1_infer"] += policy.inference_l1(batch) * valid
             sums["kl"] += parts["kl"] * len(idx)
+            sums["done"] += parts.get("done", 0.0) * len(idx)
             n_valid += valid
             n += len(idx)
     policy.train(was_training)
     out = {"l1": sums["l1"] / n_valid, "kl": sums["kl"] / n, "l1_infer": sums["l1_infer"] / n_valid}
     out["loss"] = out["l1"] + policy.config.kl_weight * out["kl"]
+    if policy.config.done_head:
+        out["done"] = sums["done"] / n
+        out["loss"] += policy.config.done_weight * out["done"]
     return out
 
 
@@ -264,7 +319,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     counts = {"loaded": len(loaded), "successful": len(episodes), "train": len(train_eps), "val": len(val_eps)}
     del loaded, episodes, train_eps, val_eps  # the samples hold their own copy of the images
 
-    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "val": []}
+    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "done": [], "val": []}
     best = {"loss": float("inf"), "step": None}
     with _deterministic():
         torch.manual_seed(config.seed)
@@ -274,12 +329,15 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
              {"params": policy.model.backbone_parameters, "lr": config.lr_backbone}],
             weight_decay=config.weight_decay)
         sampler = _BatchSampler(len(train_set), config.batch_size, rng)
+        augmenting = (config.augment_shift_px or config.augment_colour or config.augment_depth_noise_m
+                      or config.delta_pose_dropout or config.delta_pose_noise)
+        aug_rng = np.random.default_rng([config.seed, 2]) if augmenting else None  # its own stream
         bar = tqdm(range(1, config.steps + 1), desc="train", unit="step", file=sys.stderr, disable=not progress,
                    dynamic_ncols=True)
         train_wall0 = time.perf_counter()
         policy.train()
         for step in bar:
-            batch = train_set.batch(sampler.next(), dev)
+            batch = train_set.batch(sampler.next(), dev, augment=aug_rng, dp_std=stats["delta_pose_std"])
             loss, parts = policy(batch)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -289,6 +347,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             history["step"].append(step)
             for key in ("loss", "l1", "kl"):
                 history[key].append(parts[key])
+            history["done"].append(parts.get("done", float("nan")))
             if len(val_set) and (step % config.val_every == 0 or step == config.steps):
                 val = evaluate(policy, val_set, config.batch_size, config.seed + 1, dev)
                 history["val"].append({"step": step, **val})
@@ -308,7 +367,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             save_checkpoint(ckpt_path, policy, {"step": config.steps, "seed": config.seed, **split_info})
 
     tail = max(1, min(50, len(history["l1"]) // 10 or 1))
-    final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl")}
+    final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done")}
     title = (f"ACT: {counts['train']} train / {counts['val']} val episodes, {config.steps} steps"
              + (f", best val {best['loss']:.4f} at step {best['step']}" if best["step"] is not None else ""))
     plot_path = plot_losses(out_dir / LOSS_PLOT_NAME, history, title)

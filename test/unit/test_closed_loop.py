@@ -1,0 +1,241 @@
+"""The honest protocol and the closed-loop tools: the validation split, input ablations, two
+success figures, DART demonstrations, deeper expert goals, the done head, Δp dropout and image
+augmentation, the refusal back-off."""
+import numpy as np
+import pytest
+import torch
+
+from harvest_view_planning.ablation import BLANK_DEPTH_M, BLANK_GREY, AblatedPlanner
+from harvest_view_planning.act.config import ACTConfig
+from harvest_view_planning.act.policy import ACTPolicy, ActPlanner
+from harvest_view_planning.act.train import augment_delta_pose, augment_images
+from harvest_view_planning.collect import NoisyExpert
+from harvest_view_planning.config import TEST_SEED_OFFSET, VAL_SEED_OFFSET, SceneConfig
+from harvest_view_planning.episode import EpisodeRunner, Observation, RunnerConfig
+from harvest_view_planning.errors import HvpError, SceneError
+from harvest_view_planning.evaluate import EvalSpec, evaluate
+from harvest_view_planning.expert import ExpertConfig, ScriptedExpert
+from harvest_view_planning.motion import MotionExecutor
+from harvest_view_planning.sim import Simulator
+from harvest_view_planning.viewpoints import scene_seed, split_of
+
+SMALL = dict(backbone_width=4, hidden_dim=16, n_heads=2, n_encoder_layers=1, n_decoder_layers=1,
+             n_vae_encoder_layers=1, feedforward_dim=32, latent_dim=4, image_width=32, image_height=24)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    s = Simulator()
+    yield s
+    s.close()
+
+
+# --------------------------------------------------------------------------- splits
+def test_the_validation_split_is_a_reserved_block_disjoint_from_train_and_test():
+    assert scene_seed("val", 0) == VAL_SEED_OFFSET == 900_000
+    assert split_of(VAL_SEED_OFFSET - 1) == "train" and split_of(VAL_SEED_OFFSET) == "val"
+    assert split_of(TEST_SEED_OFFSET - 1) == "val" and split_of(TEST_SEED_OFFSET) == "test"
+    with pytest.raises(SceneError, match="validation"):
+        scene_seed("train", VAL_SEED_OFFSET)  # demonstrations can never reach the val scenes
+    with pytest.raises(SceneError):
+        scene_seed("val", TEST_SEED_OFFSET - VAL_SEED_OFFSET)  # nor val the test scenes
+
+
+def test_evaluation_on_the_val_split_uses_val_scenes_and_refuses_train(tmp_path):
+    summary = evaluate(EvalSpec(planner="random", scenes=2, max_steps=2, split="val", out=tmp_path), progress=False)
+    assert summary["scenes"]["first_seed"] == VAL_SEED_OFFSET and summary["split"] == "val"
+    with pytest.raises(HvpError, match="val or test"):
+        EvalSpec(planner="random", split="train")
+
+
+# --------------------------------------------------------------------------- ablations
+class _Recorder:
+    name = "rec"
+
+    def __init__(self):
+        self.seen = []
+
+    def reset(self, sim, reset):
+        self.seen = []
+
+    def act(self, obs):
+        self.seen.append(obs)
+        return np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    def done(self):
+        return False
+
+
+@pytest.mark.parametrize("mode", ["frozen-image", "blank-image", "zero-dp"])
+def test_ablations_doctor_what_the_planner_sees_and_nothing_else(sim, mode):
+    inner = _Recorder()
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=4, record_images=True))
+    ep = runner.run(AblatedPlanner(inner, mode), TEST_SEED_OFFSET, SceneConfig(crop="pepper"), 0)
+    seen = inner.seen
+    assert len(seen) == 4
+    live_rgb = ep.rgb[:4]
+    assert not np.array_equal(live_rgb[0], live_rgb[3])  # the camera moved: the live stream changes
+    if mode == "frozen-image":
+        assert all(np.array_equal(o.rgb, live_rgb[0]) for o in seen)
+        assert np.any(seen[2].delta_pose)  # Δp stays live
+    elif mode == "blank-image":
+        assert all(np.all(o.rgb == BLANK_GREY) and np.all(o.depth == BLANK_DEPTH_M) for o in seen)
+    else:
+        assert all(not np.any(o.delta_pose) for o in seen)
+        assert np.array_equal(seen[3].rgb, live_rgb[3])
+    assert np.any(ep.delta_pose[2])  # the runner's own record is untouched
+
+
+def test_an_unknown_ablation_is_refused():
+    with pytest.raises(HvpError, match="unknown ablation"):
+        AblatedPlanner(_Recorder(), "shuffled")
+
+
+# --------------------------------------------------------------------------- two success figures
+class _StopAfter:
+    """Moves forward for ``n`` steps, then declares itself done."""
+
+    name = "stopper"
+
+    def __init__(self, n):
+        self.n, self.k = n, 0
+
+    def reset(self, sim, reset):
+        self.k = 0
+
+    def act(self, obs):
+        self.k += 1
+        return np.zeros(6) if self.k > self.n else np.array([0.0, 0.0, 0.02, 0.0, 0.0, 0.0])
+
+    def done(self):
+        return self.k > self.n
+
+
+def test_a_planner_stop_ends_the_episode_and_is_judged_on_the_view_it_stopped_in(sim):
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=20, stop_on_success=False))
+    ep = runner.run(_StopAfter(3), TEST_SEED_OFFSET, SceneConfig(crop="pepper", occlusion="heavy"), 0)
+    m = ep.metadata
+    assert m["stopped"] and m["stop_step"] == 3 and m["steps"] == 4
+    assert m["stopped_at_ideal"] == bool(ep.ideal_view[-1]) and not m["stopped_at_ideal"]  # still occluded
+    assert m["time_to_stop_s"] == pytest.approx(0.3)
+
+
+def test_running_on_after_the_first_ideal_view_keeps_the_reached_figure(sim):
+    seed, cfg = TEST_SEED_OFFSET + 1, SceneConfig(crop="pepper", occlusion="medium")
+    ends = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig()).run(ScriptedExpert(), seed, cfg, 1)
+    runs_on = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(stop_on_success=False)).run(
+        ScriptedExpert(), seed, cfg, 1)
+    assert ends.metadata["success_step"] == runs_on.metadata["success_step"] >= 0
+    assert not ends.metadata["stopped"]  # ended by the ground truth, not by the planner
+    assert runs_on.metadata["stopped_at_ideal"] and runs_on.metadata["stop_step"] >= runs_on.metadata["success_step"]
+
+
+# --------------------------------------------------------------------------- DART and deeper goals
+def test_dart_noise_moves_the_camera_off_the_label_and_is_seeded(sim):
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))
+    eps, labels = [], []
+    for _ in range(2):
+        noisy = NoisyExpert(ScriptedExpert(), scale=2.0, seed=5)
+        ep = runner.run(noisy, 7, SceneConfig(crop="pepper"), 0, wrap_viewpoint=True)
+        eps.append(ep)
+        labels.append(noisy.episode_labels(ep.length))
+    assert np.array_equal(eps[0].command, eps[1].command) and np.array_equal(labels[0], labels[1])
+    ep, lab = eps[0], labels[0]
+    assert ep.success and lab.shape == (ep.length, 6) and not np.any(lab[-1])
+    # what was executed (command) is not what is learned (the clean expert command)
+    moving = np.linalg.norm(lab[:, :3], axis=1) > 0.02
+    assert np.mean(np.linalg.norm(ep.command[moving, :3] - lab[moving, :3], axis=1)) > 0.003
+    assert np.all(np.linalg.norm(lab[:, :3], axis=1) <= 0.1 + 1e-9)  # labels obey the speed limit
+
+
+def test_deeper_goals_end_further_inside_the_ideal_region(sim):
+    seed, cfg = 3, SceneConfig(crop="pepper", occlusion="heavy")
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))
+    plain = runner.run(ScriptedExpert(), seed, cfg, 0)
+    deep = runner.run(ScriptedExpert(ExpertConfig(goal_depth=0.5)), seed, cfg, 0)
+    assert plain.success and deep.success
+    travel = [np.linalg.norm(e.camera_pose[-1, :3, 3] - e.camera_pose[0, :3, 3]) for e in (plain, deep)]
+    assert travel[1] > travel[0] + 0.005
+    assert deep.visible_fraction[-1] >= plain.visible_fraction[-1]
+
+
+# --------------------------------------------------------------------------- done head, Δp, augmentation
+def _policy(**changes) -> ACTPolicy:
+    torch.manual_seed(0)
+    return ACTPolicy(ACTConfig(**{**SMALL, **changes})).eval()
+
+
+def _obs(step=0, ok=True):
+    rng = np.random.default_rng(step)
+    return Observation(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), np.full((24, 32), 0.4, np.float32),
+                       np.zeros(6), step, 0.1 * step, last_action_ok=ok)
+
+
+@pytest.mark.parametrize("bias, stops", [(10.0, True), (-10.0, False)])
+def test_the_done_head_is_the_stop_rule(bias, stops):
+    policy = _policy(done_head=True, done_patience=2)
+    torch.nn.init.constant_(policy.model.done_head[-1].bias, bias)
+    planner = ActPlanner(policy)
+    planner.reset()
+    twists = [planner.act(_obs(k)) for k in range(4)]
+    assert planner.done() == stops
+    if stops:  # P(ideal) > threshold on steps 0 and 1: the second is already the stop
+        assert np.any(twists[0]) and not np.any(twists[1]) and not np.any(twists[3])
+    assert 0 <= policy.last_done_probability <= 1
+
+
+def test_the_done_head_learns_from_the_ideal_view_labels():
+    policy = _policy(done_head=True).train()
+    b = 4
+    batch = {"image": torch.rand(b, 4, 24, 32), "delta_pose": torch.zeros(b, 6), "action": torch.zeros(b, 5, 6),
+             "action_is_pad": torch.zeros(b, 5, dtype=torch.bool), "done": torch.tensor([1.0, 0.0, 1.0, 0.0])}
+    loss, parts = policy(batch)
+    assert "done" in parts and parts["done"] > 0
+    without = dict(batch)
+    without["done"] = 1 - batch["done"]
+    assert policy(without)[1]["done"] != pytest.approx(parts["done"])  # the labels matter
+
+
+def test_without_delta_pose_the_network_never_sees_it():
+    policy = _policy(use_delta_pose=False)
+    image = torch.rand(1, 4, 24, 32)
+    a = policy.predict_action_chunk(image, torch.zeros(1, 6))
+    b = policy.predict_action_chunk(image, torch.full((1, 6), 0.05))
+    assert torch.equal(a, b)
+    with_dp = _policy()
+    assert not torch.equal(with_dp.predict_action_chunk(image, torch.zeros(1, 6)),
+                           with_dp.predict_action_chunk(image, torch.full((1, 6), 0.05)))
+
+
+def test_a_refused_twist_is_not_re_sent_unchanged():
+    planner = ActPlanner(_policy(refusal_backoff=0.5))
+    planner.reset()
+    first = planner.act(_obs(1, ok=True))
+    planner.reset()
+    refused_once = planner.act(_obs(1, ok=False))
+    refused_twice = planner.act(_obs(1, ok=False))
+    np.testing.assert_allclose(refused_once, 0.5 * first, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(refused_twice, 0.25 * first, rtol=1e-5, atol=1e-9)
+    old = ActPlanner(_policy())  # older checkpoints: refusal_backoff 1, re-sent as before
+    old.reset()
+    np.testing.assert_allclose(old.act(_obs(1, ok=False)), first, rtol=1e-5, atol=1e-9)
+
+
+def test_image_augmentation_is_seeded_bounded_and_changes_the_image():
+    cfg = ACTConfig(**SMALL, augment_shift_px=3, augment_colour=0.2, augment_depth_noise_m=0.01)
+    x = np.random.default_rng(0).random((6, 4, 24, 32), dtype=np.float32)
+    x[:, 3, :5] = 0.0  # no return stays no return
+    a = augment_images(x, cfg, np.random.default_rng(1))
+    b = augment_images(x, cfg, np.random.default_rng(1))
+    assert np.array_equal(a, b) and a.shape == x.shape and not np.allclose(a, x)
+    assert a.min() >= 0 and a.max() <= 1
+    plain = augment_images(x, ACTConfig(**SMALL), np.random.default_rng(1))
+    assert np.array_equal(plain, x)
+
+
+def test_delta_pose_dropout_zeroes_about_its_share_of_samples():
+    cfg = ACTConfig(**SMALL, delta_pose_dropout=0.5)
+    dp = np.ones((2000, 6), np.float32)
+    out = augment_delta_pose(dp, cfg, np.random.default_rng(0), None)
+    zeroed = np.mean(~out.any(axis=1))
+    assert 0.45 < zeroed < 0.55 and np.all((out == 0) | (out == 1))
