@@ -220,7 +220,7 @@ def cmd_collect(args) -> int:
     from .collect import CollectSpec, collect
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
-                       goal_depth=args.goal_depth)
+                       goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step)
     if args.recovery:
         if args.ros or args.bags:
             raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
@@ -407,9 +407,9 @@ def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
 def cmd_report(args) -> int:
     from .report import build_report
     cmd = "hvp report " + " ".join([f"--run {d}" for d in args.run] + [f"--curve {d}" for d in args.curve]
-                                   + [f"--crops {d}" for d in args.crops])
+                                   + [f"--crops {d}" for d in args.crops] + [f"--ablation {d}" for d in args.ablation])
     written = build_report(args.run, args.out, args.images, curve=args.curve or None, crops=args.crops or None,
-                           command=cmd)
+                           command=cmd, ablations=args.ablation or None)
     if args.json:
         _print_json(written)
     else:
@@ -511,10 +511,13 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--ros", action="store_true", help="run through the live ROS graph (sim_node, ik_node, recorder)")
     c.add_argument("--recovery", metavar="CHECKPOINT", default=None,
                    help="DAgger-style recovery demonstrations: this ACT checkpoint drives until the expert takes over "
-                        "(at a seeded step 3-25 or the first refused action); only the expert's part is written")
+                        "(at a seeded step 3..--takeover-max-step or the first refused action); only the expert's part "
+                        "is written, labelled with the expert's commands")
     c.add_argument("--noise", type=float, default=0.0,
                    help="DART: seeded, correlated noise on the expert's commands (1 = 0.025 m/s, 0.125 rad/s std, "
                         "each episode draws its scale in [0, NOISE]); labels are the expert's clean commands")
+    c.add_argument("--takeover-max-step", type=int, default=25,
+                   help="--recovery: the expert takes over at a seeded step in 3..N (or at the first refusal)")
     c.add_argument("--goal-depth", type=float, default=0.0,
                    help="end the expert's paths this fraction further inside the ideal region (0..1)")
     c.add_argument("--json", action="store_true")
@@ -592,6 +595,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="an eval_N folder of hvp study curve (repeat for each N)")
     r.add_argument("--crops", action="append", default=[], metavar="DIR",
                    help="a CROP/eval folder of hvp study crops (repeat for each crop)")
+    r.add_argument("--ablation", action="append", default=[], metavar="DIR",
+                   help="an hvp evaluate --out folder, live or --ablate (repeat): the ablation table and each "
+                        "policy's closed-loop gain")
     r.add_argument("--out", default="docs/RESULTS.md", help="markdown file to write")
     r.add_argument("--images", default="docs/images", help="folder for the PNGs")
     r.add_argument("--json", action="store_true")

@@ -42,6 +42,7 @@ class CollectSpec:
     split: str = "train"
     noise: float = 0.0  # DART noise scale: 1 = OU noise of 0.025 m/s and 0.125 rad/s (stationary std)
     goal_depth: float = 0.0  # ExpertConfig.goal_depth
+    takeover_max_step: int = 25  # --recovery: the expert takes over at a seeded step in 3..this
 
 
     def __post_init__(self):
@@ -53,6 +54,8 @@ class CollectSpec:
             raise SceneError(f"unknown occlusion {self.occlusion!r}; choose mixed or one of {', '.join(OCCLUSION_LEVELS)}")
         if not 0 <= self.noise <= 3:
             raise SceneError(f"--noise must be in [0, 3], got {self.noise}")
+        if not 3 <= self.takeover_max_step <= 500:
+            raise SceneError(f"--takeover-max-step must be in 3..500, got {self.takeover_max_step}")
         if not 0 <= self.goal_depth <= 1:
             raise SceneError(f"--goal-depth must be in [0, 1], got {self.goal_depth}")
         self.out = Path(self.out)

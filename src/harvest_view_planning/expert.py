@@ -40,6 +40,9 @@ class ExpertConfig:
     # fraction further along the same orbit (kept only when that pose is ideal and reachable too),
     # so that a learner that stops a little short still ends in an ideal view.
     goal_depth: float = 0.0
+    # False: paths start at their plateau speed (a takeover from a moving policy: the first
+    # labels then say "go on", not "brake and start again from rest")
+    ramp_up: bool = True
 
     def __post_init__(self):
         if not 0 < self.max_cone_deg <= self.wide_cone_deg <= 120:
@@ -54,20 +57,24 @@ class ExpertConfig:
         self.radius_offsets_m = tuple(float(v) for v in self.radius_offsets_m)
 
 
-def smooth_trapezoid(duration_s: float, ramp_s: float, t: np.ndarray) -> np.ndarray:
+def smooth_trapezoid(duration_s: float, ramp_s: float, t: np.ndarray, ramp_up: bool = True) -> np.ndarray:
     """Path parameter in [0, 1] at times ``t``: velocity rises along a half cosine for
     ``ramp_s``, holds, and falls the same way (continuous acceleration, zero speed at both
-    ends). Its plateau rate is 1 / (duration_s - ramp_s)."""
+    ends). Its plateau rate is 1 / (duration_s - ramp_s). Without ``ramp_up`` the path starts
+    at its plateau speed (a camera already moving: a takeover from the policy) and only the
+    end is ramped; the plateau rate is then 1 / (duration_s - ramp_s / 2)."""
     ramp = min(ramp_s, duration_s / 2)
-    v = 1.0 / (duration_s - ramp)  # plateau rate, so that the area is 1
+    up_ramp = ramp if ramp_up else 0.0
+    v = 1.0 / (duration_s - ramp / 2 - up_ramp / 2)  # plateau rate, so that the area is 1
     t = np.clip(np.asarray(t, float), 0.0, duration_s)
     out = np.empty_like(t)
-    up = t < ramp
+    up = t < up_ramp
     down = t > duration_s - ramp
     mid = ~(up | down)
     # Ramp: v * (1 - cos(pi t / ramp)) / 2, integrated.
-    out[up] = v * (t[up] / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t[up] / ramp))
-    out[mid] = v * (ramp / 2 + (t[mid] - ramp))
+    if up_ramp > 0:
+        out[up] = v * (t[up] / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t[up] / ramp))
+    out[mid] = v * (up_ramp / 2 + (t[mid] - up_ramp))
     tr = duration_s - t[down]
     out[down] = 1.0 - v * (tr / 2 - ramp / (2 * np.pi) * np.sin(np.pi * tr / ramp))
     return np.clip(out, 0.0, 1.0)
@@ -82,14 +89,15 @@ def slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
 
 
 def path_schedule(travel_m: float, turn_rad: float, limits: MotionLimits, speed_fraction: float, ramp_s: float,
-                  dt: float) -> np.ndarray:
+                  dt: float, ramp_up: bool = True) -> np.ndarray:
     """Path parameters in (0, 1], one per control step, for a move of ``travel_m`` and
-    ``turn_rad`` on a smooth trapezoid whose plateau is ``speed_fraction`` of the limits."""
+    ``turn_rad`` on a smooth trapezoid whose plateau is ``speed_fraction`` of the limits
+    (``ramp_up`` false: starting at the plateau speed)."""
     plateau = max(travel_m / (limits.max_linear_speed_mps * speed_fraction),
                   turn_rad / (limits.max_angular_speed_rad_s * speed_fraction))
-    duration = max(plateau + ramp_s, 2 * dt)
+    duration = max(plateau + (ramp_s if ramp_up else ramp_s / 2), 2 * dt)
     n = int(np.ceil(duration / dt - 1e-9))
-    return smooth_trapezoid(n * dt, ramp_s, dt * np.arange(1, n + 1))
+    return smooth_trapezoid(n * dt, ramp_s, dt * np.arange(1, n + 1), ramp_up)
 
 
 @dataclass
@@ -257,7 +265,8 @@ class ScriptedExpert:
         # chord overestimates neither by much at these angles.
         travel = max(r0, r1) * np.arccos(np.clip(d0 @ d1, -1, 1)) + abs(r1 - r0)
         turn = rotation_angle(start[:3, :3].T @ goal[:3, :3])
-        s_k = path_schedule(travel, turn, self.limits, self.config.speed_fraction, self.config.ramp_s, self.dt)
+        s_k = path_schedule(travel, turn, self.limits, self.config.speed_fraction, self.config.ramp_s, self.dt,
+                            self.config.ramp_up)
         poses = []
         for s in s_k:
             pos = target + (r0 + s * (r1 - r0)) * slerp(d0, d1, float(s))

@@ -6,6 +6,11 @@ compounding errors that plain behaviour cloning never sees.
 
 ``hvp collect --recovery CHECKPOINT`` writes these episodes in the same HDF5 layout as ordinary
 demonstrations; train on both folders' episodes together (``hvp train --data A --data B``).
+
+The expert takes over at the speed the camera already has (its path starts on its plateau,
+``ExpertConfig.ramp_up = False``), and each kept step is labelled with the expert's own command
+there, so the first labels say "go on from here", not "brake and start again from rest".
+``--goal-depth`` applies as in plain collection.
 """
 from __future__ import annotations
 
@@ -30,12 +35,14 @@ class TakeoverPlanner:
         self.min_step, self.max_step = min_step, max_step
         self.seed = seed
         self.switch_step: int | None = None
+        self.labels: list[np.ndarray] = []  # the expert's commands from the takeover on
 
     def reset(self, sim, reset) -> None:
         self.sim, self._reset = sim, reset
         self.rng = np.random.default_rng([self.seed, int(reset.scene.seed)])
         self.takeover_step = int(self.rng.integers(self.min_step, self.max_step + 1))
         self.switch_step = None
+        self.labels = []
         self.policy.reset(sim, reset)
 
     def act(self, obs) -> np.ndarray:
@@ -44,7 +51,22 @@ class TakeoverPlanner:
             self.expert.reset(self.sim, self._reset)  # searches from the camera's current pose
             if self.expert.plan is not None:
                 self.expert.plan.start_step = obs.step
-        return self.expert.act(obs) if self.switch_step is not None else self.policy.act(obs)
+        if self.switch_step is None:
+            return self.policy.act(obs)
+        twist = np.asarray(self.expert.act(obs), dtype=float)
+        self.labels.append(twist)
+        return twist
+
+    def segment_labels(self, length: int) -> np.ndarray:
+        """(length, 6) labels of the kept segment (from the takeover on): the expert's commands
+        scaled to the motion limits as the executor scales them, zero for the last observation."""
+        lim = self.expert.limits
+        out = np.zeros((length, 6))
+        for i, twist in enumerate(self.labels[:length - 1]):
+            v, w = np.linalg.norm(twist[:3]), np.linalg.norm(twist[3:])
+            out[i] = twist * min(1.0, lim.max_linear_speed_mps / v if v > 0 else 1.0,
+                                 lim.max_angular_speed_rad_s / w if w > 0 else 1.0)
+        return out
 
     def done(self) -> bool:
         return self.expert.done() if self.switch_step is not None else self.policy.done()
@@ -72,14 +94,16 @@ def collect_recovery(spec, checkpoint: str, progress: bool = True) -> dict:
 
     from .act.policy import ActPlanner, load_checkpoint
     from .episode import EpisodeRunner, RunnerConfig
-    from .expert import ScriptedExpert
+    from .expert import ExpertConfig, ScriptedExpert
     from .motion import MotionExecutor
     from .sim import Simulator
     torch.set_num_threads(1)
     sim = Simulator()
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
                            RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps + 25))
-    planner = TakeoverPlanner(ActPlanner(load_checkpoint(checkpoint)), ScriptedExpert(), seed=spec.seed)
+    expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth, ramp_up=False))
+    planner = TakeoverPlanner(ActPlanner(load_checkpoint(checkpoint)), expert, seed=spec.seed,
+                              max_step=spec.takeover_max_step)
     t0 = time.perf_counter()
     written, policy_solved, expert_failed = 0, 0, 0
     bar = tqdm(range(spec.episodes), desc="recovery", unit="ep", file=sys.stderr, disable=not progress)
@@ -93,7 +117,8 @@ def collect_recovery(spec, checkpoint: str, progress: bool = True) -> dict:
             elif not ep.success:
                 expert_failed += 1
             else:
-                write_episode(Path(spec.out) / f"episode_{i:04d}.hdf5", slice_episode(ep, planner.switch_step))
+                seg = slice_episode(ep, planner.switch_step)
+                write_episode(Path(spec.out) / f"episode_{i:04d}.hdf5", seg, actions=planner.segment_labels(seg.length))
                 written += 1
             bar.set_postfix(written=written, policy_solved=policy_solved)
     finally:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .act.config import CHECKPOINT_NAME
+from .config import TEST_SEED_OFFSET, VAL_SEED_OFFSET
 from .errors import HvpError
 from .evaluate import read_results
 
@@ -98,30 +99,45 @@ def run_label(run: EvalRun) -> str:
         label = f"ACT (ours, {c.name if c.name != CHECKPOINT_NAME else c.parent.name})"
     if run.planner == "act" and s.get("temporal_ensemble") is not None:
         label = f"{label[:-1]}, {_actions(s)})"
+    if s.get("ablation"):
+        label = f"{label}, {s['ablation']}"
     return label
+
+
+def _stopped(s: dict) -> str:
+    """The stopped-at-ideal figure of a summary, or why there is none."""
+    if "stopped_at_ideal" not in s:
+        return "not measured (older run)"
+    if not s.get("run_on", True):
+        return "not measured (ends at the first ideal view)"
+    lo, hi = s.get("stopped_at_ideal_ci95", [0.0, 0.0])
+    return (f"{s['stopped_at_ideal']}/{s['episodes']} = {s['stopped_at_ideal_rate']:.0%} (95 % CI {lo:.0%}–{hi:.0%}), "
+            f"{_fmt(s.get('mean_time_to_stop_s'), '.2f', ' s')}")
 
 
 def table_one(runs: list[EvalRun]) -> str:
     """The paper's Table I (control type, control frequency, average time, success rate), with
     this project's rows measured on its own unseen scenes, plus path, joint travel and scenes."""
-    lines = ["| method | control type | control frequency | average time to ideal view | success rate | "
-             "camera path | joint travel | scenes |",
-             "| --- | --- | --- | ---: | --- | ---: | ---: | --- |"]
+    lines = ["| method | control type | control frequency | average time to ideal view | success rate (reached) | "
+             "stopped at ideal, mean time | camera path | joint travel | IK refusals per episode | scenes |",
+             "| --- | --- | --- | ---: | --- | --- | ---: | ---: | ---: | --- |"]
     for key in ("act", "rvp"):
         p = PAPER[key]
         lines.append(f"| paper: {key.upper()} | {p['control']} | {p['rate']} | {p['time_s']} s | {p['success']} "
-                     f"| | | 15 (paper's) |")
+                     f"| not reported | | | | 15 (paper's) |")
     for run in runs:
         s = run.summary
         control, rate = CONTROL.get(run.planner, ("?", "?"))
         lo, hi = s["success_rate_ci95"]
         scenes = s.get("scenes", {})
-        where = f"{s['episodes']} unseen {scenes.get('crop', '')} (test seeds from {scenes.get('first_seed', '?')})"
+        where = (f"{s['episodes']} unseen {scenes.get('crop', '')} ({s.get('split', 'test')} seeds from "
+                 f"{scenes.get('first_seed', '?')})")
         lines.append(f"| {run_label(run)} | {control} | {rate} | "
                      f"{_fmt(s['mean_time_s'], '.2f', ' s')} (median {_fmt(s['median_time_s'], '.2f', ' s')}) | "
                      f"{s['successes']}/{s['episodes']} = {s['success_rate']:.0%} (95 % CI {lo:.0%}–{hi:.0%}) | "
+                     f"{_stopped(s)} | "
                      f"{_fmt(s['mean_path_length_m'], '.2f', ' m')} | {_fmt(s['mean_joint_travel_rad'], '.1f', ' rad')} "
-                     f"| {where} |")
+                     f"| {s['ik_failures'] / max(s['episodes'], 1):.2f} | {where} |")
     return "\n".join(lines) + "\n"
 
 
@@ -135,8 +151,11 @@ def commands(runs: list[EvalRun]) -> str:
             c = Path(s["checkpoint"])
             ckpt = f" --checkpoint {os.path.relpath(c) if c.is_absolute() and Path.cwd() in c.parents else c}"
         ens = "" if s.get("temporal_ensemble") is None else f" --temporal-ensemble {'on' if s['temporal_ensemble'] else 'off'}"
+        split = s.get("split", "test")
+        offset = {"val": VAL_SEED_OFFSET}.get(split, TEST_SEED_OFFSET)
+        extra = (f" --split {split}" if split != "test" else "") + (f" --ablate {s['ablation']}" if s.get("ablation") else "")
         out.append(f"hvp evaluate --planner {s['planner']}{ckpt}{ens} --scenes {s['episodes']} "
-                   f"--seed {int(sc.get('first_seed', 1000000)) - 1000000} --crop {sc.get('crop', 'pepper')} "
+                   f"--seed {int(sc.get('first_seed', offset)) - offset} --crop {sc.get('crop', 'pepper')}{extra} "
                    f"--out {run.folder}")
     return "```\n" + "\n".join(out) + "\n```\n"
 
@@ -343,10 +362,46 @@ def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
     return _save(fig, path)
 
 
+def ablation_table(runs: list[EvalRun]) -> str:
+    """One row per policy (checkpoint, how it acts) and scene set: success with the live stream
+    and under each ablation, and the closed-loop gain (live minus frozen first frame), computed
+    only over the scenes both runs share."""
+    groups: dict = {}
+    for run in runs:
+        s = run.summary
+        ckpt = s.get("checkpoint")
+        key = (str(Path(ckpt).resolve()) if ckpt else None, s.get("temporal_ensemble"), s.get("split", "test"))
+        groups.setdefault(key, {})[s.get("ablation") or "live"] = run
+    modes = ("live", "frozen-image", "blank-image", "zero-dp")
+    lines = ["| policy | scenes | " + " | ".join(modes) + " | closed-loop gain (live − frozen) | stopped at ideal (live) |",
+             "| --- | --- | " + " | ".join("---" for _ in modes) + " | ---: | --- |"]
+    for (_, _, split), by_mode in groups.items():
+        any_run = next(iter(by_mode.values()))
+        name = run_label(any_run).removesuffix(f", {any_run.summary.get('ablation')}")
+        cells = []
+        for mode in modes:
+            r = by_mode.get(mode)
+            cells.append("" if r is None else f"{r.summary['successes']}/{r.summary['episodes']} = "
+                                              f"{r.summary['success_rate']:.0%}")
+        gain = "n/a"
+        live, frozen = by_mode.get("live"), by_mode.get("frozen-image")
+        if live and frozen:
+            a = {r["seed"]: r["success"] for r in live.rows}
+            b = {r["seed"]: r["success"] for r in frozen.rows}
+            shared = sorted(set(a) & set(b))
+            if shared:
+                gain = f"{100 * (sum(a[x] for x in shared) - sum(b[x] for x in shared)) / len(shared):+.0f} points " \
+                       f"({len(shared)} scenes)"
+        counts = sorted({r.summary["episodes"] for r in by_mode.values()})
+        stopped = _stopped(live.summary) if live else ""
+        lines.append(f"| {name} | {split}, {'/'.join(map(str, counts))} | " + " | ".join(cells) + f" | {gain} | {stopped} |")
+    return "\n".join(lines) + "\n"
+
+
 # --------------------------------------------------------------------------- the report
 def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
                  curve: list[str | Path] | None = None, crops: list[str | Path] | None = None,
-                 command: str = "hvp report") -> dict:
+                 command: str = "hvp report", ablations: list[str | Path] | None = None) -> dict:
     """Write the markdown report and its pictures; returns what it wrote."""
     loaded = [load_run(r) for r in runs]
     if not loaded:
@@ -379,6 +434,15 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
         p = fn(plotted, images / name)
         written["images"].append(str(p))
         parts.append(f"\n### {title}\n\n![{title}]({img(name)})\n")
+    if ablations:
+        loaded_ab = [load_run(folder) for folder in ablations]
+        parts += ["\n## Closed loop: what the policy uses (input ablations)\n\n",
+                  "Each row is one policy on one scene set; every column the same scenes with its input doctored "
+                  "(`hvp evaluate --ablate`): *frozen-image* repeats the episode's first frame (Δp live), "
+                  "*blank-image* gives a grey image and 0.3 m depth, *zero-dp* forces the pose change to zero. "
+                  "The closed-loop gain is success with the live stream minus success with the frozen first frame, "
+                  "over the scenes both runs share: near zero means the policy plans from its first frame and does "
+                  "not use the stream.\n\n", ablation_table(loaded_ab), "\nMade by:\n\n", commands(loaded_ab)]
     if curve:
         points = []
         for folder in curve:

@@ -4,7 +4,8 @@ Successful episodes of a dataset folder are split *by episode* into train and va
 (``val_fraction``, seeded). A sample is (image_t, Δp_t, actions[t : t+k]) with the chunk
 zero-padded past the episode end and an ``is_pad`` mask, so episodes of any length mix. AdamW
 with its own learning rate for the backbone; the validation loss is evaluated every
-``val_every`` steps and the best checkpoint kept at ``out/policy.pt``; ``out/loss.png`` plots
+``val_every`` steps and the best checkpoint kept at ``out/policy.pt`` (the last step's at
+``out/policy_last.pt``, for selection by rollouts on validation scenes); ``out/loss.png`` plots
 train and validation L1 and KL, ``out/metrics.json`` records the run. For a given seed a CPU run
 is deterministic (seeded torch and numpy generators, deterministic algorithms).
 """
@@ -27,6 +28,7 @@ from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
 
 LOSS_PLOT_NAME = "loss.png"
+LAST_CHECKPOINT_NAME = "policy_last.pt"
 METRICS_NAME = "metrics.json"
 
 
@@ -365,6 +367,9 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         train_wall = time.perf_counter() - train_wall0
         if not len(val_set):
             save_checkpoint(ckpt_path, policy, {"step": config.steps, "seed": config.seed, **split_info})
+        else:  # the last step too: checkpoint selection by rollouts on val scenes may prefer it
+            save_checkpoint(out_dir / LAST_CHECKPOINT_NAME, policy, {"step": config.steps, "seed": config.seed,
+                                                                    **split_info})
 
     tail = max(1, min(50, len(history["l1"]) // 10 or 1))
     final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done")}
