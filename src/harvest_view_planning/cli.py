@@ -220,7 +220,8 @@ def cmd_collect(args) -> int:
     from .collect import CollectSpec, collect
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
-                       goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step)
+                       goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
+                       disturbance=args.disturbance)
     if args.recovery:
         if args.ros or args.bags:
             raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
@@ -234,6 +235,8 @@ def cmd_collect(args) -> int:
                   f"wrote {summary['out']} in {summary['wall_time_s']} s")
         return 0
     if args.ros:
+        if args.disturbance != "none" or args.noise or args.goal_depth:
+            raise HvpError("--disturbance, --noise and --goal-depth are in-process only (hvp collect without --ros)")
         from .ros.collect_ros import collect_ros
         summary = collect_ros(spec)
     else:
@@ -297,8 +300,8 @@ def cmd_evaluate(args) -> int:
     from .evaluate import EvalSpec, evaluate, training_seeds
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros:
-        if args.ablate or args.split != "test":
-            raise HvpError("--ablate and --split are in-process only (hvp evaluate without --ros)")
+        if args.ablate or args.split != "test" or args.disturbance != "none":
+            raise HvpError("--ablate, --split and --disturbance are in-process only (hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
             raise HvpError("--temporal-ensemble is in-process only: planner_node runs the checkpoint's own setting")
         return _evaluate_ros(args, training)
@@ -306,7 +309,7 @@ def cmd_evaluate(args) -> int:
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
                     out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble,
-                    split=args.split, ablation=args.ablate)
+                    split=args.split, ablation=args.ablate, disturbance=args.disturbance)
     summary = evaluate(spec)
     if args.json:
         _print_json(summary)
@@ -520,6 +523,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--recovery: the expert takes over at a seeded step in 3..N (or at the first refusal)")
     c.add_argument("--goal-depth", type=float, default=0.0,
                    help="end the expert's paths this fraction further inside the ideal region (0..1)")
+    from .disturbance import DISTURBANCES
+    c.add_argument("--disturbance", choices=DISTURBANCES, default="none",
+                   help="demonstrate on plants that move (sway, offset, sway+offset; see hvp evaluate)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=cmd_collect)
 
@@ -572,6 +578,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--ablate", choices=ABLATIONS, default=None,
                    help="doctor what the planner sees: frozen-image (the first frame throughout), blank-image "
                         "(grey, 0.3 m depth) or zero-dp (pose change forced to zero)")
+    from .disturbance import DISTURBANCES
+    e.add_argument("--disturbance", choices=DISTURBANCES, default="none",
+                   help="plants that move: sway (leaves oscillate, 3 cm), offset (the target drifts 3 cm from where "
+                        "the first frame shows it) or both; seeded per scene")
     e.add_argument("--ros", action="store_true",
                    help="through the live ROS graph (demo.launch on a private master; act, rvp or random)")
     e.add_argument("--width", type=int, default=128,

@@ -43,6 +43,7 @@ class CollectSpec:
     noise: float = 0.0  # DART noise scale: 1 = OU noise of 0.025 m/s and 0.125 rad/s (stationary std)
     goal_depth: float = 0.0  # ExpertConfig.goal_depth
     takeover_max_step: int = 25  # --recovery: the expert takes over at a seeded step in 3..this
+    disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
 
 
     def __post_init__(self):
@@ -54,6 +55,9 @@ class CollectSpec:
             raise SceneError(f"unknown occlusion {self.occlusion!r}; choose mixed or one of {', '.join(OCCLUSION_LEVELS)}")
         if not 0 <= self.noise <= 3:
             raise SceneError(f"--noise must be in [0, 3], got {self.noise}")
+        from .disturbance import DISTURBANCES
+        if self.disturbance not in DISTURBANCES:
+            raise SceneError(f"unknown disturbance {self.disturbance!r}; choose one of {', '.join(DISTURBANCES)}")
         if not 3 <= self.takeover_max_step <= 500:
             raise SceneError(f"--takeover-max-step must be in 3..500, got {self.takeover_max_step}")
         if not 0 <= self.goal_depth <= 1:
@@ -63,7 +67,8 @@ class CollectSpec:
     def episode_plan(self, i: int) -> tuple[int, SceneConfig, int]:
         crop = CROP_NAMES[i % len(CROP_NAMES)] if self.crop == "all" else self.crop
         occ = OCCLUSION_LEVELS[i % 3] if self.occlusion == "mixed" else self.occlusion
-        return scene_seed(self.split, self.seed + i), SceneConfig(crop=crop, occlusion=occ), i
+        return scene_seed(self.split, self.seed + i), SceneConfig(crop=crop, occlusion=occ,
+                                                                  disturbance=self.disturbance), i
 
 
 class NoisyExpert:

@@ -123,8 +123,20 @@ class SceneConfig:
     n_neighbours: int | None = None  # neighbouring fruits around the target
     lighting: LightingConfig | None = None  # None: random lighting from the seed
     clutter: bool = False  # background clutter (crates, posts, a second plant row)
+    # Plants that move during an episode (harvest_view_planning.disturbance): none, sway (leaves
+    # oscillate), offset (the target drifts away from where the first frame shows it) or sway+offset
+    disturbance: str = "none"
+    sway_amplitude_m: float = 0.03
+    target_offset_m: float = 0.03
 
     def __post_init__(self):
+        from .disturbance import DISTURBANCES
+        require(self.disturbance in DISTURBANCES,
+                f"unknown disturbance {self.disturbance!r}; choose one of {', '.join(DISTURBANCES)}")
+        require(isinstance(self.sway_amplitude_m, (int, float)) and 0 <= self.sway_amplitude_m <= 0.2,
+                f"sway_amplitude_m must be in [0, 0.2] m, got {self.sway_amplitude_m!r}")
+        require(isinstance(self.target_offset_m, (int, float)) and 0 <= self.target_offset_m <= 0.2,
+                f"target_offset_m must be in [0, 0.2] m, got {self.target_offset_m!r}")
         if isinstance(self.lighting, dict):
             self.lighting = LightingConfig(**self.lighting)
         require(self.crop in CROP_NAMES, f"unknown crop {self.crop!r}; choose one of {', '.join(CROP_NAMES)}")

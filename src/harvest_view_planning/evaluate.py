@@ -163,6 +163,7 @@ class EvalSpec:
     split: str = "test"  # test: the reported figures; val: tuning, ablations, checkpoint selection
     ablation: str | None = None  # ablation.ABLATIONS: doctor what the planner sees
     run_on: bool | None = None  # run on after the first ideal step (None: all but rvp)
+    disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
 
     def __post_init__(self):
         if self.split not in ("val", "test"):
@@ -190,7 +191,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
     from .motion import MotionExecutor
     from .sim import Simulator
     plan = CollectSpec(episodes=spec.scenes, seed=spec.seed, crop=spec.crop, occlusion=spec.occlusion,
-                       split=spec.split)
+                       split=spec.split, disturbance=spec.disturbance)
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
     planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
@@ -225,8 +226,9 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
         sim.close()
     summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density,
                "split": spec.split, "ablation": spec.ablation, "run_on": spec.run_on,
+               "disturbance": spec.disturbance,
                "scenes": {"first_seed": plan.episode_plan(0)[0], "count": spec.scenes, "crop": spec.crop,
-                          "occlusion": spec.occlusion, "split": spec.split},
+                          "occlusion": spec.occlusion, "split": spec.split, "disturbance": spec.disturbance},
                "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps,
                **({"temporal_ensemble": planner.config.temporal_ensemble} if spec.planner == "act" else {}),
                **summarise(rows),

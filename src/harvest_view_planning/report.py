@@ -101,6 +101,8 @@ def run_label(run: EvalRun) -> str:
         label = f"{label[:-1]}, {_actions(s)})"
     if s.get("ablation"):
         label = f"{label}, {s['ablation']}"
+    if s.get("disturbance", "none") != "none":
+        label = f"{label}, plants: {s['disturbance']}"
     return label
 
 
@@ -153,7 +155,8 @@ def commands(runs: list[EvalRun]) -> str:
         ens = "" if s.get("temporal_ensemble") is None else f" --temporal-ensemble {'on' if s['temporal_ensemble'] else 'off'}"
         split = s.get("split", "test")
         offset = {"val": VAL_SEED_OFFSET}.get(split, TEST_SEED_OFFSET)
-        extra = (f" --split {split}" if split != "test" else "") + (f" --ablate {s['ablation']}" if s.get("ablation") else "")
+        extra = ((f" --split {split}" if split != "test" else "") + (f" --ablate {s['ablation']}" if s.get("ablation") else "")
+                 + (f" --disturbance {s['disturbance']}" if s.get("disturbance", "none") != "none" else ""))
         out.append(f"hvp evaluate --planner {s['planner']}{ckpt}{ens} --scenes {s['episodes']} "
                    f"--seed {int(sc.get('first_seed', offset)) - offset} --crop {sc.get('crop', 'pepper')}{extra} "
                    f"--out {run.folder}")
@@ -370,12 +373,13 @@ def ablation_table(runs: list[EvalRun]) -> str:
     for run in runs:
         s = run.summary
         ckpt = s.get("checkpoint")
-        key = (str(Path(ckpt).resolve()) if ckpt else None, s.get("temporal_ensemble"), s.get("split", "test"))
+        key = (str(Path(ckpt).resolve()) if ckpt else None, s.get("temporal_ensemble"), s.get("split", "test"),
+               s.get("disturbance", "none"))
         groups.setdefault(key, {})[s.get("ablation") or "live"] = run
     modes = ("live", "frozen-image", "blank-image", "zero-dp")
     lines = ["| policy | scenes | " + " | ".join(modes) + " | closed-loop gain (live − frozen) | stopped at ideal (live) |",
              "| --- | --- | " + " | ".join("---" for _ in modes) + " | ---: | --- |"]
-    for (_, _, split), by_mode in groups.items():
+    for (_, _, split, _), by_mode in groups.items():
         any_run = next(iter(by_mode.values()))
         name = run_label(any_run).removesuffix(f", {any_run.summary.get('ablation')}")
         cells = []

@@ -157,6 +157,19 @@ class HarvestWorld:
                                   basePosition=b.position.tolist(), baseOrientation=b.orientation.tolist(),
                                   physicsClientId=client)
 
+    def move_body(self, index: int, position: np.ndarray) -> None:
+        """Move scene body ``index`` (orientation kept) in the rendered world; the target also in
+        its own visibility client, and the ground truth follows it (a disturbance)."""
+        scene = self._require_scene()
+        body = scene.bodies[index]
+        body.position = np.asarray(position, dtype=float).copy()
+        pb.resetBasePositionAndOrientation(self.body_ids[index], body.position.tolist(), body.orientation.tolist(),
+                                           physicsClientId=self._client)
+        if index == scene.target_index:
+            pb.resetBasePositionAndOrientation(self._target_only_id, body.position.tolist(), body.orientation.tolist(),
+                                               physicsClientId=self._target_client)
+            self._target_vertices = scene.target_vertices_world()
+
     # ----------------------------------------------------------------- the arm
     def set_joints(self, q: np.ndarray) -> None:
         """Place the arm (kinematically) at joint positions ``q`` (ARM_JOINTS order)."""

@@ -239,3 +239,45 @@ def test_delta_pose_dropout_zeroes_about_its_share_of_samples():
     out = augment_delta_pose(dp, cfg, np.random.default_rng(0), None)
     zeroed = np.mean(~out.any(axis=1))
     assert 0.45 < zeroed < 0.55 and np.all((out == 0) | (out == 1))
+
+
+# --------------------------------------------------------------------------- plants that move
+def _visibility_trace(sim, disturbance, seed=TEST_SEED_OFFSET, steps=20):
+    sim.reset(seed, SceneConfig(crop="pepper", disturbance=disturbance), 0, 72)
+    out = []
+    for _ in range(steps):
+        for _ in range(10):
+            sim.step()
+        out.append((sim.visibility().visible_fraction, sim.world.scene.target_position.copy()))
+    return out
+
+
+def test_without_disturbance_the_world_stands_still(sim):
+    trace = _visibility_trace(sim, "none")
+    assert len({round(v, 6) for v, _ in trace}) == 1
+
+
+def test_swaying_leaves_change_the_view_deterministically_and_leave_the_target(sim):
+    a, b = _visibility_trace(sim, "sway"), _visibility_trace(sim, "sway")
+    assert [v for v, _ in a] == [v for v, _ in b]  # seeded: the same motion every time
+    assert max(v for v, _ in a) - min(v for v, _ in a) > 0.05  # leaves move across the fruit
+    assert np.allclose(a[0][1], a[-1][1])  # the target itself stays
+    rest = _visibility_trace(sim, "none", steps=1)[0][1]
+    assert np.allclose(a[0][1], rest)
+
+
+def test_a_target_offset_moves_the_fruit_and_the_ground_truth_with_it(sim):
+    trace = _visibility_trace(sim, "offset", steps=10)
+    rest = _visibility_trace(sim, "none", steps=1)[0][1]
+    shift = np.linalg.norm(trace[-1][1] - rest)
+    assert shift == pytest.approx(0.03, abs=1e-6)  # 3 cm, reached after the 0.5 s ramp
+    assert trace[-1][0] != trace[0][0]
+    # the next reset starts from the undisturbed scene again
+    sim.reset(TEST_SEED_OFFSET, SceneConfig(crop="pepper"), 0, 72)
+    assert np.allclose(sim.world.scene.target_position, rest)
+
+
+def test_an_unknown_disturbance_is_refused():
+    from harvest_view_planning.errors import ConfigError
+    with pytest.raises(ConfigError, match="disturbance"):
+        SceneConfig(disturbance="earthquake")
