@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SceneConfig, SimConfig
+from .disturbance import Disturbance
 from .errors import SceneError
 from .kinematics import Kinematics
 from .robot import ARM_JOINTS, default_robot
@@ -61,6 +62,8 @@ class Simulator:
         self.time_s = 0.0
         self.viewpoints: list[Viewpoint] = []
         self.check: SceneCheck | None = None
+        self.disturbance: Disturbance | None = None
+        self.episode_start_s = 0.0
 
     def close(self) -> None:
         self.world.close()
@@ -99,6 +102,9 @@ class Simulator:
         joints = np.array(self.config.home_joints) if vp is None else vp.joints
         self.follower.reset(joints)
         self.world.set_joints(joints)
+        self.disturbance = Disturbance(self.world.scene, scene_config.disturbance, scene_config.sway_amplitude_m,
+                                       scene_config.target_offset_m)
+        self.episode_start_s = self.time_s
         return ResetResult(self.world.scene, check, vp, len(vps), joints.copy(), self.world.visibility())
 
     # ----------------------------------------------------------------- control
@@ -116,6 +122,8 @@ class Simulator:
         self.world.set_joints(q)
         self.world.step_physics()
         self.time_s += dt
+        if self.disturbance is not None:  # plants that move (scene config's disturbance)
+            self.disturbance.apply(self.world, self.time_s - self.episode_start_s)
 
     # ----------------------------------------------------------------- sensing
     def camera_pose(self) -> np.ndarray:
