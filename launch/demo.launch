@@ -32,6 +32,7 @@
   <arg name="height" default="480" doc="published camera image height (px)"/>
   <arg name="real_time_factor" default="1.0" doc="pace simulated time to this multiple of the wall clock; 0 = as fast as possible"/>
   <arg name="episode_timeout" default="180" doc="wall-clock seconds after which an episode is ended as failed"/>
+  <arg name="end_on_ideal" default="false" doc="end each episode at the first ideal view (judges only 'reached'); default: run on until the planner stops or max_steps, judging both 'reached' and 'stopped at ideal' (rvp always ends at the first ideal view)"/>
   <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph stays up, e.g. for a rostest)"/>
 
   <include file="$(find harvest_view_planning)/launch/sim.launch">
@@ -67,6 +68,7 @@
     <param name="out_dir" value="$(arg out_dir)"/>
     <param name="episode_timeout_s" value="$(arg episode_timeout)"/>
     <param name="end_when_done" value="$(arg end_when_done)"/>
+    <param name="end_on_ideal" value="$(arg end_on_ideal)"/>
   </node>
 
   <node if="$(arg rviz)" name="rviz" pkg="harvest_view_planning" type="rviz_if_available" output="screen"

@@ -87,6 +87,10 @@ class EpisodeTrace:
     success_step: int = -1  # commands issued before the first ideal view
     stop_reason: str = ""
     target_position: np.ndarray | None = None  # (3,) in base_link, for the plot
+    run_on: bool = False  # the episode went on after the first ideal view (until the planner's stop)
+    stopped: bool = False  # the planner declared itself done
+    stop_step: int = -1  # commands issued before its stop
+    time_to_stop_s: float = float("nan")  # simulated seconds from the first command to its stop
 
     def add(self, time_s: float, camera_pose: np.ndarray, joints: np.ndarray, visible_fraction: float,
             ideal_view: bool, action_ok: bool = True) -> None:
@@ -114,8 +118,9 @@ class EpisodeTrace:
 
     @property
     def steps(self) -> int:
-        """Commands issued: up to the first ideal view when there was one (as the runner counts)."""
-        return self.success_step if self.success else max(len(self.time_s) - 1, 0)
+        """Commands issued: up to the first ideal view when the episode ended there (as the runner
+        counts), all of them when it ran on."""
+        return self.success_step if (self.success and not self.run_on) else max(len(self.time_s) - 1, 0)
 
     def to_episode(self) -> Episode:
         """The trace as an Episode without images (what evaluate.episode_row reads)."""
@@ -134,6 +139,10 @@ class EpisodeTrace:
             "final_visible_fraction": self.visible_fraction[-1],
             "wall_time_per_step_s": float(np.mean(self.compute_s)) if self.compute_s else 0.0,
             "stop_reason": self.stop_reason,
+            "stopped": bool(self.stopped), "stop_step": int(self.stop_step),
+            # judged on the closing view: the arm has finished its last command after the stop
+            "stopped_at_ideal": bool(self.stopped and self.ideal_view and self.ideal_view[-1]),
+            "time_to_stop_s": float(self.time_to_stop_s) if self.stopped else float("nan"),
         }
         return Episode(metadata=meta, rgb=np.zeros((0, 1, 1, 3), np.uint8), depth=np.zeros((0, 1, 1), np.float32),
                        delta_pose=np.zeros((n, 6)), camera_pose=np.array(self.camera_pose), joints=np.array(self.joints),
@@ -202,10 +211,14 @@ def before_after_picture(before: np.ndarray, after: np.ndarray, row: dict, heigh
         return _mark(img, circle, scale)
     ok = bool(row["success"])
     verdict = f"IDEAL VIEW after {row['time_s']:.1f} s" if ok else "no ideal view"
+    stop = ""
+    if row.get("stopped"):
+        stop = (f"; stopped itself at {row['time_to_stop_s']:.1f} s, ideal" if row.get("stopped_at_ideal")
+                else "; stopped itself, not ideal")
     left = _caption(big(before, target_before), [f"{row['crop']} scene {row['seed']} ({row['occlusion']}), viewpoint "
                                   f"{row['viewpoint']}", f"before: target (yellow) {row['initial_visible_fraction']:.0%} visible"])
     right = _caption(big(after, target_after), [f"{verdict} ({row['planner']}, {row['steps']} steps)",
-                                  f"after: target (yellow) {row['final_visible_fraction']:.0%} visible"],
+                                  f"after{stop}: target (yellow) {row['final_visible_fraction']:.0%} visible"],
                      colour=(120, 255, 120) if ok else (255, 150, 150))
     return hstack([left, right])
 

@@ -75,6 +75,19 @@ def test_trace_row_values():
     assert not fail["success"] and np.isnan(fail["time_s"]) and fail["steps"] == 3
 
 
+def test_a_trace_that_ran_on_is_judged_on_its_stop_as_the_runner_judges_it():
+    tr = _trace(True)  # first ideal view after 3 commands, at the last row
+    tr.run_on, tr.stopped, tr.stop_step, tr.time_to_stop_s = True, True, 3, 0.4
+    row = episode_row(tr.to_episode())
+    assert row["success"] and row["stopped"] and row["stopped_at_ideal"] and row["time_to_stop_s"] == pytest.approx(0.4)
+    tr.add(0.4, np.eye(4), np.zeros(6), 0.5, False)  # the view after its last motion is not ideal
+    row = episode_row(tr.to_episode())
+    assert row["success"] and not row["stopped_at_ideal"] and row["steps"] == 4  # ran on: every command counts
+    never = _trace(True)
+    never.run_on = True
+    assert not episode_row(never.to_episode())["stopped_at_ideal"]
+
+
 def test_results_round_trip(tmp_path):
     rows = [episode_row(_trace(s).to_episode()) for s in (True, False)]
     summary = summarise(rows)

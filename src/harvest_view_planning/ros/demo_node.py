@@ -8,9 +8,12 @@ planner may know of the episode: the crop it looks for, a seed), and watches:
 ``view_planner/action`` (one trace row per command: tf ``base_frame -> camera_frame``,
 ``joint_states``, the newest ground truth), ``view_planner/ik_status`` (refused commands),
 ``view_planner/state`` (the planner's own stop, its compute time per step) and
-``sim/target_visibility`` (the simulator's ground truth: success is the first ideal view).
-An episode ends at the first ideal view, when the planner stops, after ``max_steps`` commands
-or after ``episode_timeout_s`` of wall time. Then it writes before/after pictures, and at the
+``sim/target_visibility`` (the simulator's ground truth: *reached* is the first ideal view).
+An episode ends when the planner stops, after ``max_steps`` commands or after
+``episode_timeout_s`` of wall time, and is judged twice, as ``hvp evaluate`` judges it: reached
+(an ideal view within the budget) and stopped at ideal (the planner's own stop, in an ideal view,
+the view after its last motion). With ``end_on_ideal`` (and always for the RVP-style planner,
+whose one stop rule is its view budget) it ends at the first ideal view instead. Then it writes before/after pictures, and at the
 end episodes.csv, summary.json and trajectories.png into ``out_dir``, logs a summary and shuts
 down (it is ``required`` in demo.launch, so the whole launch ends with it).
 
@@ -60,6 +63,7 @@ class DemoNodeConfig:
     episode_timeout_s: float = 180.0  # wall clock, per episode
     startup_timeout_s: float = 120.0  # wall clock, for sim_node's and planner_node's services
     end_when_done: bool = True  # demo.launch marks this node required: the launch ends with it
+    end_on_ideal: bool = False  # end at the first ideal view (only the reached figure), not at the planner's stop
 
     def __post_init__(self):
         if not self.out_dir:
@@ -91,6 +95,7 @@ class DemoNode:
         self._step_row: dict[int, int] = {}
         self._ended = ""
         self._last_compute_step = -1
+        self._run_on = not config.end_on_ideal and spec.planner != "rvp"
         self.pub_path = rospy.Publisher(PATH_TOPIC, Marker, queue_size=2, latch=True)
         self.pub_status = rospy.Publisher(STATUS_TOPIC, Marker, queue_size=2, latch=True)
         rospy.Subscriber("sim/target_visibility", TargetVisibility, self._on_vis, queue_size=5)
@@ -181,7 +186,8 @@ class DemoNode:
                 return
             steps = sum(1 for s in self._action_stamps if s < t - 1e-6)
             tr.mark_ideal(t - self._t0, steps)
-            self._ended = self._ended or "ideal view"
+            if not self._run_on:
+                self._ended = self._ended or "ideal view"
 
     def _on_state(self, msg: PlannerState) -> None:
         with self._lock:
@@ -193,6 +199,9 @@ class DemoNode:
                 self._last_compute_step = msg.step
             elif msg.state in ("done", "aborted") and not self._ended:
                 self._ended = f"planner {msg.state}: {msg.message}"
+                if msg.state == "done" and self._t0 is not None:
+                    self._trace.stopped, self._trace.stop_step = True, int(msg.step)
+                    self._trace.time_to_stop_s = msg.header.stamp.to_sec() - self._t0
 
     # ------------------------------------------------------------------ RViz
     def _publish_path(self) -> None:
@@ -259,7 +268,8 @@ class DemoNode:
         before = (cv.msg_to_rgb(self._image), self._target_circle())
         trace = EpisodeTrace(seed=seed, crop=scene_cfg.crop, occlusion=scene_cfg.occlusion, viewpoint=res.viewpoint,
                              planner=self._state.planner if self._state else self.spec.planner, density=self.density,
-                             max_steps=self.spec.max_steps, initial_visible_fraction=float(res.visible_fraction))
+                             max_steps=self.spec.max_steps, initial_visible_fraction=float(res.visible_fraction),
+                             run_on=self._run_on)
         rospy.loginfo("demo: episode %d/%d: %s scene %d (%s occlusion), viewpoint %d of %d, visible %.2f", i + 1, n,
                       scene_cfg.crop, seed, scene_cfg.occlusion, res.viewpoint, res.n_viewpoints, res.visible_fraction)
         self._publish_status(f"episode {i + 1}/{n}: scene {seed}, visible {res.visible_fraction:.2f}")
@@ -297,7 +307,7 @@ class DemoNode:
         with self._lock:
             trace.stop_reason = ended
             t_close = (rospy.Time.now().to_sec() - self._t0) if self._t0 is not None else 0.0
-            if trace.success:  # rows from the ideal view on are not part of the episode; the closing row is it
+            if trace.success and not self._run_on:  # rows from the ideal view on are not part of the episode
                 keep = trace.success_step
                 for name in ("time_s", "camera_pose", "joints", "action_ok", "visible_fraction", "ideal_view"):
                     del getattr(trace, name)[keep:]
@@ -338,6 +348,9 @@ class DemoNode:
             traces.append(trace)
             rows.append(row)
             verdict = f"IDEAL VIEW after {row['time_s']:.1f} s" if row["success"] else f"no ideal view ({trace.stop_reason})"
+            if self._run_on:
+                verdict += (f"; stopped at an ideal view after {row['time_to_stop_s']:.1f} s" if row["stopped_at_ideal"]
+                            else "; stopped in a view that is not ideal" if row["stopped"] else "; never stopped itself")
             rospy.loginfo("demo: episode %d/%d scene %d: %s, %d steps, visible %.2f -> %.2f, path %.3f m, "
                           "IK failures %d -> %s", i + 1, self.spec.episodes, row["seed"], verdict, row["steps"],
                           row["initial_visible_fraction"], row["final_visible_fraction"], row["path_length_m"],
@@ -347,16 +360,18 @@ class DemoNode:
             raise HvpError("shut down before the first episode ended")
         plot = trajectory_plot(traces, self.out / "trajectories.png")
         summary = {"planner": rows[0]["planner"], "checkpoint": self.config.checkpoint or None,
-                   "density": self.density, **summarise(rows), "wall_time_s": round(time.perf_counter() - t0, 1),
+                   "density": self.density, "run_on": self._run_on, **summarise(rows), "wall_time_s": round(time.perf_counter() - t0, 1),
                    "ros": True, "out": str(self.out),
                    "plan": {"seed": self.spec.seed, "first_episode": self.spec.first_episode, "crop": self.spec.crop,
                             "occlusion": self.spec.occlusion, "max_steps": self.spec.max_steps},
                    "stop_reasons": [t.stop_reason for t in traces]}
         csv_path, json_path = write_results(self.out, rows, summary)
         rospy.loginfo("demo: %d/%d episodes reached the ideal view (%.0f %%), mean time %.2f s sim, %.1f steps; "
-                      "wrote %s, %s, %s and the before/after pictures in %s", summary["successes"], summary["episodes"],
-                      100 * summary["success_rate"], summary["mean_time_s"], summary["mean_steps"], csv_path.name,
-                      json_path.name, plot.name, self.out)
+                      "%s; wrote %s, %s, %s and the before/after pictures in %s", summary["successes"],
+                      summary["episodes"], 100 * summary["success_rate"], summary["mean_time_s"], summary["mean_steps"],
+                      (f"{summary['stopped_at_ideal']}/{summary['episodes']} stopped at an ideal view on their own"
+                       if self._run_on else "stopped at ideal not judged (episodes end at the first ideal view)"),
+                      csv_path.name, json_path.name, plot.name, self.out)
         return summary
 
 
