@@ -1,7 +1,7 @@
 # ik_node parameters; the same limits apply to the in-process episode runner (MotionLimits).
 base_frame: base_link
 camera_frame: camera_color_optical_frame
-settle_s: 0.05                 # after a motion's planned end, the next command starts from tf again
+log_period_s: 10.0             # a repeating refusal is logged once, then counted once per this period
 limits:
   max_linear_speed_mps: 0.10   # camera speed limits; faster twists are scaled down, direction kept
   max_angular_speed_rad_s: 0.5
@@ -10,7 +10,15 @@ limits:
   max_future_s: 0.05           # ... or stamped this far in the future
   max_joint_step_rad: 0.35     # an IK solution moving any joint further in one command is a swing
   joint_speed_fraction: 0.9    # of the URDF velocity limits (3.14 rad/s) when timing a motion
+  max_speed_factor: 100.0      # a twist over this many times the limits (1e308, a unit error) is refused, not clamped
   rigid_frames: [tool0, camera_link]   # accepted frame_ids besides the optical frame
+queue:                         # ViewActions run back to back in time, never faster than the limits
+  max_queue_s: 0.2             # an action that would wait longer behind the queued motion is dropped (IkStatus.dropped)
+  start_lead_s: 0.05           # motion from rest starts this long after now (time for the trajectory to reach the arm)
+  waypoints: 4                 # IK waypoints per action along its screw motion, each timed within the limits
+  settle_s: 0.05               # after the queued motion's end, the next action starts from tf / joint_states again
+  max_tracking_error_rad: 0.002  # joint_states further than this from the plan (arm stopped, moved, reset): queue dropped
+  history_s: 1.0               # how long past waypoints are kept to compare joint_states against
 ik:
   max_iterations: 500
   restarts: 12

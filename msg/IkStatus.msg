@@ -9,3 +9,4 @@ float64 position_error_m       # IK residual
 float64 orientation_error_rad
 float64 solve_time_s
 float64 trajectory_duration_s  # time given to the joint motion
+uint32 dropped                 # ViewActions this ik_node refused so far because its motion queue was full

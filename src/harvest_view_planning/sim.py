@@ -8,7 +8,7 @@ import numpy as np
 
 from .config import SceneConfig, SimConfig
 from .disturbance import Disturbance
-from .errors import SceneError
+from .errors import SceneError, TrajectoryError
 from .kinematics import Kinematics
 from .robot import ARM_JOINTS, default_robot
 from .scene import SceneSpec, generate_scene
@@ -112,9 +112,22 @@ class Simulator:
     def joints(self) -> np.ndarray:
         return self.follower.positions.copy()
 
-    def command(self, joint_names, points) -> None:
-        """Follow a joint trajectory; raises TrajectoryError (arm keeps its course) if invalid."""
-        self.follower.set_trajectory(validate_trajectory(joint_names, points, self.lower, self.upper))
+    def command(self, joint_names, points, elapsed_s: float = 0.0) -> None:
+        """Follow a joint trajectory that started ``elapsed_s`` ago (0: now).
+
+        An empty trajectory (no points) stops the arm where it is, as in ros_control's
+        joint_trajectory_controller. An invalid one raises TrajectoryError after stopping the arm
+        too: a camera among plants is safer still than on its previous course.
+        """
+        if not len(points):
+            self.follower.stop()
+            return
+        try:
+            trajectory = validate_trajectory(joint_names, points, self.lower, self.upper)
+        except TrajectoryError:
+            self.follower.stop()
+            raise
+        self.follower.set_trajectory(trajectory, elapsed_s)
 
     def step(self, dt: float | None = None) -> None:
         dt = self.config.physics_dt_s if dt is None else dt

@@ -1,9 +1,14 @@
 """Position control of the arm along a commanded joint trajectory, within velocity limits.
 
 The follower stands in for ros_control's joint trajectory controller: a validated trajectory
-(names, time_from_start, positions) is interpolated linearly from the joints at the moment it
-arrives; each control step moves every joint towards the interpolated set-point by at most its
-velocity limit times the step.
+(names, time_from_start, positions) replaces the current one and is interpolated linearly from
+the joints at the moment it arrives; each control step moves every joint towards the
+interpolated set-point by at most its velocity limit times the step. As in
+joint_trajectory_controller, time_from_start counts from the trajectory's start time (its
+header stamp; zero = on arrival): a trajectory that arrives ``elapsed_s`` after its start skips
+the points already past and reaches the next one at its own time, so a stream of overlapping
+trajectories (ik_node's) keeps one continuous timing. :meth:`TrajectoryFollower.stop` holds the
+joints where they are (an empty trajectory does that).
 """
 from __future__ import annotations
 
@@ -64,6 +69,7 @@ class TrajectoryFollower:
         self.velocity_limits = np.asarray(velocity_limits, dtype=float)
         self._points: list[TrajectoryPoint] = []
         self._start_positions = self.positions.copy()
+        self._start_s = 0.0
         self._elapsed = 0.0
 
     @property
@@ -74,14 +80,26 @@ class TrajectoryFollower:
         self.positions = np.asarray(positions, dtype=float).copy()
         self._points = []
 
-    def set_trajectory(self, points: list[TrajectoryPoint]) -> None:
-        """Replace the current trajectory (as a new goal pre-empts the old one)."""
-        self._points = list(points)
+    def stop(self) -> None:
+        """Hold the joints where they are now (drop the trajectory)."""
+        self._points = []
+
+    def set_trajectory(self, points: list[TrajectoryPoint], elapsed_s: float = 0.0) -> None:
+        """Replace the current trajectory (as a new goal pre-empts the old one). ``elapsed_s``:
+        how long ago the trajectory started (its stamp's age); points already past are skipped
+        and the motion to the next one starts from the current joints now. An empty list stops
+        the arm."""
+        elapsed_s = max(0.0, float(elapsed_s))
+        ahead = [p for p in points if p.time_from_start_s > elapsed_s]
+        if points and not ahead:  # all past: go to the last point, as fast as the limits allow
+            ahead = [TrajectoryPoint(elapsed_s, points[-1].positions)]
+        self._points = ahead
         self._start_positions = self.positions.copy()
-        self._elapsed = 0.0
+        self._start_s = elapsed_s
+        self._elapsed = elapsed_s
 
     def setpoint(self, t: float) -> np.ndarray:
-        prev_t, prev_q = 0.0, self._start_positions
+        prev_t, prev_q = self._start_s, self._start_positions
         for p in self._points:
             if t <= p.time_from_start_s:
                 span = p.time_from_start_s - prev_t

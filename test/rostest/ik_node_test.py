@@ -1,6 +1,9 @@
 #!/usr/bin/env python3
-"""rostest: ik_node composes ViewActions exactly, refuses bad ones, and solves poses on request."""
+"""rostest: ik_node composes ViewActions exactly, refuses bad ones, and solves poses on request;
+bursts of actions at any rate never move the camera faster than the limits (measured from
+/joint_states in sim time), every action gets an IkStatus, and a repeated refusal is logged once."""
 import math
+import time
 import unittest
 
 import numpy as np
@@ -8,15 +11,29 @@ import rospy
 import rostest
 import tf2_ros
 from geometry_msgs.msg import PoseStamped
+from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import JointState
 
-from harvest_view_planning.motion import compose_view_action
+from harvest_view_planning.geometry import rotation_angle
+from harvest_view_planning.kinematics import Kinematics
+from harvest_view_planning.motion import MotionLimits, compose_view_action
 from harvest_view_planning.msg import IkStatus, ViewAction
-from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME
+from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as cv
 from harvest_view_planning.srv import SolveIK
 
 TIMEOUT = 60.0
+LIMITS = MotionLimits()
+JOINT_LIMITS = default_robot().velocity_limits()
+
+
+def wait_until(condition, timeout=TIMEOUT, what="condition"):
+    """Wait (wall clock) until ``condition()`` holds; fail naming ``what`` otherwise."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
 
 
 class IkNodeTest(unittest.TestCase):
@@ -25,14 +42,26 @@ class IkNodeTest(unittest.TestCase):
         rospy.init_node("ik_node_test")
         cls.buffer = tf2_ros.Buffer()
         cls.listener = tf2_ros.TransformListener(cls.buffer)
-        cls.pub = rospy.Publisher("view_planner/action", ViewAction, queue_size=10)
+        # A burst must reach ik_node whole: the publisher's own queue must not drop it.
+        cls.pub = rospy.Publisher("view_planner/action", ViewAction, queue_size=5000)
         cls.statuses = []
-        rospy.Subscriber("view_planner/ik_status", IkStatus, cls.statuses.append)
+        rospy.Subscriber("view_planner/ik_status", IkStatus, cls.statuses.append, queue_size=None)
+        cls.joint_log = []  # (stamp s, joints (6,), velocities (6,)) from every joint_states
+        rospy.Subscriber("joint_states", JointState, cls._on_joints, queue_size=None)
+        cls.warnings = []  # ik_node's log lines
+        rospy.Subscriber("/rosout", Log, lambda m: m.name == "/ik_node" and cls.warnings.append(m.msg),
+                         queue_size=None)
         rospy.wait_for_service("ik_node/solve", timeout=TIMEOUT)
         cls.solve = rospy.ServiceProxy("ik_node/solve", SolveIK)
         rospy.wait_for_message("joint_states", JointState, timeout=TIMEOUT)
         while cls.pub.get_num_connections() == 0:
             rospy.sleep(0.1)
+
+    @classmethod
+    def _on_joints(cls, msg):
+        idx = [msg.name.index(n) for n in ARM_JOINTS]
+        cls.joint_log.append((msg.header.stamp.to_sec(), np.array([msg.position[i] for i in idx]),
+                              np.array([msg.velocity[i] for i in idx])))
 
     def camera_pose(self):
         tf = self.buffer.lookup_transform("base_link", CAMERA_FRAME, rospy.Time(0), rospy.Duration(5.0))
@@ -41,17 +70,6 @@ class IkNodeTest(unittest.TestCase):
     def joints(self):
         msg = rospy.wait_for_message("joint_states", JointState, timeout=TIMEOUT)
         return np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
-
-    def send(self, twist, duration=0.1, step=0, frame=CAMERA_FRAME, stamp=None):
-        msg = ViewAction()
-        msg.header.stamp = rospy.Time.now() if stamp is None else stamp
-        msg.header.frame_id = frame
-        (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
-         msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in twist)
-        msg.duration = duration
-        msg.step = step
-        msg.source = "test"
-        self.pub.publish(msg)
 
     def test_1_a_stream_of_actions_lands_on_the_composed_pose(self):
         rospy.sleep(1.0)
@@ -83,13 +101,14 @@ class IkNodeTest(unittest.TestCase):
         self.send([0, 0, 0.05, 0, 0, 0], stamp=now + rospy.Duration(5.0), step=104)
         self.send([0, 0, 0.05, 0, 0, 0], frame="map", step=105)
         self.send([0, 0, 5.0, 0, 0, 0], duration=10.0, step=106)  # too long a command
+        self.send([0, 0, 1e308, 0, 0, 0], step=107)  # its norm overflows: once scaled to "hold", success
         deadline = rospy.Time.now() + rospy.Duration(10)
-        while rospy.Time.now() < deadline and len([s for s in self.statuses if s.step > 100]) < 6:
+        while rospy.Time.now() < deadline and len([s for s in self.statuses if s.step > 100]) < 7:
             rospy.sleep(0.1)
         verdicts = {s.step: s for s in self.statuses if s.step > 100}
-        self.assertEqual(sorted(verdicts), [101, 102, 103, 104, 105, 106])
+        self.assertEqual(sorted(verdicts), [101, 102, 103, 104, 105, 106, 107])
         for step, word in [(101, "finite"), (102, "duration"), (103, "stale"), (104, "future"),
-                           (105, "unknown frame_id"), (106, "duration")]:
+                           (105, "unknown frame_id"), (106, "duration"), (107, "implausibly fast")]:
             self.assertFalse(verdicts[step].success)
             self.assertIn(word, verdicts[step].reason)
         rospy.sleep(0.5)
@@ -117,6 +136,105 @@ class IkNodeTest(unittest.TestCase):
         self.assertFalse(res.success)
         pose.header.frame_id = "map"
         self.assertFalse(self.solve(pose=pose, seed_joints=[]).success)
+
+    # ------------------------------------------------------------ limits against time, bursts
+    def wait_still(self, after_s):
+        """Wait until joint_states stamped after ``after_s`` show the arm at rest twice in a row."""
+        def still():
+            log = [e for e in self.joint_log if e[0] > after_s]
+            return len(log) >= 2 and not np.any(log[-1][2]) and not np.any(log[-2][2])
+        wait_until(still, what="the arm to come to rest")
+        return self.joint_log[-1][0]
+
+    def burst(self, source, twist, n, rate_hz=None):
+        """Send ``n`` actions (at ``rate_hz`` in sim time, or as fast as possible), wait for all
+        their IkStatus and for the arm to stop; returns (statuses, joint log while it moved)."""
+        t0 = self.wait_still(rospy.Time.now().to_sec() - 0.1)
+        self.dropped_before = max((s.dropped for s in self.statuses), default=0)
+        rate = rospy.Rate(rate_hz) if rate_hz else None
+        for k in range(n):
+            self.send(twist, 0.1, step=k)
+            if rate:
+                rate.sleep()
+        mine = lambda: [s for s in self.statuses if s.source == source]  # noqa: E731
+        wait_until(lambda: len(mine()) >= n, what=f"{n} IkStatus for {source} (got {len(mine())})")
+        statuses = mine()
+        t1 = self.wait_still(max(s.header.stamp.to_sec() for s in statuses))
+        moving = [e for e in self.joint_log if t0 <= e[0] <= t1]
+        return statuses, moving
+
+    def assert_within_limits(self, moving, expect_linear=None):
+        kin = Kinematics()
+        poses = [(t, kin.fk(q), q) for t, q, _ in moving]
+        v = w = 0.0
+        qd = np.zeros(6)
+        for (ta, a, qa), (tb, b, qb) in zip(poses[:-1], poses[1:]):
+            h = tb - ta
+            self.assertGreater(h, 0.0)
+            v = max(v, np.linalg.norm(b[:3, 3] - a[:3, 3]) / h)
+            w = max(w, rotation_angle(a[:3, :3].T @ b[:3, :3]) / h)
+            qd = np.maximum(qd, np.abs(qb - qa) / h)
+        self.assertLessEqual(v, LIMITS.max_linear_speed_mps * 1.01, f"camera at {v:.4f} m/s")
+        self.assertLessEqual(w, LIMITS.max_angular_speed_rad_s * 1.01, f"camera at {w:.4f} rad/s")
+        self.assertTrue(np.all(qd <= JOINT_LIMITS), f"joints at {qd} rad/s")
+        if expect_linear:  # the test moved the camera at all, and at the limit
+            self.assertGreater(v, expect_linear)
+        return v, w, qd
+
+    def check_burst(self, source, twist, n, rate_hz=None, expect_linear=None):
+        self.source = source
+        statuses, moving = self.burst(source, twist, n, rate_hz)
+        v, w, qd = self.assert_within_limits(moving, expect_linear)
+        self.assertEqual(len(statuses), n)  # every action answered: none lost silently
+        self.assertEqual(sorted(s.step for s in statuses), list(range(n)))
+        ok = [s for s in statuses if s.success]
+        dropped = [s for s in statuses if s.reason.startswith("motion queue full")]
+        self.assertGreater(len(ok), 0)
+        self.assertEqual(len(ok) + len(dropped), n, [s.reason for s in statuses if not s.success][:3])
+        self.assertEqual(max(s.dropped for s in statuses) - self.dropped_before, len(dropped))  # counted
+        rospy.loginfo("%s: %d actions, %d run, %d dropped; camera peak %.4f m/s %.4f rad/s, joints %.3f rad/s",
+                      source, n, len(ok), len(dropped), v, w, float(np.max(qd)))
+        return ok, dropped
+
+    def send(self, twist, duration=0.1, step=0, frame=CAMERA_FRAME, stamp=None, source=None):
+        msg = ViewAction()
+        msg.header.stamp = rospy.Time.now() if stamp is None else stamp
+        msg.header.frame_id = frame
+        (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
+         msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in twist)
+        msg.duration = duration
+        msg.step = step
+        msg.source = source or getattr(self, "source", "test")
+        self.pub.publish(msg)
+
+    def test_5_a_50hz_stream_moves_the_camera_at_the_limit_not_faster(self):
+        # Once 0.97 m/s: each action composed onto the last one's target, per message.
+        ok, dropped = self.check_burst("hz50", [0, 0, 1.0, 0, 0, 0], 100, rate_hz=50,
+                                       expect_linear=0.95 * LIMITS.max_linear_speed_mps)
+        self.assertGreater(len(dropped), 0)
+
+    def test_6_a_1khz_burst_does_not_speed_the_camera_up(self):
+        # Once 1.33 m/s and 3.2 rad/s, and 759 of 1000 dropped silently by the subscriber queue.
+        ok, dropped = self.check_burst("khz", [-0.3, -0.2, -1.0, -0.5, -1.0, -2.0], 1000)
+        self.assertGreater(len(dropped), 900)
+
+    def test_7_a_rotation_burst_stays_within_the_angular_limit(self):
+        self.check_burst("spin", [0, 0, 0, 0, 0, 3.0], 300)
+
+    def test_8_a_repeated_refusal_is_logged_once_without_step_numbers(self):
+        self.source = "flood"
+        del self.warnings[:]
+        for k in range(50):
+            self.send([float("nan"), 0, 0, 0, 0, 0], step=5000 + k)
+        wait_until(lambda: len([s for s in self.statuses if s.source == "flood"]) >= 50, what="50 IkStatus")
+        wait_until(lambda: any("finite" in w for w in self.warnings), what="the warning")
+        lines = [w for w in self.warnings if "finite" in w]
+        self.assertEqual(len(lines), 1, lines)
+        self.assertNotIn("5000", lines[0])
+        self.assertIn("flood", lines[0])
+        # The bursts above dropped hundreds of actions: one line said so (and maybe a count after 10 s).
+        drops = [w for w in self.warnings if "queue full" in w]
+        self.assertLessEqual(len(drops), 3, drops)
 
 
 if __name__ == "__main__":

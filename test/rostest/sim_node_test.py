@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
-"""rostest: sim_node's topics, camera_info, reset service, trajectory following and tf."""
+"""rostest: sim_node's topics, camera_info, reset service, trajectory following and tf; an empty
+trajectory stops the arm at once, a rejected one stops it too and says so, once."""
 import math
+import time
 import unittest
 
 import numpy as np
 import rospy
 import rostest
 import tf2_ros
+from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -28,7 +31,11 @@ class SimNodeTest(unittest.TestCase):
         rospy.init_node("sim_node_test")
         cls.tf_buffer = tf2_ros.Buffer()
         cls.tf_listener = tf2_ros.TransformListener(cls.tf_buffer)
-        cls.cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=1)
+        cls.cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
+        cls.log = []  # sim_node's log lines
+        rospy.Subscriber("/rosout", Log, lambda m: m.name == "/sim_node" and cls.log.append(m.msg), queue_size=None)
+        cls.joint_log = []  # (stamp s, joints, velocities)
+        rospy.Subscriber("joint_states", JointState, cls._on_joints, queue_size=None)
         rospy.wait_for_service("sim/reset", timeout=TIMEOUT)
         cls.reset = rospy.ServiceProxy("sim/reset", ResetScene)
 
@@ -76,6 +83,65 @@ class SimNodeTest(unittest.TestCase):
             if vis.scene_seed == 1000002:
                 break
         self.assertEqual((vis.scene_seed, vis.crop), (1000002, "tomato"))
+
+    @classmethod
+    def _on_joints(cls, msg):
+        idx = [msg.name.index(n) for n in ARM_JOINTS]
+        cls.joint_log.append((msg.header.stamp.to_sec(), np.array([msg.position[i] for i in idx]),
+                              np.array([msg.velocity[i] for i in idx])))
+
+    def _wait_for(self, condition, what, timeout=TIMEOUT):
+        deadline = time.monotonic() + timeout
+        while not condition():
+            self.assertLess(time.monotonic(), deadline, f"timed out waiting for {what}")
+            time.sleep(0.01)
+
+    def _stops_short(self, stop):
+        """Start a slow 3 s motion, call ``stop()`` once it is under way; returns (joints where
+        the arm came to rest, the goal it was heading for)."""
+        self._wait_for(lambda: self.cmd.get_num_connections() > 0, "sim_node to subscribe")
+        q0 = self._joints()
+        goal = q0 + np.array([0.3, -0.2, 0.2, 0.3, -0.3, 0.3])
+        self._send(goal, t=3.0)
+        self._wait_for(lambda: np.any(self.joint_log[-1][2]), "the arm to move")
+        q_sent = self.joint_log[-1][1]
+        stop()
+        t_stop = rospy.Time.now().to_sec()
+        # At rest: two joint_states in a row with zero velocity, after the stop was sent.
+        self._wait_for(lambda: len([e for e in self.joint_log if e[0] > t_stop]) >= 2
+                       and not np.any(self.joint_log[-1][2]) and not np.any(self.joint_log[-2][2]), "the arm to stop")
+        held = self.joint_log[-1][1]
+        # ... and it stays there: half a simulated second later it has not moved.
+        self._wait_for(lambda: self.joint_log[-1][0] > t_stop + 0.5, "0.5 s of sim time")
+        np.testing.assert_array_equal(self._joints(), held)
+        # At once: at 0.1 rad/s, less than 0.03 rad after the stop was sent (0.3 s of latency).
+        self.assertLess(np.max(np.abs(held - q_sent)), 0.03)
+        return q0, held, goal
+
+    def test_6_an_empty_trajectory_stops_the_arm_at_once(self):
+        def stop():
+            self.cmd.publish(JointTrajectory())  # no names, no points
+        q0, held, goal = self._stops_short(stop)
+        # A 3 s motion stopped after about a tenth of it: nowhere near the goal.
+        self.assertGreater(np.max(np.abs(goal - held)), 0.2)
+        self.assertGreater(np.max(np.abs(held - q0)), 0.0)
+        self._wait_for(lambda: any("empty trajectory: arm stopped" in m for m in self.log), "the log line")
+
+    def test_7_a_rejected_trajectory_stops_the_arm_and_says_so_once(self):
+        def stop():
+            q = self._joints()
+            for _ in range(5):  # times going backwards: refused
+                msg = JointTrajectory()
+                msg.joint_names = list(ARM_JOINTS)
+                msg.points = [JointTrajectoryPoint(positions=list(q), time_from_start=rospy.Duration(0.5)),
+                              JointTrajectoryPoint(positions=list(q), time_from_start=rospy.Duration(0.2))]
+                self.cmd.publish(msg)
+        q0, held, goal = self._stops_short(stop)
+        self.assertGreater(np.max(np.abs(goal - held)), 0.2)
+        self._wait_for(lambda: any("increasing" in m for m in self.log), "the log line")
+        lines = [m for m in self.log if "increasing" in m]
+        self.assertEqual(len(lines), 1, lines)  # five rejections, one line
+        self.assertIn("trajectory rejected, arm stopped", lines[0])
 
     def _joints(self):
         msg = wait("joint_states", JointState)

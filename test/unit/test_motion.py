@@ -2,10 +2,12 @@ import numpy as np
 import pytest
 
 from harvest_view_planning.config import SimConfig
-from harvest_view_planning.geometry import axis_angle_to_matrix, look_at
+from harvest_view_planning.geometry import axis_angle_to_matrix, look_at, rotation_angle
 from harvest_view_planning.kinematics import Kinematics
-from harvest_view_planning.motion import (MotionExecutor, MotionLimits, ViewCommand, apply_delta,
-                                          compose_view_action, delta_pose)
+from harvest_view_planning.motion import (MotionExecutor, MotionLimits, MotionQueue, QueueConfig, ViewCommand,
+                                          apply_delta, compose_view_action, delta_pose)
+from harvest_view_planning.robot import default_robot
+from harvest_view_planning.trajectory import TrajectoryFollower, TrajectoryPoint
 
 HOME = np.array(SimConfig().home_joints)
 T0 = look_at(np.array([0.3, 0.1, 0.4]), np.array([0.8, 0.0, 0.3]))
@@ -57,6 +59,9 @@ def cmd(twist, duration=0.1, **kw):
     (cmd([0, 0, 0.05, 0, 0, 0], stamp_s=10.0), 11.0, "stale"),
     (cmd([0, 0, 0.05, 0, 0, 0], stamp_s=12.0), 11.0, "future"),
     (cmd([0, 0, 0.05, 0, 0, 0], frame_id="map"), None, "unknown frame_id"),
+    (cmd([0, 0, 1e308, 0, 0, 0]), None, "implausibly fast"),  # its norm overflows: once scaled to "hold"
+    (cmd([1e200, 1e200, 0, 0, 0, 0]), None, "implausibly fast"),
+    (cmd([0, 0, 0, 0, 0, 51.0]), None, "implausibly fast"),  # > 100 x 0.5 rad/s
 ])
 def test_bad_commands_are_refused_with_the_reason(executor, command, now, match):
     plan = executor.plan(command, HOME, now_s=now)
@@ -93,3 +98,123 @@ def test_zero_twist_holds(executor):
     plan = executor.plan(cmd([0, 0, 0, 0, 0, 0]), HOME)
     assert plan.success and plan.reason == "hold"
     np.testing.assert_array_equal(plan.joints, HOME)
+
+
+def test_a_fast_but_plausible_twist_is_still_clamped(executor):
+    twist, clamped = executor.check(cmd([0, 0, 9.0, 0, 0, 0]))  # 90 x the limit: clamped, not refused
+    assert clamped
+    np.testing.assert_allclose(twist, [0, 0, 0.10, 0, 0, 0])
+
+
+def test_refusals_carry_a_code_without_the_values(executor):
+    codes = {executor.plan(c, HOME, now_s=11.0).code for c in (
+        cmd([np.nan] * 6), cmd([0, 0, 1e308, 0, 0, 0]), cmd([0, 0, 0.1, 0, 0, 0], duration=0.0),
+        cmd([0, 0, 0.1, 0, 0, 0], frame_id="map"), cmd([0, 0, 0.1, 0, 0, 0], stamp_s=1.0),
+        cmd([0, 0, 0.1, 0, 0, 0], stamp_s=12.0))}
+    assert codes == {"nonfinite", "too_fast", "duration", "frame", "stale", "future"}
+
+
+def test_plan_path_lands_on_the_composed_pose_through_waypoints(executor):
+    kin = executor.kin
+    twist = np.array([0.02, -0.03, 0.05, 0.1, -0.2, 0.3])
+    plan = executor.plan_path(cmd(twist), HOME, waypoints=4)
+    assert plan.success, plan.reason
+    assert len(plan.path) == 4
+    times = [t for t, _ in plan.path]
+    assert times == sorted(times) and times[-1] == pytest.approx(plan.trajectory_duration_s)
+    assert plan.trajectory_duration_s >= 0.1
+    np.testing.assert_allclose(kin.fk(plan.joints), compose_view_action(kin.fk(HOME), twist, 0.1), atol=1e-5)
+    np.testing.assert_allclose(kin.fk(plan.path[1][1]), compose_view_action(kin.fk(HOME), twist, 0.05), atol=1e-5)
+
+
+# ---------------------------------------------------------------- MotionQueue: limits against time
+LIN, ANG = MotionLimits().max_linear_speed_mps, MotionLimits().max_angular_speed_rad_s
+JOINT = default_robot().velocity_limits()
+
+
+def run_stream(executor, rate_hz, twist, n, dt=0.001, duration=0.1):
+    """Send ``n`` actions at ``rate_hz`` through a MotionQueue to a trajectory follower (what
+    sim_node runs), stepping in ``dt``; returns the joints every step, the queue and the
+    twists it accepted."""
+    queue = MotionQueue(executor)
+    follower = TrajectoryFollower(HOME, JOINT)
+    log, accepted, plans = [HOME.copy()], [], []
+    t, sent, period = 0.0, 0, 1.0 / rate_hz
+    while t < n * period + 1.0:
+        if sent < n and t + 1e-9 >= sent * period:
+            q = follower.positions
+            plan = queue.submit(cmd(twist, duration, step=sent), t, q, executor.kin.fk(q))
+            plans.append(plan)
+            if plan.success:
+                accepted.append(plan.twist)
+                follower.set_trajectory([TrajectoryPoint(tt, qq) for tt, qq in queue.trajectory(t)])
+            sent += 1
+        follower.step(dt)
+        t += dt
+        log.append(follower.positions.copy())
+    return np.array(log), queue, accepted, plans
+
+
+def camera_speeds(executor, joints, dt, every=20):
+    """Peak linear and angular camera speed and peak joint speed, from poses ``every`` steps
+    apart (as joint_states at 50 Hz would give them)."""
+    poses = [executor.kin.fk(q) for q in joints[::every]]
+    h = dt * every
+    v = max(np.linalg.norm(b[:3, 3] - a[:3, 3]) for a, b in zip(poses[:-1], poses[1:])) / h
+    w = max(rotation_angle(a[:3, :3].T @ b[:3, :3]) for a, b in zip(poses[:-1], poses[1:])) / h
+    qd = np.max(np.abs(np.diff(joints, axis=0)), axis=0) / dt
+    return v, w, qd
+
+
+@pytest.mark.parametrize("rate_hz, twist, n", [
+    (10, [0.02, -0.03, 0.05, 0.1, -0.2, 0.3], 12),
+    (20, [0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 40),  # clamped forward at twice the rate: once 0.216 m/s
+    (50, [0.05, 0.0, 0.1, 0.0, 0.4, 0.0], 100),
+    (1000, [0.3, 0.2, 1.0, 0.5, 1.0, 2.0], 1000),  # a 1 kHz burst: once 1.33 m/s and 3.2 rad/s
+    (1000, [0.0, 0.0, 0.0, 0.0, 0.0, 3.0], 500),
+])
+def test_camera_speed_holds_whatever_the_rate(executor, rate_hz, twist, n):
+    joints, queue, accepted, plans = run_stream(executor, rate_hz, twist, n)
+    v, w, qd = camera_speeds(executor, joints, 0.001)
+    assert v <= LIN * 1.001 and w <= ANG * 1.001, (v, w)
+    assert np.all(qd <= JOINT * 0.9 + 1e-9), qd
+    # Nothing lost silently: every action is either run or refused as dropped, and counted.
+    assert len(plans) == n and queue.dropped == sum(p.code == "queue_full" for p in plans) == n - len(accepted)
+    # What ran is exactly the composition of the accepted actions.
+    expected = executor.kin.fk(HOME)
+    for tw in accepted:
+        expected = compose_view_action(expected, tw, 0.1)
+    got = executor.kin.fk(joints[-1])
+    assert np.linalg.norm(got[:3, 3] - expected[:3, 3]) < 1e-6
+    assert rotation_angle(got[:3, :3].T @ expected[:3, :3]) < 1e-6
+
+
+def test_a_10hz_stream_is_not_dropped(executor):
+    _, queue, accepted, _ = run_stream(executor, 10, [0.0, 0.0, 0.05, 0.0, 0.0, 0.1], 30)
+    assert queue.dropped == 0 and len(accepted) == 30
+
+
+def test_a_burst_fills_the_queue_then_drops(executor):
+    queue = MotionQueue(executor, QueueConfig(max_queue_s=0.2))
+    plans = [queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), 0.0, HOME, executor.kin.fk(HOME)) for _ in range(10)]
+    # 0.1 s actions start after the 0.05 s lead: at 0.05, 0.15; the third would wait 0.25 s > 0.2 s.
+    assert [p.success for p in plans] == [True] * 2 + [False] * 8
+    assert [p.start_s for p in plans[:2]] == pytest.approx([0.05, 0.15])
+    assert queue.dropped == 8 and "queue full" in plans[2].reason and plans[2].code == "queue_full"
+    traj = queue.trajectory(0.0)  # hold until 0.05, then 2 x 4 waypoints
+    assert traj[0] == (0.05, pytest.approx(HOME)) and len(traj) == 9
+    assert traj[-1][0] == pytest.approx(0.25, abs=1e-3)
+
+
+def test_the_queue_is_dropped_when_the_arm_leaves_the_plan(executor):
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    on_plan = queue.expected(0.1)
+    assert queue.check_tracking(on_plan, 0.1) == ""
+    # The arm stopped at the start (sim_node refused a trajectory): start again from it.
+    assert "left the queued motion" in queue.check_tracking(HOME, 0.1)
+    assert not queue.busy(0.1)
+    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.1, HOME, fk(HOME))
+    assert plan.start_s == pytest.approx(0.15)
+    np.testing.assert_allclose(fk(plan.joints)[:3, 3], fk(HOME)[:3, 3] + 0.01 * fk(HOME)[:3, 2], atol=1e-5)

@@ -39,3 +39,42 @@ def test_follower_reaches_the_goal_within_velocity_limits():
         prev = q.copy()
     np.testing.assert_allclose(f.positions, goal)
     assert not f.active
+
+
+def test_stop_holds_the_joints_where_they_are():
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(validate_trajectory(ARM_JOINTS, [(1.0, list(Q0 + 0.2))], LOWER, UPPER))
+    for _ in range(10):
+        f.step(0.01)
+    held = f.positions.copy()
+    f.stop()
+    assert not f.active
+    for _ in range(50):
+        f.step(0.01)
+    np.testing.assert_array_equal(f.positions, held)
+
+
+def test_a_trajectory_that_started_earlier_keeps_its_timing():
+    # As joint_trajectory_controller does with header.stamp: the same trajectory sent again
+    # 0.3 s after its start continues from where the arm is, on the same schedule.
+    goal = Q0 + 0.1
+    pts = validate_trajectory(ARM_JOINTS, [(1.0, list(goal))], LOWER, UPPER)
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(pts)
+    for _ in range(30):
+        f.step(0.01)
+    np.testing.assert_allclose(f.positions, Q0 + 0.03, atol=1e-12)
+    f.set_trajectory(pts, elapsed_s=0.3)
+    for k in range(70):
+        f.step(0.01)
+        np.testing.assert_allclose(f.positions, Q0 + 0.1 * (0.31 + 0.01 * k), atol=1e-12)
+    np.testing.assert_allclose(f.positions, goal, atol=1e-12)
+
+
+def test_a_trajectory_entirely_in_the_past_goes_to_its_last_point():
+    goal = Q0 + 0.01
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(validate_trajectory(ARM_JOINTS, [(0.1, list(goal))], LOWER, UPPER), elapsed_s=5.0)
+    for _ in range(5):
+        f.step(0.01)
+    np.testing.assert_allclose(f.positions, goal)

@@ -1,15 +1,19 @@
 """ik_node: ViewAction in, smooth joint motion out (the project's stand-in for MoveIt).
 
 Subscribes ``view_planner/action`` (ViewAction) and ``joint_states``; reads the camera pose from
-tf; hands both to the core :class:`~harvest_view_planning.motion.MotionExecutor` (the same code
-the in-process runner uses) and publishes a one-point ``trajectory_msgs/JointTrajectory`` on
-``arm_controller/command`` that reaches the IK solution within the action's duration and the
-joints' velocity limits. Each verdict goes out on ``view_planner/ik_status`` (IkStatus). Service
+tf; hands both to the core :class:`~harvest_view_planning.motion.MotionQueue` around the
+:class:`~harvest_view_planning.motion.MotionExecutor` (the same limits and IK the in-process
+runner uses) and publishes a ``trajectory_msgs/JointTrajectory`` on ``arm_controller/command``,
+stamped now, with the IK waypoints of every queued action still ahead, each timed within the
+camera's speed limits and the joints' velocity limits. Each verdict goes out on
+``view_planner/ik_status`` (IkStatus, with the running count of dropped actions). Service
 ``ik_node/solve`` (SolveIK) solves a given camera pose without moving anything.
 
-While the previous motion is still running (until its planned end plus ``settle_s``), a new
-action composes onto the previous target rather than onto the lagging tf pose, so a stream of
-actions integrates exactly.
+Actions run back to back in time: one that arrives while the queued motion is under way starts
+where and when that motion ends, so a stream of actions integrates exactly and a burst cannot
+make the camera faster than the limits; one that would wait more than ``queue/max_queue_s`` is
+refused as dropped. Every ViewAction received gets an IkStatus (the subscriber queue is
+unbounded, so none is lost silently). Refusals are logged once per reason, then counted.
 """
 from __future__ import annotations
 
@@ -28,7 +32,8 @@ from harvest_view_planning.srv import SolveIK, SolveIKResponse
 from ..config import ConfigError
 from ..errors import HvpError
 from ..kinematics import IkConfig, Kinematics
-from ..motion import MotionExecutor, MotionLimits, MotionPlan, ViewCommand
+from ..lograte import ReasonLog
+from ..motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, default_robot
 from . import conversions as cv
 from .params import private_params, section
@@ -38,19 +43,20 @@ from .params import private_params, section
 class IkNodeConfig:
     base_frame: str = BASE_FRAME
     camera_frame: str = CAMERA_FRAME
-    settle_s: float = 0.05
     limits: MotionLimits = field(default_factory=MotionLimits)
+    queue: QueueConfig = field(default_factory=QueueConfig)
     ik: IkConfig = field(default_factory=IkConfig)
+    log_period_s: float = 10.0  # a repeating refusal is logged once, then counted once per this period
 
     def __post_init__(self):
-        if self.settle_s < 0:
-            raise ConfigError(f"settle_s must be >= 0, got {self.settle_s}")
+        if not self.log_period_s > 0:
+            raise ConfigError(f"log_period_s must be > 0, got {self.log_period_s}")
 
     @classmethod
     def from_params(cls, params: dict) -> "IkNodeConfig":
         return cls(base_frame=params.get("base_frame", BASE_FRAME), camera_frame=params.get("camera_frame", CAMERA_FRAME),
-                   settle_s=float(params.get("settle_s", 0.05)), limits=section(params, "limits", MotionLimits),
-                   ik=section(params, "ik", IkConfig))
+                   limits=section(params, "limits", MotionLimits), queue=section(params, "queue", QueueConfig),
+                   ik=section(params, "ik", IkConfig), log_period_s=float(params.get("log_period_s", 10.0)))
 
 
 def command_from_msg(msg: ViewAction) -> ViewCommand:
@@ -64,34 +70,42 @@ class IkNode:
     def __init__(self, config: IkNodeConfig, executor: MotionExecutor, tf_buffer: tf2_ros.Buffer):
         self.config = config
         self.executor = executor
+        self.queue = MotionQueue(executor, config.queue)
         self.tf_buffer = tf_buffer
+        self.log = ReasonLog(config.log_period_s)
         self._lock = threading.Lock()
         self._joints: np.ndarray | None = None
-        self._last: tuple[float, np.ndarray, np.ndarray] | None = None  # (end time, target pose, target joints)
-        self._last_reason = ""
-        self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=2)
-        self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=10)
+        self._joints_stamp_s = 0.0
+        self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
+        # One IkStatus per action, bursts included: room for a second of them at 1 kHz.
+        self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=1000)
         self.sub_js = rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
-        self.sub_action = rospy.Subscriber("view_planner/action", ViewAction, self._on_action, queue_size=5)
+        # queue_size=None: rospy drops nothing silently; every action received gets an IkStatus.
+        self.sub_action = rospy.Subscriber("view_planner/action", ViewAction, self._on_action, queue_size=None)
         self.srv = rospy.Service("ik_node/solve", SolveIK, self._on_solve)
+
+    def _warn(self, key, text: str) -> None:
+        line = self.log.note(key, text, rospy.Time.now().to_sec())
+        if line is not None:
+            rospy.logwarn("ik_node: %s", line)
 
     def _on_joints(self, msg: JointState) -> None:
         try:
-            self._joints = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
+            joints = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS], dtype=float)
         except (ValueError, IndexError):
-            self._log_once(f"joint_states lacks an arm joint: {list(msg.name)}")
-
-    def _log_once(self, reason: str) -> None:
-        if reason != self._last_reason:
-            rospy.logwarn("ik_node: %s", reason)
-        self._last_reason = reason
+            self._warn("joint_states names", f"joint_states lacks an arm joint: {list(msg.name)}")
+            return
+        if not np.all(np.isfinite(joints)):
+            self._warn("joint_states nan", f"joint_states with NaN or infinite positions ignored: {joints.tolist()}")
+            return
+        self._joints, self._joints_stamp_s = joints, msg.header.stamp.to_sec()
 
     def _camera_pose_from_tf(self) -> np.ndarray | None:
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0),
                                                  rospy.Duration(0.2))
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as err:
-            self._log_once(f"no tf {self.config.base_frame} -> {self.config.camera_frame} yet: {err}")
+            self._warn("tf", f"no tf {self.config.base_frame} -> {self.config.camera_frame} yet: {err}")
             return None
         return cv.msg_to_transform(tf.transform)
 
@@ -101,32 +115,45 @@ class IkNode:
             header=cv.header(rospy.Time.now(), self.config.base_frame), step=cmd.step, source=cmd.source,
             success=plan.success, reason=plan.reason, clamped=plan.clamped,
             position_error_m=ik.position_error_m if ik else 0.0, orientation_error_rad=ik.orientation_error_rad if ik else 0.0,
-            solve_time_s=ik.solve_time_s if ik else 0.0, trajectory_duration_s=plan.trajectory_duration_s))
+            solve_time_s=ik.solve_time_s if ik else 0.0, trajectory_duration_s=plan.trajectory_duration_s,
+            dropped=self.queue.dropped))
+
+    def _plan(self, cmd: ViewCommand, now: float) -> MotionPlan:
+        q = self.queue
+        if self._joints is None:
+            return MotionPlan(False, "no joint_states yet", np.zeros(6), False, code="no_joints")
+        if q.busy(now):
+            resync = q.check_tracking(self._joints, self._joints_stamp_s)
+            if resync:
+                self._warn("resync", resync)
+        if q.busy(now):
+            return q.submit(cmd, now, self._joints)  # composes onto the queued motion's end
+        pose = self._camera_pose_from_tf()
+        if pose is None:
+            return MotionPlan(False, "no camera tf yet", np.zeros(6), False, code="no_tf")
+        return q.submit(cmd, now, self._joints, pose)
 
     def _on_action(self, msg: ViewAction) -> None:
         cmd = command_from_msg(msg)
         with self._lock:
-            now = rospy.Time.now().to_sec()
-            if self._joints is None:
-                plan = MotionPlan(False, "no joint_states yet", np.zeros(6), False)
-            elif self._last is not None and now < self._last[0] + self.config.settle_s:
-                # The previous motion is still under way: compose onto its target.
-                plan = self.executor.plan(cmd, self._last[2], self._last[1], now_s=now)
-            else:
-                pose = self._camera_pose_from_tf()
-                plan = (MotionPlan(False, "no camera tf yet", np.zeros(6), False) if pose is None
-                        else self.executor.plan(cmd, self._joints, pose, now_s=now))
+            now_stamp = rospy.Time.now()
+            now = now_stamp.to_sec()
+            plan = self._plan(cmd, now)
             if plan.success:
-                self._last_reason = ""
                 traj = JointTrajectory()
-                traj.header = cv.header(rospy.Time.now(), "")
+                # Stamped now: a controller (sim_node's too) counts time_from_start from the stamp.
+                traj.header = cv.header(now_stamp, "")
                 traj.joint_names = list(ARM_JOINTS)
-                traj.points = [JointTrajectoryPoint(positions=[float(v) for v in plan.joints],
-                                                    time_from_start=rospy.Duration.from_sec(plan.trajectory_duration_s))]
+                traj.points = [JointTrajectoryPoint(positions=[float(v) for v in q],
+                                                    time_from_start=rospy.Duration.from_sec(t))
+                               for t, q in self.queue.trajectory(now)]
                 self.pub_cmd.publish(traj)
-                self._last = (now + plan.trajectory_duration_s, plan.target_pose, plan.joints)
+            elif plan.code == "queue_full":
+                self._warn(("queue_full", cmd.source),
+                           f"ViewActions from {cmd.source or '?'} arrive faster than the arm runs them: {plan.reason}; "
+                           "further drops are counted in IkStatus.dropped")
             else:
-                self._log_once(f"action {cmd.step} from {cmd.source or '?'} refused, arm holds: {plan.reason}")
+                self._warn((plan.code, cmd.source), f"ViewAction from {cmd.source or '?'} refused, arm holds: {plan.reason}")
         self._status(cmd, plan)
 
     def _on_solve(self, req) -> SolveIKResponse:
@@ -156,6 +183,6 @@ def main() -> None:
     buffer = tf2_ros.Buffer()
     tf2_ros.TransformListener(buffer)
     IkNode(config, executor, buffer)
-    rospy.loginfo("ik_node: ready (max %.2f m/s, %.2f rad/s)", config.limits.max_linear_speed_mps,
-                  config.limits.max_angular_speed_rad_s)
+    rospy.loginfo("ik_node: ready (max %.2f m/s, %.2f rad/s; actions queue at most %.2f s)",
+                  config.limits.max_linear_speed_mps, config.limits.max_angular_speed_rad_s, config.queue.max_queue_s)
     rospy.spin()

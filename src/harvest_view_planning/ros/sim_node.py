@@ -13,6 +13,13 @@ Topics (relative names, remap as you like):
        joint_states, /clock, sim/target_visibility (TargetVisibility), sim/target_marker (Marker)
   in   arm_controller/command (trajectory_msgs/JointTrajectory)
 Services: sim/reset (ResetScene).
+
+Trajectories follow ros_control's joint_trajectory_controller: time_from_start counts from
+header.stamp (zero = on arrival; a stamp in the future is taken as now), a new trajectory
+replaces the current one, and an empty one (no points) stops the arm at once. A trajectory that
+is refused (NaN, unknown or missing joints, outside the joint limits, times not increasing)
+stops the arm too, the safer choice for a camera among plants, and says so in the log, once per
+reason and then a count.
 """
 from __future__ import annotations
 
@@ -35,6 +42,7 @@ from harvest_view_planning.srv import ResetScene, ResetSceneResponse
 from ..camera import intrinsics
 from ..config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
 from ..errors import HvpError
+from ..lograte import ReasonLog, reason_key
 from ..robot import CAMERA_FRAME
 from ..sim import Simulator
 from . import conversions as cv
@@ -86,7 +94,7 @@ class SimNode:
         self._k = intrinsics(cam.width, cam.height, cam.vfov_deg)
         self._commands: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
-        self._last_reject = ""
+        self._log = ReasonLog(10.0)
         self.pub_rgb = rospy.Publisher("camera/color/image_raw", Image, queue_size=2)
         self.pub_rgb_info = rospy.Publisher("camera/color/camera_info", CameraInfo, queue_size=2)
         self.pub_depth = rospy.Publisher("camera/aligned_depth_to_color/image_raw", Image, queue_size=2)
@@ -103,7 +111,7 @@ class SimNode:
     # ----------------------------------------------------------------- callbacks
     def _on_command(self, msg: JointTrajectory) -> None:
         names, points = cv.trajectory_from_msg(msg)
-        self._commands.put((names, points))
+        self._commands.put((names, points, msg.header.stamp.to_sec()))
 
     def _on_reset(self, req) -> ResetSceneResponse:
         crop = req.crop or self.sim.world.scene.config.crop
@@ -175,15 +183,20 @@ class SimNode:
     # ----------------------------------------------------------------- main loop
     def _apply_commands(self) -> None:
         while not self._commands.empty():
-            names, points = self._commands.get_nowait()
+            names, points, stamp_s = self._commands.get_nowait()
+            elapsed = self.sim.time_s - stamp_s if stamp_s > 0 else 0.0
             try:
-                self.sim.command(names, points)
-                self._last_reject = ""
+                self.sim.command(names, points, elapsed)
             except HvpError as err:
-                reason = str(err)
-                if reason != self._last_reject:  # log each distinct reason once in a row
-                    rospy.logwarn("sim_node: trajectory rejected, arm holds: %s", reason)
-                self._last_reject = reason
+                # Key on the kind of fault, not its values, so a repeating fault is one line and a count.
+                line = self._log.note(reason_key(str(err)), str(err), self.sim.time_s)
+                if line is not None:
+                    rospy.logwarn("sim_node: trajectory rejected, arm stopped: %s", line)
+                continue
+            if not points:
+                line = self._log.note("empty", "empty trajectory: arm stopped", self.sim.time_s)
+                if line is not None:
+                    rospy.loginfo("sim_node: %s", line)
 
     def spin(self) -> None:
         cfg = self.config
