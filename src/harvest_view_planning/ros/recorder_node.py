@@ -8,7 +8,9 @@ simulator's ground truth at the end, and ``final: true``).
 Services: ``recorder/start`` (StartEpisode), ``recorder/stop`` and ``recorder/discard``
 (std_srvs/Trigger). A bag is written as ``NAME.bag.active`` and renamed when it is closed, so a
 finished bag is never truncated; on shutdown or SIGINT an open episode is closed with
-``interrupted: true``.
+``interrupted: true``. ``NAME`` must be a plain file name (no path separators, not ``.``/``..``,
+not absolute: refused with the reason); an existing bag is never overwritten: a taken name gets
+the first free suffix (``NAME_1``), and the start response and the log say so.
 
 With ``auto: true`` (human teleop sessions) the recorder drives the scenes itself: it resets
 sim_node to viewpoint ``viewpoint`` of scene ``seed``, opens an episode, and after each stop or
@@ -33,6 +35,7 @@ from harvest_view_planning.srv import ResetScene, StartEpisode, StartEpisodeResp
 
 from ..config import ConfigError
 from ..errors import HvpError
+from ..recording import check_episode_name, free_bag_path, publish_bag
 from ..viewpoints import split_of
 from .bags import TOPICS, metadata_msg
 from .params import private_params
@@ -71,6 +74,7 @@ class RecorderNode:
         self._meta: dict = {}
         self._last_vis: TargetVisibility | None = None
         self._counts: dict[str, int] = {}
+        self.note = ""  # what open_episode changed about the requested name
         self._subs = [rospy.Subscriber(topic, cls, self._make_cb(topic), queue_size=50) for topic, cls in RECORDED]
         self.srv_start = rospy.Service("recorder/start", StartEpisode, self._on_start)
         self.srv_stop = rospy.Service("recorder/stop", Trigger, self._on_stop)
@@ -101,13 +105,17 @@ class RecorderNode:
         with self._lock:
             if self._bag is not None:
                 raise HvpError(f"an episode is already being recorded to {self._path}; stop or discard it first")
-            name = name or time.strftime("episode_%Y%m%d_%H%M%S") + f"_s{meta.get('seed', 0)}_v{meta.get('viewpoint', 0)}"
-            path = self.bag_dir / f"{name}.bag"
+            name = check_episode_name(name or time.strftime("episode_%Y%m%d_%H%M%S")
+                                      + f"_s{meta.get('seed', 0)}_v{meta.get('viewpoint', 0)}")
+            path = free_bag_path(self.bag_dir, name)
+            self.note = "" if path.name == f"{name}.bag" else f"{name}.bag exists: recording to {path.name} instead"
             self._path = path
             self._bag = rosbag.Bag(str(path) + ".active", "w", compression=rosbag.Compression.LZ4)
             self._meta = {**meta, "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S"), "final": False}
             self._counts = {}
             self._bag.write(TOPICS["metadata"], metadata_msg(self._meta), rospy.Time.now())
+        if self.note:
+            rospy.logwarn("recorder: %s", self.note)
         rospy.loginfo("recorder: recording %s", path)
         return path
 
@@ -126,8 +134,10 @@ class RecorderNode:
             path = self._path
             self._bag, self._path = None, None
         if keep:
-            active.replace(path)
-            return path, meta
+            final = publish_bag(active, path)  # never replaces a file that appeared meanwhile
+            if final != path:
+                rospy.logwarn("recorder: %s appeared while recording; the episode is in %s", path, final)
+            return final, meta
         active.unlink(missing_ok=True)
         return None, meta
 
@@ -141,7 +151,8 @@ class RecorderNode:
         except (HvpError, OSError, ValueError) as err:
             rospy.logwarn("recorder: start refused: %s", err)
             return StartEpisodeResponse(success=False, message=str(err))
-        return StartEpisodeResponse(success=True, message="recording", bag_path=str(path))
+        return StartEpisodeResponse(success=True, message=f"recording ({self.note})" if self.note else "recording",
+                                    bag_path=str(path))
 
     def _on_stop(self, _req) -> TriggerResponse:
         path, meta = self.close_episode(keep=True)
