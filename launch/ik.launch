@@ -2,7 +2,10 @@
 <!--
   ik_node: turns ViewAction commands on /view_planner/action into joint trajectories on
   /arm_controller/command (KDL, standing in for MoveIt). Include it next to sim.launch or a real
-  arm's driver; remap arm_controller/command to the driver's trajectory topic.
+  arm's driver; remap arm_controller/command to the driver's trajectory topic (a
+  joint_trajectory_controller: trajectories are stamped and list every queued waypoint ahead).
+  Actions run back to back in time, so the camera never exceeds the speed limits below whatever
+  the command rate; config/ik.yaml's queue section says how many may wait and which are dropped.
 -->
 <launch>
   <arg name="config" default="$(find harvest_view_planning)/config/ik.yaml" doc="ik_node parameter file (limits, IK solver)"/>

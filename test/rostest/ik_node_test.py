@@ -13,6 +13,7 @@ import tf2_ros
 from geometry_msgs.msg import PoseStamped
 from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from harvest_view_planning.geometry import rotation_angle
 from harvest_view_planning.kinematics import Kinematics
@@ -235,6 +236,36 @@ class IkNodeTest(unittest.TestCase):
         # The bursts above dropped hundreds of actions: one line said so (and maybe a count after 10 s).
         drops = [w for w in self.warnings if "queue full" in w]
         self.assertLessEqual(len(drops), 3, drops)
+
+    def test_9_a_constant_forward_stream_for_10s_stays_within_the_limits(self):
+        # Once 0.16 m/s with joints at 2.8 rad/s near a singularity. Forward then back, so the
+        # arm ends near where it began; IK may refuse near a singularity, never speed up.
+        for source, sign in (("fwd", 1.0), ("back", -1.0)):
+            self.source = source
+            statuses, moving = self.burst(source, [0, 0, sign * 0.3, 0, 0, 0], 100, rate_hz=10)
+            self.assert_within_limits(moving, expect_linear=0.9 * LIMITS.max_linear_speed_mps)
+            self.assertEqual(len(statuses), 100)
+            self.assertEqual(sum(s.reason.startswith("motion queue full") for s in statuses), 0)
+
+    def test_9_b_the_arm_stopped_under_the_queue_does_not_catch_up(self):
+        # Someone stops the arm (an empty trajectory to the controller) while actions are queued:
+        # ik_node notices from joint_states and starts the next one from where the arm is.
+        self.source = "stopped"
+        stopper = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=1)
+        wait_until(lambda: stopper.get_num_connections() > 0, what="sim_node to subscribe")
+        t0 = self.wait_still(rospy.Time.now().to_sec() - 0.1)
+        for k in range(3):
+            self.send([0, 0, 0.1, 0, 0, 0], 0.1, step=k)
+        wait_until(lambda: np.any(self.joint_log[-1][2]), what="the arm to move")
+        stopper.publish(JointTrajectory())
+        t_stop = rospy.Time.now().to_sec()
+        wait_until(lambda: self.joint_log[-1][0] > t_stop + 0.02, what="joint_states after the stop")
+        for k in range(3, 6):
+            self.send([0, 0, 0.1, 0, 0, 0], 0.1, step=k)
+        wait_until(lambda: len([s for s in self.statuses if s.source == "stopped"]) >= 6, what="6 IkStatus")
+        last = max(s.header.stamp.to_sec() for s in self.statuses if s.source == "stopped")
+        t1 = self.wait_still(last)
+        self.assert_within_limits([e for e in self.joint_log if t0 <= e[0] <= t1])
 
 
 if __name__ == "__main__":
