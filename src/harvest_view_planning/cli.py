@@ -551,6 +551,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
     t.add_argument("--max-episodes", type=int, default=None,
                    help="train on the first N episodes of the folder only (default: all)")
+    t.add_argument("--init", default=None, metavar="CHECKPOINT",
+                   help="start from this checkpoint's weights and statistics (a DAgger round's fine-tuning)")
     t.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
     t.set_defaults(func=cmd_train)  # torch is imported only when training runs
 

@@ -26,7 +26,8 @@ from .episode import Episode
 
 
 class TakeoverPlanner:
-    """The policy until ``takeover_step`` (or its first refused action), then the expert."""
+    """The policy until ``takeover_step`` (or its first refused action, or its own stop), then
+    the expert."""
 
     name = "act+expert"
 
@@ -46,16 +47,24 @@ class TakeoverPlanner:
         self.policy.reset(sim, reset)
 
     def act(self, obs) -> np.ndarray:
+        if self.switch_step is None and self.policy.done():
+            self._take_over(obs)  # the policy stopped (often just short of the ideal view): the expert goes on
         if self.switch_step is None and (obs.step >= self.takeover_step or not obs.last_action_ok):
-            self.switch_step = obs.step
-            self.expert.reset(self.sim, self._reset)  # searches from the camera's current pose
-            if self.expert.plan is not None:
-                self.expert.plan.start_step = obs.step
+            self._take_over(obs)
         if self.switch_step is None:
-            return self.policy.act(obs)
+            twist = np.asarray(self.policy.act(obs), dtype=float)
+            if not self.policy.done():
+                return twist
+            self._take_over(obs)  # it stopped on this step: the expert answers instead
         twist = np.asarray(self.expert.act(obs), dtype=float)
         self.labels.append(twist)
         return twist
+
+    def _take_over(self, obs) -> None:
+        self.switch_step = obs.step
+        self.expert.reset(self.sim, self._reset)  # searches from the camera's current pose
+        if self.expert.plan is not None:
+            self.expert.plan.start_step = obs.step
 
     def segment_labels(self, length: int) -> np.ndarray:
         """(length, 6) labels of the kept segment (from the takeover on): the expert's commands
@@ -69,7 +78,7 @@ class TakeoverPlanner:
         return out
 
     def done(self) -> bool:
-        return self.expert.done() if self.switch_step is not None else self.policy.done()
+        return self.expert.done() if self.switch_step is not None else False  # a policy stop is a takeover
 
 
 def slice_episode(ep: Episode, start: int) -> Episode:

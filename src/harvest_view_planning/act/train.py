@@ -265,7 +265,7 @@ def plot_losses(path: Path, history: dict, title: str) -> Path:
 # --------------------------------------------------------------------------- training
 def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | None = None, steps: int | None = None,
           seed: int | None = None, device: str | torch.device | None = None, progress: bool = True,
-          max_episodes: int | None = None) -> dict:
+          max_episodes: int | None = None, init: str | Path | None = None) -> dict:
     """Train a policy on the successful episodes of ``data_dir``; write ``policy.pt`` (best
     validation loss, or the last step without a validation split), ``loss.png`` and
     ``metrics.json`` into ``out_dir``.
@@ -276,6 +276,10 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         progress: a tqdm bar on stderr.
         max_episodes: use only the first N episode files (sorted by name), for
             success-vs-number-of-demonstrations curves.
+        init: a checkpoint to start from (a DAgger round fine-tunes the policy that collected
+            it): its weights and its normalisation statistics are kept, and its training scenes
+            are added to this run's, so evaluation still refuses them. Its network shape must
+            match ``config``'s.
     Returns:
         The metrics written to metrics.json.
     """
@@ -310,6 +314,11 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     train_set, val_set = ChunkDataset(train_eps, config), ChunkDataset(val_eps, config)
     stats = compute_stats(np.concatenate([e.delta_pose for e in train_eps]),
                           np.concatenate([e.action for e in train_eps]))
+    start = None
+    if init is not None:
+        from .policy import load_checkpoint
+        start = load_checkpoint(init)
+        stats = start.get_stats()  # the weights were fitted to these
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = out_dir / CHECKPOINT_NAME
     # Scene seeds travel in the checkpoint, so that evaluation can refuse scenes it has seen.
@@ -318,6 +327,11 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
                   "val_episodes": [f"{e.path.parent.name}/{e.path.name}" for e in val_eps],
                   "train_seeds": sorted({int(e.metadata["seed"]) for e in train_eps if "seed" in e.metadata}),
                   "val_seeds": sorted({int(e.metadata["seed"]) for e in val_eps if "seed" in e.metadata})}
+    if start is not None:
+        seen = set(start.extra.get("train_seeds", [])) | set(start.extra.get("val_seeds", []))
+        split_info["train_seeds"] = sorted(set(split_info["train_seeds"]) | seen)
+        split_info["init"] = {"checkpoint": str(init), "data_dir": start.extra.get("data_dir"),
+                              "step": start.extra.get("step")}
     counts = {"loaded": len(loaded), "successful": len(episodes), "train": len(train_eps), "val": len(val_eps)}
     del loaded, episodes, train_eps, val_eps  # the samples hold their own copy of the images
 
@@ -326,6 +340,12 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     with _deterministic():
         torch.manual_seed(config.seed)
         policy = ACTPolicy(config, stats).to(dev)
+        if start is not None:
+            try:
+                policy.model.load_state_dict(start.model.state_dict(), strict=True)
+            except RuntimeError as err:
+                raise ConfigError(f"--init {init}: its network does not fit this config: "
+                                  f"{str(err).splitlines()[0]}") from err
         optimizer = torch.optim.AdamW(
             [{"params": policy.model.other_parameters, "lr": config.lr},
              {"params": policy.model.backbone_parameters, "lr": config.lr_backbone}],
@@ -420,6 +440,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
     parser.add_argument("--max-episodes", type=int, default=None,
                         help="train on the first N episodes of the folder only (default: all)")
+    parser.add_argument("--init", default=None, metavar="CHECKPOINT",
+                        help="start from this checkpoint's weights and statistics (a DAgger round's fine-tuning)")
     parser.add_argument("--json", action="store_true", help="print one JSON object (the metrics) on stdout")
     return parser
 
@@ -430,7 +452,7 @@ def run_train_command(args: argparse.Namespace) -> int:
     config = load_config(ACTConfig, args.config)
     metrics = train(args.data, args.out, config, steps=args.steps, seed=args.seed,
                     device=getattr(args, "device", None), progress=True,
-                    max_episodes=getattr(args, "max_episodes", None))
+                    max_episodes=getattr(args, "max_episodes", None), init=getattr(args, "init", None))
     if args.json:
         summary = {k: v for k, v in metrics.items() if k != "history"}
         sys.stdout.write(json.dumps(summary) + "\n")
