@@ -300,8 +300,10 @@ def cmd_evaluate(args) -> int:
     from .evaluate import EvalSpec, evaluate, training_seeds
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros:
-        if args.ablate or args.split != "test" or args.disturbance != "none":
-            raise HvpError("--ablate, --split and --disturbance are in-process only (hvp evaluate without --ros)")
+        if (args.ablate or args.split != "test" or args.disturbance != "none" or args.done_threshold is not None
+                or args.done_patience is not None or args.refusal_backoff is not None):
+            raise HvpError("--ablate, --split, --disturbance and the stop-rule overrides are in-process only "
+                           "(hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
             raise HvpError("--temporal-ensemble is in-process only: planner_node runs the checkpoint's own setting")
         return _evaluate_ros(args, training)
@@ -309,7 +311,10 @@ def cmd_evaluate(args) -> int:
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
                     out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble,
-                    split=args.split, ablation=args.ablate, disturbance=args.disturbance)
+                    split=args.split, ablation=args.ablate, disturbance=args.disturbance,
+                    stop_overrides={k: v for k, v in (("done_threshold", args.done_threshold),
+                                                      ("done_patience", args.done_patience),
+                                                      ("refusal_backoff", args.refusal_backoff)) if v is not None})
     summary = evaluate(spec)
     if args.json:
         _print_json(summary)
@@ -580,6 +585,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--ablate", choices=ABLATIONS, default=None,
                    help="doctor what the planner sees: frozen-image (the first frame throughout), blank-image "
                         "(grey, 0.3 m depth) or zero-dp (pose change forced to zero)")
+    e.add_argument("--done-threshold", type=float, default=None,
+                   help="act with a done head: stop when P(ideal view) exceeds this (default: the checkpoint's)")
+    e.add_argument("--done-patience", type=int, default=None,
+                   help="act with a done head: ... for this many steps in a row (default: the checkpoint's)")
+    e.add_argument("--refusal-backoff", type=float, default=None,
+                   help="act: scale of a twist after each refused one in a row (default: the checkpoint's)")
     from .disturbance import DISTURBANCES
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="plants that move: sway (leaves oscillate, 3 cm), offset (the target drifts 3 cm from where "

@@ -183,6 +183,7 @@ class EpisodeData:
     action: np.ndarray  # (T, 6) float32
     metadata: dict
     ideal_view: np.ndarray | None = None  # (T,) bool ground truth (labels the done head)
+    visible_fraction: np.ndarray | None = None  # (T,) ground truth
 
     @property
     def length(self) -> int:
@@ -207,8 +208,9 @@ def load_episode(path: str | Path) -> EpisodeData:
             if meta.get("format_version") != FORMAT_VERSION:
                 raise DatasetError(f"{path}: format_version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
             ideal = f["observations/ideal_view"][()].astype(bool) if "observations/ideal_view" in f else None
+            vis = f["observations/visible_fraction"][()] if "observations/visible_fraction" in f else None
             data = EpisodeData(path, f["observations/images"][()], f["observations/delta_pose"][()],
-                               f["action"][()], meta, ideal)
+                               f["action"][()], meta, ideal, vis)
     except (OSError, KeyError) as err:
         raise DatasetError(f"{path}: not a complete episode file ({err})") from err
     t = data.length

@@ -125,7 +125,7 @@ def training_seeds(planner: str, checkpoint: str | None) -> tuple[set, str | Non
 
 
 def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_views: int = 50,
-                 temporal_ensemble: bool | None = None):
+                 temporal_ensemble: bool | None = None, stop_overrides: dict | None = None):
     if name == "expert":
         from .expert import ScriptedExpert
         return ScriptedExpert()
@@ -143,7 +143,11 @@ def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_vi
         # One thread: the policy step is ~4 ms that way; two threads contending with the
         # renderer on a 2-core machine made its p99 exceed a second.
         torch.set_num_threads(1)
-        return ActPlanner(load_checkpoint(checkpoint or shipped_checkpoint()), temporal_ensemble=temporal_ensemble)
+        policy = load_checkpoint(checkpoint or shipped_checkpoint())
+        if stop_overrides:  # the stop rule's settings, tuned on the val split (hvp evaluate --done-threshold ...)
+            policy.config = policy.config.replace(**stop_overrides)
+            policy.model.config = policy.config
+        return ActPlanner(policy, temporal_ensemble=temporal_ensemble)
     raise HvpError(f"unknown planner {name!r}; choose act, rvp, random or expert")
 
 
@@ -164,6 +168,7 @@ class EvalSpec:
     ablation: str | None = None  # ablation.ABLATIONS: doctor what the planner sees
     run_on: bool | None = None  # run on after the first ideal step (None: all but rvp)
     disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
+    stop_overrides: dict = field(default_factory=dict)  # act: ACTConfig stop-rule fields to override
 
     def __post_init__(self):
         if self.split not in ("val", "test"):
@@ -180,6 +185,8 @@ class EvalSpec:
 
 
 RVP_MAX_CONTROL_STEPS = 1200
+#: ACTConfig fields of the planner's stop rule, which hvp evaluate may override for tuning
+STOP_RULE_KEYS = ("done_threshold", "done_patience", "stop_threshold", "stop_patience", "refusal_backoff")
 
 
 def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
@@ -195,7 +202,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
     planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
-                           temporal_ensemble=spec.temporal_ensemble)
+                           temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides)
     acting = planner
     if spec.ablation:
         from .ablation import AblatedPlanner
@@ -231,6 +238,9 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
                           "occlusion": spec.occlusion, "split": spec.split, "disturbance": spec.disturbance},
                "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps,
                **({"temporal_ensemble": planner.config.temporal_ensemble} if spec.planner == "act" else {}),
+               **({"stop_rule": {k: getattr(planner.config, k) for k in STOP_RULE_KEYS}, "done_head": planner.config.done_head}
+                  if spec.planner == "act" else {}),
+               **({"stop_overrides": spec.stop_overrides} if spec.stop_overrides else {}),
                **summarise(rows),
                "wall_time_s": round(time.perf_counter() - t0, 1)}
     if spec.out:

@@ -49,7 +49,8 @@ class ChunkDataset:
     Attributes (N = total steps):
         images (N, H, W, 4) uint16; delta_pose (N, 6); action (N, k, 6), zero past the episode
         end; is_pad (N, k) bool, True there; done (N,) float32, 1 where the observed view is
-        ideal (ground truth; 0 for episodes recorded without it); episode (N,) and step (N,) indices.
+        ideal (ground truth; 0 for episodes recorded without it) and, with ``done_min_visible``,
+        at least that visible; episode (N,) and step (N,) indices.
     """
 
     def __init__(self, episodes: list[EpisodeData], config: ACTConfig):
@@ -75,7 +76,10 @@ class ChunkDataset:
             pads.append(offsets >= t_len)  # (T, k)
             ep_idx.append(np.full(t_len, i))
             steps.append(np.arange(t_len))
-            dones.append(np.zeros(t_len, np.float32) if ep.ideal_view is None else ep.ideal_view.astype(np.float32))
+            done = np.zeros(t_len, bool) if ep.ideal_view is None else ep.ideal_view.astype(bool)
+            if config.done_min_visible > 0 and ep.visible_fraction is not None:
+                done &= ep.visible_fraction >= config.done_min_visible  # a stricter label: stop well inside
+            dones.append(done.astype(np.float32))
         empty = len(episodes) == 0
         self.images = np.zeros((0, ch, cw, 4), np.uint16) if empty else np.concatenate(images)
         self.delta_pose = np.zeros((0, 6), np.float32) if empty else np.concatenate(dps)
