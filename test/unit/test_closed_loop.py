@@ -281,3 +281,55 @@ def test_an_unknown_disturbance_is_refused():
     from harvest_view_planning.errors import ConfigError
     with pytest.raises(ConfigError, match="disturbance"):
         SceneConfig(disturbance="earthquake")
+
+
+# --------------------------------------------------------------------------- DAgger fine-tuning, stop-rule tuning
+def test_fine_tuning_from_a_checkpoint_keeps_its_statistics_and_seen_scenes(tmp_path):
+    from harvest_view_planning.act.policy import load_checkpoint
+    from harvest_view_planning.act.train import train
+    from harvest_view_planning.collect import CollectSpec, collect
+    collect(CollectSpec(episodes=2, seed=40, out=tmp_path / "a"), progress=False)
+    collect(CollectSpec(episodes=2, seed=50, out=tmp_path / "b"), progress=False)
+    cfg = ACTConfig(**{**SMALL, "image_width": 128, "image_height": 96}, done_head=True, val_fraction=0.0, batch_size=4)
+    train(tmp_path / "a", tmp_path / "first", cfg, steps=2, progress=False)
+    first = load_checkpoint(tmp_path / "first" / "policy.pt")
+    m = train(tmp_path / "b", tmp_path / "second", cfg, steps=2, progress=False, init=tmp_path / "first" / "policy.pt")
+    second = load_checkpoint(tmp_path / "second" / "policy.pt")
+    for k, v in first.get_stats().items():
+        np.testing.assert_array_equal(second.get_stats()[k], v)  # the weights were fitted to these
+    assert set(m["train_seeds"]) == {40, 41, 50, 51}  # evaluation still refuses the first run's scenes
+    assert m["init"]["checkpoint"].endswith("policy.pt")
+    from harvest_view_planning.errors import ConfigError
+    with pytest.raises(ConfigError, match="does not fit"):
+        train(tmp_path / "b", tmp_path / "third", cfg.replace(hidden_dim=32), steps=1, progress=False,
+              init=tmp_path / "first" / "policy.pt")
+
+
+def test_the_stop_rule_can_be_overridden_for_tuning_and_is_recorded(tmp_path):
+    from harvest_view_planning.act.policy import save_checkpoint
+    policy = _policy(done_head=True, **{"image_width": 128, "image_height": 96})
+    torch.nn.init.constant_(policy.model.done_head[-1].bias, 10.0)  # P(ideal) ~ 1 everywhere
+    ckpt = save_checkpoint(tmp_path / "p.pt", policy)
+    stops = evaluate(EvalSpec(checkpoint=str(ckpt), scenes=1, split="val", max_steps=6), progress=False)
+    never = evaluate(EvalSpec(checkpoint=str(ckpt), scenes=1, split="val", max_steps=6,
+                              stop_overrides={"done_threshold": 0.99999999}), progress=False)
+    assert stops["stopped"] == 1 and stops["mean_steps"] == 2  # stopped on its second step
+    assert never["stopped"] == 0 and never["mean_steps"] == 6
+    assert never["stop_rule"]["done_threshold"] == 0.99999999 and never["stop_overrides"]
+
+
+def test_the_ablation_table_gives_the_closed_loop_gain_on_shared_scenes(tmp_path):
+    from harvest_view_planning.evaluate import summarise, write_results
+    from harvest_view_planning.report import ablation_table, load_run
+
+    def run(name, ablation, outcomes):
+        rows = [dict(seed=900000 + i, crop="pepper", success=ok, time_s=1.0 if ok else float("nan"), steps=10,
+                     path_length_m=0.1, joint_travel_rad=1.0, ik_failures=0, wall_time_per_step_s=0.004,
+                     stopped=False, stopped_at_ideal=False, time_to_stop_s=float("nan"))
+                for i, ok in enumerate(outcomes)]
+        write_results(tmp_path / name, rows, {"planner": "act", "checkpoint": "models/x.pt", "split": "val",
+                                              "ablation": ablation, "temporal_ensemble": False, **summarise(rows)})
+        return load_run(tmp_path / name)
+    table = ablation_table([run("live", None, [True] * 8 + [False] * 2),
+                            run("frozen", "frozen-image", [True] * 5 + [False] * 5)])
+    assert "+30 points (10 scenes)" in table and "8/10 = 80%" in table and "5/10 = 50%" in table

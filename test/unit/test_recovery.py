@@ -21,3 +21,38 @@ def test_expert_takes_over_at_the_seeded_step_and_the_slice_is_its_part(sim):
     assert part.metadata["success_step"] == ep.metadata["success_step"] - 6
     # The random walk moved the camera away from the start before the expert took over.
     assert np.linalg.norm(ep.camera_pose[6][:3, 3] - ep.camera_pose[0][:3, 3]) > 0.005
+
+
+class _StopsAt:
+    """Drives forward, then declares itself done at step ``n`` (as a policy stopping short)."""
+
+    name = "stopper"
+
+    def __init__(self, n):
+        self.n = n
+
+    def reset(self, sim, reset):
+        self.k = 0
+
+    def act(self, obs):
+        self.k = obs.step
+        return np.zeros(6) if self.done() else np.array([0.03, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    def done(self):
+        return self.k >= self.n
+
+
+def test_a_policy_stop_hands_over_to_the_expert_at_its_speed_and_labels_its_commands(sim):
+    from harvest_view_planning.expert import ExpertConfig
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3, max_steps=75))
+    expert = ScriptedExpert(ExpertConfig(ramp_up=False))
+    planner = TakeoverPlanner(_StopsAt(4), expert, min_step=30, max_step=30)
+    ep = runner.run(planner, 7, SceneConfig(crop="pepper", occlusion="medium"), 0)
+    assert planner.switch_step == 4 and ep.success  # the stop, not the seeded step 30, handed over
+    part = slice_episode(ep, planner.switch_step)
+    labels = planner.segment_labels(part.length)
+    assert labels.shape == (part.length, 6) and not np.any(labels[-1])
+    np.testing.assert_allclose(labels[:-1], part.command[:-1], atol=1e-9)  # labels = what the expert sent
+    # no ramp from rest: the expert's first command is already near its plateau speed
+    speeds = np.linalg.norm(labels[:, :3], axis=1)
+    assert speeds[0] > 0.5 * speeds.max()
