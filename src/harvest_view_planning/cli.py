@@ -301,7 +301,8 @@ def cmd_evaluate(args) -> int:
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros:
         if (args.ablate or args.split != "test" or args.disturbance != "none" or args.done_threshold is not None
-                or args.done_patience is not None or args.refusal_backoff is not None):
+                or args.done_patience is not None or args.done_max_twist is not None
+                or args.refusal_backoff is not None):
             raise HvpError("--ablate, --split, --disturbance and the stop-rule overrides are in-process only "
                            "(hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
@@ -314,6 +315,7 @@ def cmd_evaluate(args) -> int:
                     split=args.split, ablation=args.ablate, disturbance=args.disturbance,
                     stop_overrides={k: v for k, v in (("done_threshold", args.done_threshold),
                                                       ("done_patience", args.done_patience),
+                                                      ("done_max_twist", args.done_max_twist),
                                                       ("refusal_backoff", args.refusal_backoff)) if v is not None})
     summary = evaluate(spec)
     if args.json:
@@ -589,6 +591,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="act with a done head: stop when P(ideal view) exceeds this (default: the checkpoint's)")
     e.add_argument("--done-patience", type=int, default=None,
                    help="act with a done head: ... for this many steps in a row (default: the checkpoint's)")
+    e.add_argument("--done-max-twist", type=float, default=None,
+                   help="act with a done head: ... while its own twist norm stays below this (0 = no such condition)")
     e.add_argument("--refusal-backoff", type=float, default=None,
                    help="act: scale of a twist after each refused one in a row (default: the checkpoint's)")
     from .disturbance import DISTURBANCES

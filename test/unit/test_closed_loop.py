@@ -333,3 +333,16 @@ def test_the_ablation_table_gives_the_closed_loop_gain_on_shared_scenes(tmp_path
     table = ablation_table([run("live", None, [True] * 8 + [False] * 2),
                             run("frozen", "frozen-image", [True] * 5 + [False] * 5)])
     assert "+30 points (10 scenes)" in table and "8/10 = 80%" in table and "5/10 = 50%" in table
+
+
+def test_with_a_twist_bound_the_done_head_stops_only_a_policy_that_wants_to_hold():
+    policy = _policy(done_head=True, done_patience=2, done_max_twist=1e-9)  # no twist is ever that small
+    torch.nn.init.constant_(policy.model.done_head[-1].bias, 10.0)  # the image "looks ideal" throughout
+    planner = ActPlanner(policy)
+    planner.reset()
+    twists = [planner.act(_obs(k)) for k in range(4)]
+    assert not planner.done() and all(np.any(t) for t in twists)
+    policy.config.done_max_twist = 1e9  # any twist is small enough: the head alone decides again
+    planner.reset()
+    [planner.act(_obs(k)) for k in range(2)]
+    assert planner.done()

@@ -67,6 +67,7 @@ class ACTConfig:
     done_weight: float = 1.0  # weight of the done head's cross-entropy in the loss
     done_threshold: float = 0.5  # stop when P(ideal view) exceeds this ...
     done_patience: int = 2  # ... for this many consecutive steps
+    done_max_twist: float = 0.0  # > 0: ... while the policy's own twist norm stays below this (it wants to hold)
     # > 0: the done label also needs this visible fraction (stricter than an ideal view's 0.95),
     # so that the head fires well inside the ideal region, not on its edge
     done_min_visible: float = 0.0
@@ -116,7 +117,7 @@ class ACTConfig:
         for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose"):
             require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
-                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "done_weight", "done_threshold", "done_min_visible",
+                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "done_weight", "done_threshold", "done_min_visible", "done_max_twist",
                      "delta_pose_dropout", "delta_pose_noise", "augment_colour", "augment_depth_noise_m"):
             require(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
         require(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
@@ -131,6 +132,7 @@ class ACTConfig:
         require(self.stop_threshold >= 0, f"act.stop_threshold must be >= 0, got {self.stop_threshold!r}")
         require(0 < self.refusal_backoff <= 1, f"act.refusal_backoff must be in (0, 1], got {self.refusal_backoff!r}")
         require(self.done_weight >= 0, f"act.done_weight must be >= 0, got {self.done_weight!r}")
+        require(self.done_max_twist >= 0, f"act.done_max_twist must be >= 0, got {self.done_max_twist!r}")
         require(0 <= self.done_min_visible <= 1, f"act.done_min_visible must be in [0, 1], got {self.done_min_visible!r}")
         require(0 < self.done_threshold < 1, f"act.done_threshold must be in (0, 1), got {self.done_threshold!r}")
         require(0 <= self.delta_pose_dropout <= 1,

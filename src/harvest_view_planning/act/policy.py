@@ -349,7 +349,9 @@ class ActPlanner:
     """The learned planner for the episode runner and planner_node.
 
     Stop rule: with a done head (``config.done_head``), when P(ideal view) from the image exceeds
-    ``done_threshold`` for ``done_patience`` consecutive steps; without one, when the twist's norm
+    ``done_threshold`` for ``done_patience`` consecutive steps (and, with ``done_max_twist``, the
+    network's own twist norm stays below it: the image looks ideal *and* the policy wants to
+    hold); without one, when the twist's norm
     (m/s and rad/s together) stays below ``stop_threshold`` for ``stop_patience`` consecutive
     steps. From then on every step returns exactly zero and :meth:`done` is true.
 
@@ -413,7 +415,8 @@ class ActPlanner:
             twist = self.policy.select_action(obs.rgb, obs.depth, obs.delta_pose)  # (6,)
         p_done = self.policy.last_done_probability
         if p_done is not None:
-            below = p_done > self.config.done_threshold
+            below = p_done > self.config.done_threshold and (
+                self.config.done_max_twist <= 0 or float(np.linalg.norm(twist)) < self.config.done_max_twist)
         else:
             below = float(np.linalg.norm(twist)) < self.config.stop_threshold
         self._below = self._below + 1 if below else 0
