@@ -61,16 +61,15 @@ test: setup
 bench: setup
 	./env.sh hvp bench --write docs/BENCHMARKS.md
 
-# Remake models/act_pepper_dagger.pt (about an hour on 2 CPU cores, one thread per job): 100
-# expert demonstrations; a 50-demonstration policy; 100 recovery episodes in which the expert
-# takes over from where that policy brought the camera; then a policy on both. Deterministic.
+# Remake models/act_pepper.pt (about 45 minutes on 2 CPU cores, one thread): 200 expert
+# demonstrations with DART noise and deeper goals (~11 min), 6000 training steps (~30 min when the
+# machine is not shared, ~25 min), then the stop rule tuned on the val split set in the checkpoint
+# (weights unchanged). Deterministic for a given machine and library versions.
 model: setup
-	./env.sh hvp collect --episodes 100 --seed 0 --crop pepper --out data/pepper100
-	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper100 --max-episodes 50 --out runs/pepper50 --steps 6000 --seed 0
-	OMP_NUM_THREADS=1 ./env.sh hvp collect --recovery runs/pepper50/policy.pt --episodes 100 --seed 1000 --crop pepper --out data/recovery100
-	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper100 --data data/recovery100 --out runs/dagger200 --steps 6000 --seed 0
-	cp runs/dagger200/policy.pt models/act_pepper_dagger.pt
-	cp runs/dagger200/metrics.json models/act_pepper_dagger.metrics.json
+	./env.sh hvp collect --episodes 200 --seed 0 --crop pepper --noise 1.5 --goal-depth 0.3 --out data/pepper_dart200
+	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper_dart200 --config config/experiments/act_closed_loop.yaml --out runs/dart200_closed_loop --seed 0
+	./env.sh scripts/ship_checkpoint runs/dart200_closed_loop/policy_last.pt models/act_pepper.pt done_threshold=0.8 done_patience=3 done_max_twist=0.05
+	cp runs/dart200_closed_loop/metrics.json models/act_pepper.metrics.json
 
 clean:
 	rm -rf $(WS) $(STAMP) out

@@ -23,7 +23,7 @@
   <arg name="max_steps" default="50" doc="step budget of one episode (10 Hz: 5 s); for rvp give about 1200 (hvp evaluate --ros does)"/>
   <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline) or random (a seeded random walk)"/>
   <arg name="max_views" default="50" doc="rvp: planning iterations per episode"/>
-  <arg name="checkpoint" default="" doc="ACT checkpoint file (absolute path); empty = the shipped models/act_pepper_dagger.pt (optional: roslaunch --ros-args lists every arg with an empty default as required)"/>
+  <arg name="checkpoint" default="" doc="ACT checkpoint file (absolute path); empty = the shipped models/act_pepper.pt (optional: roslaunch --ros-args lists every arg with an empty default as required)"/>
   <arg name="out_dir" default="$(env PWD)/out/demo" doc="folder for the pictures, trajectories.png, episodes.csv and summary.json (absolute path)"/>
   <arg name="rviz" default="false" doc="open RViz with rviz/view_planning.rviz (needs rviz and a display; otherwise the demo runs headless and says so)"/>
   <arg name="record" default="false" doc="write a rosbag of the whole run (every topic) into bag_dir"/>

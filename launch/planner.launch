@@ -6,7 +6,7 @@
 -->
 <launch>
   <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline: also reads camera/color/camera_info, joint_states, view_planner/ik_status) or random (a seeded random walk)"/>
-  <arg name="checkpoint" default="" doc="ACT checkpoint file; empty = the shipped models/act_pepper_dagger.pt (optional: roslaunch --ros-args lists every arg with an empty default as required)"/>
+  <arg name="checkpoint" default="" doc="ACT checkpoint file; empty = the shipped models/act_pepper.pt (optional: roslaunch --ros-args lists every arg with an empty default as required)"/>
   <arg name="rate" default="10.0" doc="control rate, Hz (simulated time under use_sim_time)"/>
   <arg name="max_steps" default="50" doc="step budget of one episode (commands at the control rate)"/>
   <arg name="max_views" default="50" doc="rvp: planning iterations per episode, each followed by an open-loop move (give it max_steps of about 1200)"/>

@@ -14,7 +14,7 @@ def test_a_missing_checkpoint_says_how_to_get_one(tmp_path):
         build_planner(PlannerNodeConfig(checkpoint=str(tmp_path / "policy.pt")))
     msg = str(err.value)
     assert "policy.pt: checkpoint file not found" in msg
-    assert "hvp train" in msg and "models/act_pepper_dagger.pt" in msg
+    assert "hvp train" in msg and "models/act_pepper.pt" in msg
 
 
 def test_a_camera_of_another_aspect_is_refused_at_start_up():
