@@ -211,14 +211,19 @@ def before_after_picture(before: np.ndarray, after: np.ndarray, row: dict, heigh
         return _mark(img, circle, scale)
     ok = bool(row["success"])
     verdict = f"IDEAL VIEW after {row['time_s']:.1f} s" if ok else "no ideal view"
-    stop = ""
-    if row.get("stopped"):
-        stop = (f"; stopped itself at {row['time_to_stop_s']:.1f} s, ideal" if row.get("stopped_at_ideal")
-                else "; stopped itself, not ideal")
+    if "stopped" not in row:
+        stop = ""
+    elif row.get("stopped"):
+        stop = (f"stopped itself at {row['time_to_stop_s']:.1f} s, in an ideal view" if row.get("stopped_at_ideal")
+                else "stopped itself, in a view that is not ideal")
+    else:
+        stop = "did not stop itself within the budget"
     left = _caption(big(before, target_before), [f"{row['crop']} scene {row['seed']} ({row['occlusion']}), viewpoint "
-                                  f"{row['viewpoint']}", f"before: target (yellow) {row['initial_visible_fraction']:.0%} visible"])
-    right = _caption(big(after, target_after), [f"{verdict} ({row['planner']}, {row['steps']} steps)",
-                                  f"after{stop}: target (yellow) {row['final_visible_fraction']:.0%} visible"],
+                                  f"{row['viewpoint']}", f"before: target (yellow) {row['initial_visible_fraction']:.0%} visible"]
+                    + ([""] if stop else []))
+    right = _caption(big(after, target_after), [f"{verdict} ({row['planner']}, {row['steps']} steps)"]
+                     + ([stop] if stop else [])
+                     + [f"after: target (yellow) {row['final_visible_fraction']:.0%} visible"],
                      colour=(120, 255, 120) if ok else (255, 150, 150))
     return hstack([left, right])
 
