@@ -248,10 +248,13 @@ class PlannerNode:
                 self._publish_state()
                 return
             self._prev_pose = pose
-            self._last_step_time = now
             # Stamped when issued, not when observed: a planner that thinks for a while (RVP:
             # ~0.3 s per view, the arm waiting) would otherwise send commands ik_node finds stale.
-            self.pub_action.publish(cv.view_action_msg(twist, rospy.Time.now(), self.config.camera_frame,
+            # The next step waits for the clock to move past this stamp, so two actions never
+            # share one (the clock may advance while the planner thinks, then stand still).
+            issued = rospy.Time.now()
+            self._last_step_time = issued
+            self.pub_action.publish(cv.view_action_msg(twist, issued, self.config.camera_frame,
                                                        1.0 / self.config.rate_hz, self.step,
                                                        getattr(self.planner, "name", "planner")))
             self.step += 1
