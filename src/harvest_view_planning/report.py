@@ -425,7 +425,11 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
              "\nTime to the ideal view is simulated seconds from the first command to the first ideal step, "
              "over successful episodes; the RVP-style planner's own computing time beyond the 0.1 s control period "
              "counts, as the paper counts RVP's planning and motion. ACT, random and expert get 50 control steps "
-             "(5 s); RVP gets 50 planning iterations, each with its open-loop move (episodes capped at 120 s).\n\n",
+             "(5 s); RVP gets 50 planning iterations, each with its open-loop move (episodes capped at 120 s). "
+             "*Stopped at ideal* counts the episodes whose planner stopped itself, in an ideal view (the episode "
+             "runs on after the first ideal view until that stop or the budget's end; path and joint travel "
+             "count the whole episode); the RVP-style planner, whose one stop rule is its view budget, ends at "
+             "the first ideal view, so its figure is not measured.\n\n",
              "Made by:\n\n", commands(loaded)]
     # The pictures show the first folder of each planner (the table shows them all): one line per planner.
     plotted = [r for i, r in enumerate(loaded) if r.planner not in {q.planner for q in loaded[:i]}]
