@@ -12,6 +12,7 @@ crop: pepper
 occlusion: medium
 viewpoint: 0                # -1 = the arm's home pose
 density: 0                  # 0 = viewpoints.density
+disturbance: none           # plants that move: none, sway, offset or sway+offset (every scene; seeded)
 home_joints: [-0.6328, -1.9176, 2.3161, -0.2988, 0.9403, -1.6297]
 camera:
   width: 640

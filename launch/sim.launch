@@ -10,6 +10,7 @@
   <arg name="seed" default="1000000" doc="scene seed; seeds >= 1000000 are the test split"/>
   <arg name="occlusion" default="medium" doc="light, medium or heavy"/>
   <arg name="viewpoint" default="0" doc="index of the occluded initial viewpoint; -1 = home pose"/>
+  <arg name="disturbance" default="none" doc="plants that move in every scene: none, sway (leaves oscillate 1.5-3 cm), offset (the fruit drifts 3 cm after the first frame) or sway+offset; seeded per scene"/>
   <arg name="width" default="640" doc="published image width (px)"/>
   <arg name="height" default="480" doc="published image height (px)"/>
   <arg name="camera_rate" default="10.0" doc="camera frames per simulated second"/>
@@ -25,6 +26,7 @@
     <param name="seed" value="$(arg seed)"/>
     <param name="occlusion" value="$(arg occlusion)"/>
     <param name="viewpoint" value="$(arg viewpoint)"/>
+    <param name="disturbance" value="$(arg disturbance)"/>
     <param name="camera/width" value="$(arg width)"/>
     <param name="camera/height" value="$(arg height)"/>
     <param name="camera_rate_hz" value="$(arg camera_rate)"/>

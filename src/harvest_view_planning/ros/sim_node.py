@@ -63,6 +63,7 @@ class SimNodeConfig:
     occlusion: str = "medium"
     viewpoint: int = 0
     density: int = 0  # 0 = from the viewpoint config
+    disturbance: str = "none"  # plants that move in every scene: none, sway, offset, sway+offset
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self):
@@ -72,7 +73,7 @@ class SimNodeConfig:
             raise ConfigError(f"joint_state_rate_hz must be in [1, 1000], got {self.joint_state_rate_hz}")
         if self.real_time_factor < 0:
             raise ConfigError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
-        SceneConfig(crop=self.crop, occlusion=self.occlusion)  # validates both names
+        SceneConfig(crop=self.crop, occlusion=self.occlusion, disturbance=self.disturbance)  # validates the names
 
     @classmethod
     def from_params(cls, params: dict) -> "SimNodeConfig":
@@ -82,7 +83,7 @@ class SimNodeConfig:
                         physics_dt_s=float(params.get("physics_dt_s", 0.01)),
                         home_joints=tuple(params.get("home_joints", SimConfig().home_joints)))
         keys = ("camera_rate_hz", "joint_state_rate_hz", "real_time_factor", "world_frame", "camera_frame",
-                "target_frame", "seed", "crop", "occlusion", "viewpoint", "density")
+                "target_frame", "seed", "crop", "occlusion", "viewpoint", "density", "disturbance")
         return cls(sim=sim, **{k: params[k] for k in keys if k in params})
 
 
@@ -130,7 +131,7 @@ class SimNode:
                                   n_viewpoints=res.n_viewpoints)
 
     def _reset(self, seed: int, crop: str, occlusion: str, viewpoint: int, density: int, wrap: bool = False):
-        scene_cfg = SceneConfig(crop=crop, occlusion=occlusion)
+        scene_cfg = SceneConfig(crop=crop, occlusion=occlusion, disturbance=self.config.disturbance)
         res = self.sim.reset(seed, scene_cfg, None if viewpoint < 0 else viewpoint, density or None,
                              wrap_viewpoint=wrap)
         # Drop commands meant for the previous scene.
