@@ -395,7 +395,8 @@ def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
     planner = make_planner("act")
     sim = Simulator()
     plan = CollectSpec(episodes=n, seed=0, crop="pepper", occlusion="mixed", split="test")
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=50))
+    # As demo.launch and hvp evaluate: the episode runs on to the policy's own stop
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=50, stop_on_success=False))
     rows = []
     try:
         for i in tqdm(range(n), desc="ACT episodes", unit="ep", file=sys.stderr):
@@ -403,9 +404,11 @@ def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
             ep = runner.run(planner, seed, cfg, vp, sim.config.viewpoints.test_density, wrap_viewpoint=True)
             row = episode_row(ep)
             big = [cv2.resize(im, (384, 288), interpolation=cv2.INTER_NEAREST) for im in (ep.rgb[0], ep.rgb[-1])]
-            verdict = f"IDEAL at {row['time_s']:.1f} s" if row["success"] else "not ideal"
+            verdict = f"ideal {row['time_s']:.1f} s" if row["success"] else "not ideal"
+            verdict += (f", stop {row['time_to_stop_s']:.1f} s" if row["stopped_at_ideal"]
+                        else ", stopped short" if row["stopped"] else ", no stop")
             pic = hstack([label(big[0], f"scene {seed} before: visible {ep.visible_fraction[0]:.2f}"),
-                          label(big[1], f"after {row['steps']} steps: visible {ep.visible_fraction[-1]:.2f}, {verdict}")])
+                          label(big[1], f"after: visible {ep.visible_fraction[-1]:.2f}, {verdict}")])
             row["picture"] = str(write_png(out / "act" / f"episode_{i:02d}_scene_{seed}.png", pic))
             rows.append(row)
     finally:
