@@ -94,11 +94,9 @@ class NoisyExpert:
         self.labels = []
 
     def act(self, obs) -> np.ndarray:
+        from .motion import clamp_twist
         clean = np.asarray(self.expert.act(obs), dtype=float)
-        lim = self.expert.limits
-        v, w = np.linalg.norm(clean[:3]), np.linalg.norm(clean[3:])
-        k = min(1.0, lim.max_linear_speed_mps / v if v > 0 else 1.0, lim.max_angular_speed_rad_s / w if w > 0 else 1.0)
-        self.labels.append(clean * k)
+        self.labels.append(clamp_twist(clean, self.expert.limits))
         if not np.any(clean) or self.episode_scale == 0:
             self.state[:] = 0.0
             return clean

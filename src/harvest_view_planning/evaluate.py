@@ -145,8 +145,7 @@ def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_vi
         torch.set_num_threads(1)
         policy = load_checkpoint(checkpoint or shipped_checkpoint())
         if stop_overrides:  # the stop rule's settings, tuned on the val split (hvp evaluate --done-threshold ...)
-            policy.config = policy.config.replace(**stop_overrides)
-            policy.model.config = policy.config
+            policy.replace_config(**stop_overrides)
         return ActPlanner(policy, temporal_ensemble=temporal_ensemble)
     raise HvpError(f"unknown planner {name!r}; choose act, rvp, random or expert")
 

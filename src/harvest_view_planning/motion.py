@@ -104,6 +104,18 @@ class MotionLimits:
         self.rigid_frames = tuple(self.rigid_frames)
 
 
+def _speed_scale(v: float, w: float, lim: MotionLimits) -> float:
+    """The factor (<= 1) that brings linear speed ``v`` and angular speed ``w`` within ``lim``."""
+    return min(1.0, lim.max_linear_speed_mps / v if v > 0 else 1.0, lim.max_angular_speed_rad_s / w if w > 0 else 1.0)
+
+
+def clamp_twist(twist, limits: MotionLimits) -> np.ndarray:
+    """``twist`` (optical frame) scaled down as a whole to the speed limits, as the executor
+    scales a command (direction kept); unchanged when already within them."""
+    twist = np.asarray(twist, dtype=float)
+    return twist * _speed_scale(float(np.linalg.norm(twist[:3])), float(np.linalg.norm(twist[3:])), limits)
+
+
 @dataclass
 class ViewCommand:
     twist: np.ndarray  # (6,) m/s, rad/s
@@ -168,25 +180,34 @@ class MotionExecutor:
             raise ActionError(f"twist is implausibly fast (|v| = {v:.3g} m/s, |w| = {w:.3g} rad/s; refused above "
                               f"{lim.max_speed_factor:g} x the limits {lim.max_linear_speed_mps} m/s, "
                               f"{lim.max_angular_speed_rad_s} rad/s rather than clamped)", "too_fast")
-        scale = min(1.0, lim.max_linear_speed_mps / v if v > 0 else 1.0,
-                    lim.max_angular_speed_rad_s / w if w > 0 else 1.0)
+        scale = _speed_scale(v, w, lim)
         return twist * scale, scale < 1.0
+
+    def _begin(self, cmd: ViewCommand, joints, camera_pose, now_s):
+        """What :meth:`plan` and :meth:`plan_path` share: check and clamp ``cmd``, the start and
+        target poses. Returns (the finished plan of a refused or zero command, else None), the
+        clamped twist, clamped?, joints as an array, start pose, target pose."""
+        try:
+            twist, clamped = self.check(cmd, now_s)
+        except ActionError as err:
+            return MotionPlan(False, str(err), np.zeros(6), False, code=err.code), None, False, None, None, None
+        joints = np.asarray(joints, dtype=float)
+        start = self.kin.fk(joints) if camera_pose is None else camera_pose
+        target = compose_view_action(start, twist, cmd.duration_s)
+        if not np.any(twist):
+            hold = MotionPlan(True, "hold", twist, clamped, target, joints.copy(), cmd.duration_s,
+                              path=[(cmd.duration_s, joints.copy())])
+            return hold, twist, clamped, joints, start, target
+        return None, twist, clamped, joints, start, target
 
     def plan(self, cmd: ViewCommand, joints: np.ndarray, camera_pose: np.ndarray | None = None,
              now_s: float | None = None) -> MotionPlan:
         """Plan the joint motion for ``cmd`` from ``joints`` (and the camera pose they give,
         unless a reference pose is passed). Never raises for a bad command: returns
         success=False with the reason."""
-        try:
-            twist, clamped = self.check(cmd, now_s)
-        except ActionError as err:
-            return MotionPlan(False, str(err), np.zeros(6), False, code=err.code)
-        joints = np.asarray(joints, dtype=float)
-        start = self.kin.fk(joints) if camera_pose is None else camera_pose
-        target = compose_view_action(start, twist, cmd.duration_s)
-        if not np.any(twist):
-            return MotionPlan(True, "hold", twist, clamped, target, joints.copy(), cmd.duration_s,
-                              path=[(cmd.duration_s, joints.copy())])
+        done, twist, clamped, joints, start, target = self._begin(cmd, joints, camera_pose, now_s)
+        if done is not None:
+            return done
         res = self.kin.ik(target, joints, max_joint_step_rad=self.limits.max_joint_step_rad)
         if not res.success:
             return MotionPlan(False, f"IK failed: {res.reason}", twist, clamped, target, None, 0.0, res,
@@ -220,16 +241,9 @@ class MotionExecutor:
         """
         if waypoints < 1:
             raise ConfigError(f"waypoints must be >= 1, got {waypoints}")
-        try:
-            twist, clamped = self.check(cmd, now_s)
-        except ActionError as err:
-            return MotionPlan(False, str(err), np.zeros(6), False, code=err.code)
-        joints = np.asarray(joints, dtype=float)
-        start = self.kin.fk(joints) if camera_pose is None else camera_pose
-        target = compose_view_action(start, twist, cmd.duration_s)
-        if not np.any(twist):
-            return MotionPlan(True, "hold", twist, clamped, target, joints.copy(), cmd.duration_s,
-                              path=[(cmd.duration_s, joints.copy())])
+        done, twist, clamped, joints, start, target = self._begin(cmd, joints, camera_pose, now_s)
+        if done is not None:
+            return done
         lim = self.limits
         path: list[tuple[float, np.ndarray]] = []
         q, t, res = joints, 0.0, None

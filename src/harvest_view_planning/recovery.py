@@ -23,6 +23,7 @@ import numpy as np
 
 from .dataset import write_episode
 from .episode import Episode
+from .motion import clamp_twist
 
 
 class TakeoverPlanner:
@@ -47,15 +48,13 @@ class TakeoverPlanner:
         self.policy.reset(sim, reset)
 
     def act(self, obs) -> np.ndarray:
-        if self.switch_step is None and self.policy.done():
-            self._take_over(obs)  # the policy stopped (often just short of the ideal view): the expert goes on
         if self.switch_step is None and (obs.step >= self.takeover_step or not obs.last_action_ok):
             self._take_over(obs)
         if self.switch_step is None:
             twist = np.asarray(self.policy.act(obs), dtype=float)
             if not self.policy.done():
                 return twist
-            self._take_over(obs)  # it stopped on this step: the expert answers instead
+            self._take_over(obs)  # it stopped (often just short of the ideal view): the expert answers instead
         twist = np.asarray(self.expert.act(obs), dtype=float)
         self.labels.append(twist)
         return twist
@@ -69,12 +68,9 @@ class TakeoverPlanner:
     def segment_labels(self, length: int) -> np.ndarray:
         """(length, 6) labels of the kept segment (from the takeover on): the expert's commands
         scaled to the motion limits as the executor scales them, zero for the last observation."""
-        lim = self.expert.limits
         out = np.zeros((length, 6))
         for i, twist in enumerate(self.labels[:length - 1]):
-            v, w = np.linalg.norm(twist[:3]), np.linalg.norm(twist[3:])
-            out[i] = twist * min(1.0, lim.max_linear_speed_mps / v if v > 0 else 1.0,
-                                 lim.max_angular_speed_rad_s / w if w > 0 else 1.0)
+            out[i] = clamp_twist(twist, self.expert.limits)
         return out
 
     def done(self) -> bool:

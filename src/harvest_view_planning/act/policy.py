@@ -159,6 +159,12 @@ class ACTPolicy(nn.Module):
         self.extra: dict = {}  # what the checkpoint carried besides the weights
         self.last_done_probability: float | None = None  # P(ideal view) of the last select_action
 
+    def replace_config(self, **changes) -> None:
+        """Change settings that leave the network's shape as it is (the stop rule, say): the
+        policy and its network then read the same validated config."""
+        self.config = self.config.replace(**changes)
+        self.model.config = self.config
+
     # ------------------------------------------------------------------ statistics
     def set_stats(self, stats: dict) -> None:
         for key in STAT_KEYS:
