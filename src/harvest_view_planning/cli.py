@@ -339,6 +339,41 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_tune_stop(args) -> int:
+    from . import stoptune
+    out = Path(args.out)
+    if args.rollouts:
+        rollouts = stoptune.load(args.rollouts)
+    else:
+        rollouts = stoptune.record(args.checkpoint, args.scenes, args.seed, "val", args.crop, args.max_steps)
+        stoptune.save(out / "rollouts.npz", rollouts)
+    if not rollouts:
+        raise HvpError("no rollouts to replay the stop rules on")
+    results = stoptune.sweep(rollouts)
+    out.mkdir(parents=True, exist_ok=True)
+    from .jsonio import dumps
+    (out / "sweep.json").write_text(dumps({"checkpoint": args.checkpoint, "scenes": len(rollouts),
+                                           "first_seed": rollouts[0].seed, "rules": [r.as_dict() for r in results]}))
+    (out / "sweep.md").write_text(stoptune.markdown(results))
+    stoptune.plot(results, out / "sweep.png")
+    best = results[0]
+    if args.json:
+        _print_json(best.as_dict())
+        return 0
+    n = best.episodes
+    print(stoptune.markdown(results), end="")
+    _info(f"no stop at all: {sum(bool(r.ideal.any()) for r in rollouts)}/{n} reach an ideal view within "
+          f"{args.max_steps} steps")
+    twist = f" while |twist| < {best.done_max_twist:g}" if best.done_max_twist > 0 else ""
+    _info(f"best rule: stop when P(ideal view) > {best.done_threshold:g} for {best.done_patience} step(s){twist}: "
+          f"{best.stopped_at_ideal}/{n} stop at an ideal view, {best.reached}/{n} "
+          f"reach one (replayed; wrote {out}/sweep.md, sweep.png)")
+    ckpt = args.checkpoint or "CHECKPOINT"
+    _info(f"confirm with real episodes: hvp evaluate --split val --checkpoint {ckpt} --scenes {n} --done-threshold "
+          f"{best.done_threshold:g} --done-patience {best.done_patience} --done-max-twist {best.done_max_twist:g}")
+    return 0
+
+
 def _evaluate_ros(args, training: set) -> int:
     """hvp evaluate --ros: the same episodes through the live graph (demo.launch on a private
     master: sim_node, robot_state_publisher, ik_node, planner_node, demo_node judging each
@@ -610,6 +645,19 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--height", type=int, default=96, help="--ros: published image height (default 96)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate)
+
+    ts = sub.add_parser("tune-stop", help="choose an ACT checkpoint's stop rule on validation scenes (one set of "
+                                          "no-stop rollouts, every rule replayed on them)")
+    ts.add_argument("--checkpoint", default=None, help="ACT checkpoint with a done head (default: the shipped one)")
+    ts.add_argument("--scenes", type=int, default=100, help="validation scenes (900000 + seed + i)")
+    ts.add_argument("--seed", type=int, default=0)
+    ts.add_argument("--crop", default="pepper", help="a crop, or 'all'")
+    ts.add_argument("--max-steps", type=int, default=50)
+    ts.add_argument("--out", default="runs/tune_stop", help="folder: rollouts.npz, sweep.json, sweep.md, sweep.png")
+    ts.add_argument("--from", dest="rollouts", default=None, metavar="NPZ",
+                    help="replay the rules on rollouts recorded before (OUT/rollouts.npz) instead of running")
+    ts.add_argument("--json", action="store_true")
+    ts.set_defaults(func=cmd_tune_stop)
 
     b = sub.add_parser("bench", help="timing benchmarks (docs/BENCHMARKS.md)")
     b.add_argument("--write", default=None, help="update this markdown file's generated section")

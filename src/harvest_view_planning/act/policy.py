@@ -370,7 +370,7 @@ class ActPlanner:
     name = "act"
 
     def __init__(self, policy: ACTPolicy | str | Path, device: str | torch.device = "cpu",
-                 num_threads: int | None = 1, temporal_ensemble: bool | None = None):
+                 num_threads: int | None = 1, temporal_ensemble: bool | None = None, stop: bool = True):
         """
         Args:
             policy: a policy or a checkpoint path.
@@ -381,6 +381,8 @@ class ActPlanner:
                 on 2 cores: 5 ms at p50 with 1 thread; 13 ms to 1 s with 2).
             temporal_ensemble: ensemble overlapping chunks (True) or execute the newest chunk's
                 first action (False); ``None`` keeps the checkpoint's setting.
+            stop: False: never declare the view reached (``hvp tune-stop`` records what each
+                step's stop rule would have seen: ``last_step``).
         """
         if num_threads is not None and (not isinstance(num_threads, int) or num_threads < 1):
             raise ValueError(f"num_threads must be a positive integer or None, got {num_threads!r}")
@@ -393,6 +395,10 @@ class ActPlanner:
             c.temporal_ensemble = bool(temporal_ensemble)
             policy.ensembler = TemporalEnsembler(c.chunk_size, c.ensemble_decay, c.temporal_ensemble)
         self.config = policy.config
+        self.stop = bool(stop)
+        #: what the stop rule saw at the last act(): P(ideal view) (None without a done head), the
+        #: policy's own twist norm (before any refusal back-off), whether the last action was executed
+        self.last_step: dict = {}
         self._below = 0
         self._done = False
         self._refusals = 0
@@ -420,6 +426,8 @@ class ActPlanner:
         with _torch_threads(self.num_threads):
             twist = self.policy.select_action(obs.rgb, obs.depth, obs.delta_pose)  # (6,)
         p_done = self.policy.last_done_probability
+        self.last_step = {"p_done": p_done, "twist_norm": float(np.linalg.norm(twist)),
+                          "last_action_ok": bool(getattr(obs, "last_action_ok", True))}
         if p_done is not None:
             below = p_done > self.config.done_threshold and (
                 self.config.done_max_twist <= 0 or float(np.linalg.norm(twist)) < self.config.done_max_twist)
@@ -430,7 +438,7 @@ class ActPlanner:
         if self._refusals:
             twist = twist * self.config.refusal_backoff ** min(self._refusals, 10)
         patience = self.config.done_patience if p_done is not None else self.config.stop_patience
-        if self._below >= patience:
+        if self._below >= patience and self.stop:
             self._done = True
             twist = np.zeros(ACTION_DIM)
         self.last_action = twist
