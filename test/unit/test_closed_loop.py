@@ -196,6 +196,25 @@ def test_the_done_head_learns_from_the_ideal_view_labels():
     assert policy(without)[1]["done"] != pytest.approx(parts["done"])  # the labels matter
 
 
+@pytest.mark.parametrize("source", ["pool", "grid"])
+def test_a_grid_done_head_sees_where_features_are_and_a_pooled_one_does_not(source):
+    """Moving the backbone's features between cells (a forward hook rolls its map) leaves a pooled
+    done head unchanged; the grid head, which reads the map cell by cell, sees the move."""
+    policy = _policy(done_head=True, done_head_input=source, image_width=96, image_height=64)  # a 2 x 3 map
+    image, dp, z = torch.rand(1, 4, 64, 96), torch.zeros(1, 6), torch.zeros(1, SMALL["latent_dim"])
+    with torch.no_grad():
+        plain = policy.model.decode_with_done(image, dp, z)[1]
+        hook = policy.model.backbone.register_forward_hook(lambda m, i, out: torch.roll(out, 1, dims=3))
+        moved = policy.model.decode_with_done(image, dp, z)[1]
+        hook.remove()
+    assert torch.allclose(plain, moved, atol=1e-6) == (source == "pool")
+
+
+def test_the_done_head_input_is_checked():
+    with pytest.raises(Exception, match="done_head_input"):
+        ACTConfig(done_head_input="tokens")
+
+
 def test_without_delta_pose_the_network_never_sees_it():
     policy = _policy(use_delta_pose=False)
     image = torch.rand(1, 4, 24, 32)

@@ -71,6 +71,9 @@ class ACTConfig:
     # > 0: the done label also needs this visible fraction (stricter than an ideal view's 0.95),
     # so that the head fires well inside the ideal region, not on its edge
     done_min_visible: float = 0.0
+    # What the done head reads: "pool" (the backbone map averaged over the image: what is there) or
+    # "grid" (the whole map, cell by cell: also where, e.g. a leaf edge over the fruit at the centre)
+    done_head_input: str = "pool"
 
     # Inputs and augmentation (training only; a closed loop must read the image, not copy Δp)
     use_delta_pose: bool = True  # false: Δp is zero in training and at inference
@@ -134,6 +137,8 @@ class ACTConfig:
         require(self.done_weight >= 0, f"act.done_weight must be >= 0, got {self.done_weight!r}")
         require(self.done_max_twist >= 0, f"act.done_max_twist must be >= 0, got {self.done_max_twist!r}")
         require(0 <= self.done_min_visible <= 1, f"act.done_min_visible must be in [0, 1], got {self.done_min_visible!r}")
+        require(self.done_head_input in ("pool", "grid"),
+                f"act.done_head_input must be pool or grid, got {self.done_head_input!r}")
         require(0 < self.done_threshold < 1, f"act.done_threshold must be in (0, 1), got {self.done_threshold!r}")
         require(0 <= self.delta_pose_dropout <= 1,
                 f"act.delta_pose_dropout must be in [0, 1], got {self.delta_pose_dropout!r}")

@@ -221,10 +221,13 @@ class ACT(nn.Module):
         self.query_pos = nn.Parameter(torch.zeros(1, c.chunk_size, d))  # the k learned queries
         self.decoder = Decoder(c.n_decoder_layers, *layer_args)
         self.head = nn.Sequential(nn.Linear(d, d), nn.ReLU(inplace=True), nn.Linear(d, ACTION_DIM))
-        # P(ideal view) from the pooled image features only (no z, no Δp): what the image shows
-        self.done_head = (nn.Sequential(nn.Linear(self.backbone.out_channels, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
-                          if c.done_head else None)
+        # P(ideal view) from the image features only (no z, no Δp): what the image shows, pooled
+        # over the map or cell by cell (done_head_input)
         self.feature_size = feature_map_size(c.image_height, c.image_width)
+        done_in = self.backbone.out_channels * (1 if c.done_head_input == "pool" else
+                                                self.feature_size[0] * self.feature_size[1])
+        self.done_head = (nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
+                          if c.done_head else None)
         # A buffer, not a cache filled lazily: a tensor first made under inference_mode could
         # not be used for training afterwards.
         self.register_buffer("image_pos", sine_positions_2d(*self.feature_size, d)[None], persistent=False)  # (1, h*w, D)
@@ -300,7 +303,10 @@ class ACT(nn.Module):
         # kernels that corrupted the heap in backward (torch 2.14.1 CPU, widths 4 and 8).
         image = image.contiguous()
         fmap = self.backbone(image)  # (B, 8w, h, w)
-        done = self.done_head(fmap.mean(dim=(2, 3)))[:, 0] if self.done_head is not None else None  # (B,)
+        done = None
+        if self.done_head is not None:
+            pooled = fmap.mean(dim=(2, 3)) if self.config.done_head_input == "pool" else fmap.flatten(1)
+            done = self.done_head(pooled)[:, 0]  # (B,)
         feat = self.image_proj(fmap)  # (B, D, h, w)
         h, w = feat.shape[-2:]
         img_tokens = feat.flatten(2).transpose(1, 2)  # (B, h*w, D)
