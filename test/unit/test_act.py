@@ -395,6 +395,21 @@ def test_bad_checkpoints_raise_checkpoint_error_naming_the_file(tiny_policy, tmp
         assert isinstance(err.value, HvpError)
 
 
+DANGEROUS_ADVICE = ("weights_only", "safe_globals", "trust")  # torch's advice runs the payload
+
+
+def test_a_malicious_checkpoint_is_refused_without_advice_to_load_it_anyway(tmp_path, malicious_torch_file):
+    path = tmp_path / "evil.pt"
+    marker = malicious_torch_file(path, kind="whatever")
+    with pytest.raises(CheckpointError) as err:
+        load_checkpoint(path)
+    msg = str(err.value)
+    assert not marker.exists(), "the payload ran"
+    assert str(path) in msg and "not a readable ACT checkpoint this package wrote" in msg, msg
+    assert "open" in msg and "it was not loaded" in msg, msg  # what it asked for
+    assert not any(word in msg for word in DANGEROUS_ADVICE), msg
+
+
 class _NoPeeking:
     def __getattr__(self, name):
         raise AssertionError(f"the learned planner touched privileged state: {name}")

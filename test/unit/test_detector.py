@@ -144,6 +144,16 @@ def test_checkpoints_round_trip_and_bad_files_say_how_to_train(tmp_path):
             load_detector(bad)
 
 
+def test_a_malicious_model_file_is_refused_without_advice_to_load_it_anyway(tmp_path, malicious_torch_file):
+    marker = malicious_torch_file(tmp_path / "evil.pt", format="x")
+    with pytest.raises(DetectorError) as err:
+        load_detector(tmp_path / "evil.pt")
+    msg = str(err.value)
+    assert not marker.exists(), "the payload ran"
+    assert "evil.pt is not a detector model this package wrote" in msg and "it was not loaded" in msg, msg
+    assert not any(word in msg for word in ("weights_only", "safe_globals", "trust")), msg
+
+
 # --------------------------------------------------------------------------- the shipped model
 def test_the_shipped_detector_is_surer_of_a_clear_fruit_than_of_a_hidden_one(sim):
     """Test scenes (never trained on): the target seen whole from an ideal probe direction, and

@@ -306,11 +306,12 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> ACT
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint file not found")
+    from ..torchfiles import load_weights_only, refusal
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        payload = load_weights_only(path)
     except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ... by cause
-        detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise CheckpointError(f"{path}: not a readable ACT checkpoint (truncated or foreign file?): {detail}") from err
+        # never torch's own text: it advises weights_only=False, which runs a malicious file's code
+        raise CheckpointError(f"{path}: not a readable ACT checkpoint this package wrote: {refusal(err)}") from err
     if not isinstance(payload, dict) or payload.get("kind") != CHECKPOINT_KIND:
         kind = payload.get("kind") if isinstance(payload, dict) else type(payload).__name__
         raise CheckpointError(f"{path}: not a harvest_view_planning ACT checkpoint (kind {kind!r}, "

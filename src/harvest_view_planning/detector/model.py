@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..errors import ConfigError
+from ..torchfiles import load_weights_only, refusal
 from .boxes import Detection, DetectorError, Letterbox, nms
 
 CLASS_NAME = "fruit"
@@ -181,9 +182,10 @@ def load_detector(path: str | Path) -> "Detector":
     if not path.is_file():
         raise DetectorError(f"no detector model at {path}; train one with: {HOW_TO_TRAIN}")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = load_weights_only(path)
     except Exception as err:  # torch raises several types for a file that is not a checkpoint
-        raise DetectorError(f"{path} is not a detector model ({type(err).__name__}: {err}); "
+        # never torch's own text: it advises weights_only=False, which runs a malicious file's code
+        raise DetectorError(f"{path} is not a detector model this package wrote: {refusal(err)}; "
                             f"train one with: {HOW_TO_TRAIN}") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise DetectorError(f"{path} is not a detector model (format {ckpt.get('format') if isinstance(ckpt, dict) else '?'!r}, "
