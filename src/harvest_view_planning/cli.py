@@ -261,6 +261,8 @@ def cmd_dataset_info(args) -> int:
               f"({info['steps_per_episode']['min']}-{info['steps_per_episode']['max']} per episode), "
               f"images {', '.join(info['image_sizes'])}, crops {', '.join(info['crops'])}")
         _info(f"action mean {info['action_mean']}\naction std  {info['action_std']}\naction |max| {info['action_abs_max']}")
+    for why in info["skipped"]:
+        _info(f"skipped: {why}")
     return 0
 
 
@@ -598,6 +600,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train on the first N episodes of the folder only (default: all)")
     t.add_argument("--init", default=None, metavar="CHECKPOINT",
                    help="start from this checkpoint's weights and statistics (a DAgger round's fine-tuning)")
+    t.add_argument("--strict", action="store_true",
+                   help="refuse to train if any episode file is bad (default: name each bad file on stderr, skip "
+                        "it, train on the rest and list it in metrics.json's skipped_files)")
     t.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
     t.set_defaults(func=cmd_train)  # torch is imported only when training runs
 

@@ -199,7 +199,13 @@ def read_metadata(path: Path) -> dict:
         raise DatasetError(f"{path}: not a readable HDF5 episode ({err})") from err
 
 
+_READ_ERRORS = (OSError, KeyError, ValueError, TypeError, RuntimeError, MemoryError)  # what h5py raises on a damaged file
+
+
 def load_episode(path: str | Path) -> EpisodeData:
+    """One episode file, checked: raises DatasetError naming the file and the fault if it is
+    truncated, damaged (shapes, attributes or compressed data that do not read back) or holds
+    non-finite Δp or actions."""
     import h5py
     path = Path(path)
     try:
@@ -207,16 +213,27 @@ def load_episode(path: str | Path) -> EpisodeData:
             meta = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
             if meta.get("format_version") != FORMAT_VERSION:
                 raise DatasetError(f"{path}: format_version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
+            images, dps, action = f["observations/images"], f["observations/delta_pose"], f["action"]
+            t = action.shape[0] if action.ndim == 2 else -1
+            size = (meta.get("image_height"), meta.get("image_width"))
+            # shapes first: a damaged header can claim terabytes
+            if (images.ndim != 4 or images.shape != (t,) + size + (4,) or dps.shape != (t, 6)
+                    or action.shape != (t, 6)):
+                raise DatasetError(f"{path}: inconsistent shapes images {images.shape}, delta_pose {dps.shape}, "
+                                   f"action {action.shape} (image_width x image_height {size[1]}x{size[0]})")
             ideal = f["observations/ideal_view"][()].astype(bool) if "observations/ideal_view" in f else None
             vis = f["observations/visible_fraction"][()] if "observations/visible_fraction" in f else None
-            data = EpisodeData(path, f["observations/images"][()], f["observations/delta_pose"][()],
-                               f["action"][()], meta, ideal, vis)
-    except (OSError, KeyError) as err:
-        raise DatasetError(f"{path}: not a complete episode file ({err})") from err
-    t = data.length
-    if data.images.shape[0] != t or data.delta_pose.shape != (t, 6) or data.images.ndim != 4 or data.images.shape[-1] != 4:
-        raise DatasetError(f"{path}: inconsistent shapes images {data.images.shape}, delta_pose {data.delta_pose.shape}, "
-                           f"action {data.action.shape}")
+            data = EpisodeData(path, images[()], dps[()], action[()], meta, ideal, vis)
+    except DatasetError:
+        raise
+    except _READ_ERRORS as err:
+        raise DatasetError(f"{path}: not a complete episode file ({type(err).__name__}: {err})") from err
+    for name, values in (("action", data.action), ("delta_pose", data.delta_pose)):
+        bad = ~np.isfinite(values).all(axis=1)
+        if bad.any():
+            rows = np.flatnonzero(bad)
+            raise DatasetError(f"{path}: {name} has non-finite values (NaN or inf) at {len(rows)} of {len(values)} "
+                               f"steps, first at step {rows[0]}")
     return data
 
 
@@ -227,28 +244,53 @@ def episode_files(folder: str | Path) -> list[Path]:
     return sorted(folder.glob("episode_*.hdf5"))
 
 
-def load_dataset(folder: str | Path, include_failed: bool = False) -> list[EpisodeData]:
-    """All episodes of a folder (successful ones only, by default). Refuses a folder whose
-    episodes have different image sizes, naming them."""
+def load_episodes(folder: str | Path, strict: bool = False) -> tuple[list[EpisodeData], list[DatasetError]]:
+    """Every episode file of a folder that loads, and one DatasetError (naming the file and
+    why) for each one that does not, as ``hvp dataset convert`` skips bad bags.
+
+    Args:
+        strict: refuse instead: raise one DatasetError naming every bad file.
+    Raises:
+        DatasetError: no such folder, no episode files, none usable, or (strict) any bad file.
+    """
     files = episode_files(folder)
     if not files:
         raise DatasetError(f"no episode_*.hdf5 files in {folder}")
-    episodes = [load_episode(p) for p in files]
+    episodes, bad = [], []
+    for p in files:
+        try:
+            episodes.append(load_episode(p))
+        except DatasetError as err:
+            bad.append(err)
+    if bad and (strict or not episodes):
+        why = "refused (strict)" if episodes else "no usable episode"
+        raise DatasetError(f"{folder}: {why}: {len(bad)} of {len(files)} episode files are bad: "
+                           + "; ".join(str(e) for e in bad))
+    return episodes, bad
+
+
+def check_one_resolution(where: str, episodes: list[EpisodeData]) -> None:
+    """Refuse episodes of different image sizes, naming a few files of each size."""
     sizes = {}
     for e in episodes:
         sizes.setdefault((int(e.metadata["image_width"]), int(e.metadata["image_height"])), []).append(e.path.name)
     if len(sizes) > 1:
         detail = "; ".join(f"{w}x{h}: {', '.join(names[:3])}{' ...' if len(names) > 3 else ''}"
                            for (w, h), names in sizes.items())
-        raise DatasetError(f"{folder} mixes image resolutions ({detail}); convert them to one size first")
+        raise DatasetError(f"{where} mixes image resolutions ({detail}); convert them to one size first")
+
+
+def load_dataset(folder: str | Path, include_failed: bool = False, strict: bool = True) -> list[EpisodeData]:
+    """All episodes of a folder (successful ones only, by default). Refuses a folder whose
+    episodes have different image sizes, naming them, and (``strict``, the default here) one
+    with a bad file; ``strict=False`` skips bad files (:func:`load_episodes` says which)."""
+    episodes, _ = load_episodes(folder, strict)
+    check_one_resolution(str(folder), episodes)
     return [e for e in episodes if include_failed or bool(e.metadata.get("success"))]
 
 
 def dataset_info(folder: str | Path) -> dict:
-    files = episode_files(folder)
-    if not files:
-        raise DatasetError(f"no episode_*.hdf5 files in {folder}")
-    episodes = [load_episode(p) for p in files]
+    episodes, bad = load_episodes(folder)
     ok = [e for e in episodes if e.metadata.get("success")]
     actions = np.concatenate([e.action for e in episodes]).astype(np.float64) if episodes else np.zeros((0, 6))
     steps = [e.length for e in episodes]
@@ -262,4 +304,5 @@ def dataset_info(folder: str | Path) -> dict:
         "demonstrators": sorted({str(e.metadata.get("demonstrator")) for e in episodes}),
         "action_mean": actions.mean(axis=0).round(5).tolist(), "action_std": actions.std(axis=0).round(5).tolist(),
         "action_abs_max": np.abs(actions).max(axis=0).round(5).tolist(),
+        "skipped": [str(e) for e in bad],
     }

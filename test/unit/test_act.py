@@ -331,6 +331,26 @@ def test_train_command_prints_one_json_object(data3, tmp_path, capsys):
         run_train_command(parser.parse_args(["--data", str(data3), "--out", str(tmp_path / "x"), "--steps", "0"]))
 
 
+def test_hvp_train_names_and_skips_bad_episode_files_or_refuses_with_strict(tmp_path, capsys, damaged_dataset):
+    from harvest_view_planning.cli import main
+    data = tmp_path / "data"
+    data.mkdir()
+    bad = damaged_dataset(data, lambda i: make_episode(6 + i, seed=i))
+    cfg_file = tmp_path / "act.yaml"
+    cfg_file.write_text("\n".join(f"{k}: {v}" for k, v in TINY.items()) + "\nval_fraction: 0.0\n")
+    argv = ["train", "--data", str(data), "--config", str(cfg_file), "--steps", "2", "--device", "cpu", "--json"]
+    assert main(argv + ["--out", str(tmp_path / "run")]) == 0
+    out, err = capsys.readouterr()
+    assert all(f"skipped: {data / name}: " in err for name in bad), err
+    metrics = json.loads(out)
+    assert sorted(metrics["train_episodes"]) == ["data/episode_0000.hdf5", "data/episode_0004.hdf5"]
+    assert [why.split(":")[0] for why in metrics["skipped_files"]] == [str(data / name) for name in bad]
+    assert main(argv + ["--out", str(tmp_path / "strict"), "--strict"]) == 2
+    err = capsys.readouterr().err
+    assert "refused (strict): 3 of 5 episode files are bad" in err and all(str(data / n) in err for n in bad), err
+    assert not (tmp_path / "strict").exists()
+
+
 # --------------------------------------------------------------------------- checkpoints and planner
 def test_checkpoint_round_trip_gives_identical_actions(tiny_policy, tmp_path):
     path = save_checkpoint(tmp_path / "p.pt", tiny_policy, {"step": 7, "note": np.float32(0.5)})

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from harvest_view_planning.dataset import (DatasetError, actions_from_poses, dataset_info, jerk, load_dataset,
-                                           load_episode, rgbd_to_uint16, smooth_poses, uint16_to_rgbd, write_episode)
+                                           load_episode, load_episodes, rgbd_to_uint16, smooth_poses, uint16_to_rgbd,
+                                           write_episode)
 from harvest_view_planning.episode import Episode
 from harvest_view_planning.geometry import look_at
 from harvest_view_planning.motion import apply_delta, compose_view_action, delta_pose
@@ -83,3 +84,23 @@ def test_unreadable_files_name_the_file(tmp_path):
         load_episode(bad)
     with pytest.raises(DatasetError, match="no episode"):
         load_dataset(tmp_path / "empty") if (tmp_path / "empty").mkdir() is None else None
+
+
+def test_bad_episode_files_are_each_named_and_skipped_or_refused_with_strict(tmp_path, damaged_dataset):
+    bad = damaged_dataset(tmp_path, lambda i: synthetic_episode(8, seed=i))
+    episodes, errors = load_episodes(tmp_path)
+    assert [e.path.name for e in episodes] == ["episode_0000.hdf5", "episode_0004.hdf5"]
+    assert [str(e).split(":")[0] for e in errors] == [str(tmp_path / n) for n in bad]
+    assert "action has non-finite values (NaN or inf) at 1 of 8 steps, first at step 3" in str(errors[0])
+    assert all("not a complete episode file" in str(e) for e in errors[1:]), errors
+    for refuse in (lambda: load_episodes(tmp_path, strict=True), lambda: load_dataset(tmp_path)):
+        with pytest.raises(DatasetError) as err:
+            refuse()
+        assert "3 of 5 episode files are bad" in str(err.value) and all(n in str(err.value) for n in bad)
+    assert len(load_dataset(tmp_path, strict=False)) == 2
+    info = dataset_info(tmp_path)
+    assert info["episodes"] == 2 and len(info["skipped"]) == 3 and all(n in " ".join(info["skipped"]) for n in bad)
+    for p in tmp_path.glob("episode_000[04].hdf5"):
+        p.unlink()
+    with pytest.raises(DatasetError, match="no usable episode: 3 of 3"):
+        load_episodes(tmp_path)

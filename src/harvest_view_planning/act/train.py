@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from ..config import load_config
-from ..dataset import DatasetError, EpisodeData, load_dataset
+from ..dataset import DatasetError, EpisodeData, check_one_resolution, load_episodes
 from ..errors import ConfigError
 from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
@@ -269,7 +269,7 @@ def plot_losses(path: Path, history: dict, title: str) -> Path:
 # --------------------------------------------------------------------------- training
 def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | None = None, steps: int | None = None,
           seed: int | None = None, device: str | torch.device | None = None, progress: bool = True,
-          max_episodes: int | None = None, init: str | Path | None = None) -> dict:
+          max_episodes: int | None = None, init: str | Path | None = None, strict: bool = False) -> dict:
     """Train a policy on the successful episodes of ``data_dir``; write ``policy.pt`` (best
     validation loss, or the last step without a validation split), ``loss.png`` and
     ``metrics.json`` into ``out_dir``.
@@ -284,6 +284,9 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             it): its weights and its normalisation statistics are kept, and its training scenes
             are added to this run's, so evaluation still refuses them. Its network shape must
             match ``config``'s.
+        strict: refuse to train if any episode file is bad (DatasetError naming every one);
+            by default each bad file (unreadable, truncated, damaged, NaN or inf actions or Δp)
+            is named on stderr, skipped and listed in metrics.json's ``skipped_files``.
     Returns:
         The metrics written to metrics.json.
     """
@@ -298,10 +301,14 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     data_dirs = [Path(d) for d in data_dir] if isinstance(data_dir, (list, tuple)) else [Path(data_dir)]
     data_dir, out_dir = ", ".join(str(d) for d in data_dirs), Path(out_dir)
 
-    loaded = [e for d in data_dirs for e in load_dataset(d, include_failed=True)]
-    sizes = {(int(e.metadata["image_width"]), int(e.metadata["image_height"])) for e in loaded}
-    if len(sizes) > 1:
-        raise DatasetError(f"{data_dir} hold episodes of different image sizes {sorted(sizes)}; convert them to one")
+    loaded, skipped = [], []
+    for d in data_dirs:
+        episodes, bad = load_episodes(d, strict=strict)
+        loaded += episodes
+        skipped += [str(err) for err in bad]
+    for why in skipped:  # as hvp dataset convert names the bags it skips
+        print(f"skipped: {why}", file=sys.stderr, flush=True)
+    check_one_resolution(data_dir, loaded)
     if max_episodes is not None:
         if max_episodes < 1:
             raise DatasetError(f"max_episodes must be >= 1, got {max_episodes}")
@@ -423,6 +430,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         "checkpoint_mb": round(ckpt_path.stat().st_size / 1e6, 3),
         "loss_plot": str(plot_path),
         **split_info,
+        "skipped_files": skipped,
         "config": config.to_dict(),
         "history": {"train": train_curve, "val": history["val"]},
     }
@@ -446,6 +454,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="train on the first N episodes of the folder only (default: all)")
     parser.add_argument("--init", default=None, metavar="CHECKPOINT",
                         help="start from this checkpoint's weights and statistics (a DAgger round's fine-tuning)")
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse to train if any episode file is bad (default: name it, skip it, train on the "
+                             "rest)")
     parser.add_argument("--json", action="store_true", help="print one JSON object (the metrics) on stdout")
     return parser
 
@@ -456,7 +467,8 @@ def run_train_command(args: argparse.Namespace) -> int:
     config = load_config(ACTConfig, args.config)
     metrics = train(args.data, args.out, config, steps=args.steps, seed=args.seed,
                     device=getattr(args, "device", None), progress=True,
-                    max_episodes=getattr(args, "max_episodes", None), init=getattr(args, "init", None))
+                    max_episodes=getattr(args, "max_episodes", None), init=getattr(args, "init", None),
+                    strict=getattr(args, "strict", False))
     if args.json:
         summary = {k: v for k, v in metrics.items() if k != "history"}
         sys.stdout.write(json.dumps(summary) + "\n")
