@@ -1,16 +1,22 @@
 #!/usr/bin/env python3
-"""rostest: recorder_node refuses episode names that are paths, and never overwrites a bag."""
+"""rostest: recorder_node refuses episode names that are paths, never overwrites a bag, and
+writes the static transforms into every bag."""
 import hashlib
 import unittest
 import uuid
+import xmlrpc.client
 from pathlib import Path
 
 import rosbag
+import rosgraph
 import rospy
 import rostest
+from geometry_msgs.msg import TransformStamped
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
 from harvest_view_planning.msg import ViewAction
+from harvest_view_planning.robot import default_robot
 from harvest_view_planning.srv import StartEpisode
 
 ARGS = dict(seed=11, crop="pepper", occlusion="light", viewpoint=0, density=0, demonstrator="test")
@@ -18,6 +24,13 @@ ARGS = dict(seed=11, crop="pepper", occlusion="light", viewpoint=0, density=0, d
 
 def digest(path):
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def inbound_connections(node, topic):
+    """How many publishers of ``topic`` the node is connected to (its getBusInfo)."""
+    uri = rosgraph.Master(rospy.get_name()).lookupNode(node)
+    _, _, info = xmlrpc.client.ServerProxy(uri).getBusInfo(rospy.get_name())
+    return sum(1 for c in info if c[4] == topic and c[2] == "i")
 
 
 class RecorderNodeTest(unittest.TestCase):
@@ -78,6 +91,29 @@ class RecorderNodeTest(unittest.TestCase):
         self.assertTrue(third.success, third.message)
         self.assertEqual(third.bag_path, str(self.bag_dir / f"{name}_2.bag"))
         self.assertTrue(self.stop().success)
+
+    def test_3_every_bag_carries_the_static_transforms(self):
+        # robot_state_publisher latched the URDF's fixed joints once, long before any episode; a
+        # second static publisher (as a calibration node would be) adds a frame of its own.
+        calib = TransformStamped()
+        calib.header.stamp = rospy.Time.now()
+        calib.header.frame_id, calib.child_frame_id = "camera_color_optical_frame", f"calib_{self.token}"
+        calib.transform.rotation.w = 1.0
+        pub = rospy.Publisher("/tf_static", TFMessage, queue_size=1, latch=True)
+        pub.publish(TFMessage(transforms=[calib]))
+        fixed = {j.child for j in default_robot().joints.values() if not j.actuated}
+        self.assertIn("camera_color_optical_frame", fixed)
+        while inbound_connections("/recorder_node", "/tf_static") < 2 and not rospy.is_shutdown():
+            rospy.sleep(0.05)  # the latched messages go out as the recorder connects
+        for name in (f"static_a_{self.token}", f"static_b_{self.token}"):
+            path = self.record(name, 3).bag_path
+            with rosbag.Bag(path) as bag:
+                first = next(bag.read_messages(topics=["/episode/metadata"]))
+                static = [(msg, t) for _, msg, t in bag.read_messages(topics=["/tf_static"])]
+            self.assertTrue(static, f"{path} holds no /tf_static")
+            msg, t = static[0]
+            self.assertEqual(t, first.timestamp)  # written with the opening metadata
+            self.assertEqual({x.child_frame_id for x in msg.transforms}, fixed | {calib.child_frame_id})
 
 
 if __name__ == "__main__":

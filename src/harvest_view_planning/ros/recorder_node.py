@@ -3,7 +3,10 @@
 Records, while an episode is open: colour and aligned depth images with their camera_info,
 view_planner/action, joint_states, /tf and /tf_static, sim/target_visibility, and the episode
 metadata on /episode/metadata (JSON; the closing message carries ``success``, judged by the
-simulator's ground truth at the end, and ``final: true``).
+simulator's ground truth at the end, and ``final: true``). /tf_static is latched: its
+publishers (robot_state_publisher: the camera mount) send it once, long before any episode, so
+the recorder keeps the newest static transform of each child frame (tf2's rule) and writes them
+all as one /tf_static message at the start of every bag; a bag alone knows the mount.
 
 Services: ``recorder/start`` (StartEpisode), ``recorder/stop`` and ``recorder/discard``
 (std_srvs/Trigger). A bag is written as ``NAME.bag.active`` and renamed when it is closed, so a
@@ -74,6 +77,7 @@ class RecorderNode:
         self._meta: dict = {}
         self._last_vis: TargetVisibility | None = None
         self._counts: dict[str, int] = {}
+        self._static: dict[str, object] = {}  # child frame -> newest static TransformStamped
         self.note = ""  # what open_episode changed about the requested name
         self._subs = [rospy.Subscriber(topic, cls, self._make_cb(topic), queue_size=50) for topic, cls in RECORDED]
         self.srv_start = rospy.Service("recorder/start", StartEpisode, self._on_start)
@@ -87,6 +91,8 @@ class RecorderNode:
             if topic == TOPICS["visibility"]:
                 self._last_vis = msg
             with self._lock:
+                if topic == "/tf_static":
+                    self._static.update((t.child_frame_id, t) for t in msg.transforms)
                 if self._bag is None:
                     return
                 stamp = getattr(getattr(msg, "header", None), "stamp", None)
@@ -113,9 +119,16 @@ class RecorderNode:
             self._bag = rosbag.Bag(str(path) + ".active", "w", compression=rosbag.Compression.LZ4)
             self._meta = {**meta, "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S"), "final": False}
             self._counts = {}
-            self._bag.write(TOPICS["metadata"], metadata_msg(self._meta), rospy.Time.now())
+            now = rospy.Time.now()
+            self._bag.write(TOPICS["metadata"], metadata_msg(self._meta), now)
+            if self._static:
+                self._bag.write("/tf_static", TFMessage(transforms=list(self._static.values())), now)
+            static = len(self._static)
         if self.note:
             rospy.logwarn("recorder: %s", self.note)
+        if not static:
+            rospy.logwarn("recorder: no /tf_static received yet: %s will hold the static transforms (the camera "
+                          "mount) only if they arrive during the episode; is robot_state_publisher running?", path)
         rospy.loginfo("recorder: recording %s", path)
         return path
 
