@@ -267,24 +267,38 @@ def cmd_dataset_info(args) -> int:
 
 
 def cmd_dataset_convert(args) -> int:
-    """Bags -> HDF5 episodes; a bad bag is reported by name and the others still converted."""
+    """Bags -> HDF5 episodes; a bad bag is reported by name and the others still converted. A
+    killed recorder's ``NAME.bag.active`` is converted from a reindexed copy (the original is
+    never modified), marked interrupted."""
+    import tempfile
+
     from .dataset import DatasetError, write_episode
-    from .ros.bags import read_episode_bag
+    from .ros.bags import read_episode_bag, recover_active_bag
     from .sim import SimConfig
     cam = SimConfig().camera
-    bags = sorted(Path(args.bags).glob("*.bag"))
+    folder = Path(args.bags)
+    # NAME.bag.active beside NAME.bag: the recorder was renaming it; the .bag is the episode
+    bags = sorted([*folder.glob("*.bag"), *(p for p in folder.glob("*.bag.active") if not p.with_suffix("").exists())])
     if not bags:
-        raise HvpError(f"no .bag files in {args.bags}")
+        raise HvpError(f"no .bag (or .bag.active) files in {args.bags}")
     out = Path(args.out)
-    done, errors = [], []
+    done, errors, recovered = [], [], []
     for i, bag in enumerate(bags):
         try:
-            ep = read_episode_bag(bag)
+            if bag.suffix == ".active":
+                with tempfile.TemporaryDirectory(prefix="hvp_reindex_") as work:
+                    ep = recover_active_bag(bag, work)
+                recovered.append(str(bag))
+                _info(f"recovered {bag}: converted from a reindexed copy (the file is unchanged)"
+                      + (", marked interrupted" if ep.metadata.get("interrupted") else ""))
+            else:
+                ep = read_episode_bag(bag)
             done.append(str(write_episode(out / f"episode_{i:04d}.hdf5", ep, cam.policy_width, cam.policy_height)))
         except DatasetError as err:
             errors.append(str(err))
             _info(f"skipped: {err}")
-    summary = {"converted": len(done), "failed": len(errors), "errors": errors, "out": str(out)}
+    summary = {"converted": len(done), "failed": len(errors), "errors": errors, "recovered": recovered,
+               "out": str(out)}
     if args.json:
         _print_json(summary)
     else:
@@ -583,7 +597,8 @@ def build_parser() -> argparse.ArgumentParser:
     di.add_argument("--json", action="store_true")
     di.set_defaults(func=cmd_dataset_info)
     dc = dsub.add_parser("convert", help="recorded bags -> HDF5 training episodes (smoothed actions)")
-    dc.add_argument("bags", help="folder of episode bags")
+    dc.add_argument("bags", help="folder of episode bags (a killed recorder's NAME.bag.active is converted from a "
+                                 "reindexed copy, marked interrupted; the file itself is never modified)")
     dc.add_argument("--out", required=True)
     dc.add_argument("--json", action="store_true")
     dc.set_defaults(func=cmd_dataset_convert)

@@ -1,4 +1,7 @@
 """Episodes as bags, with a sourced workspace and no master."""
+import hashlib
+import json
+
 import numpy as np
 import pytest
 
@@ -54,3 +57,28 @@ def test_corrupted_and_truncated_bags_are_named_and_the_rest_converted(expert_ep
     err = capsys.readouterr().err
     assert "b_garbage.bag" in err and "c_truncated.bag" in err and "converted 1 of 3" in err
     assert len(list((tmp_path / "ds").glob("episode_*.hdf5"))) == 1
+
+
+def test_an_unclosed_active_bag_is_converted_from_a_reindexed_copy_marked_interrupted(expert_episode, tmp_path,
+                                                                                       capsys):
+    """What a killed writer leaves: the chunks so far, no index, no closing metadata."""
+    bags = tmp_path / "bags"
+    write_episode_bag(bags / "a_good.bag", expert_episode)
+    whole = write_episode_bag(tmp_path / "whole.bag", expert_episode).read_bytes()
+    killed = bags / "b_killed.bag.active"
+    killed.write_bytes(whole[: int(len(whole) * 0.7)])
+    (bags / "c_garbage.bag.active").write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 100)
+    before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in bags.iterdir()}
+    assert main(["dataset", "convert", str(bags), "--out", str(tmp_path / "ds"), "--json"]) == 0
+    out, err = capsys.readouterr()
+    summary = json.loads(out)
+    assert summary["converted"] == 2 and summary["recovered"] == [str(killed)], summary
+    assert f"recovered {killed}" in err
+    assert "c_garbage.bag.active" in summary["errors"][0] and "rosbag reindex" in summary["errors"][0]
+    assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in bags.iterdir()} == before  # untouched
+    good, recovered = (load_episode(tmp_path / "ds" / f"episode_000{i}.hdf5") for i in (0, 1))
+    assert good.metadata["success"] and "interrupted" not in good.metadata
+    m = recovered.metadata
+    assert m["interrupted"] and not m["success"] and m["recovered_from"] == "b_killed.bag.active", m
+    assert 2 <= recovered.length < good.length  # the chunks written before the kill
+    np.testing.assert_array_equal(recovered.images[:-1], good.images[: recovered.length - 1])

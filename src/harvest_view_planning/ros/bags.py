@@ -10,11 +10,17 @@ camera/aligned_depth_to_color/image_raw (32FC1), its camera_info, view_planner/a
 Reading a bag back aligns every ViewAction with the newest colour and depth images stamped at
 or before it, and the camera pose with forward kinematics of the joint state at the image's
 stamp (what tf would say); the observation after the last action closes the episode.
+
+A recorder killed mid-episode (SIGKILL, power loss) leaves ``NAME.bag.active``: no index and no
+closing metadata. :func:`recover_active_bag` reindexes a *copy* (as ``rosbag reindex`` does:
+the chunks written so far; the one still in the recorder's memory is lost) and reads it, marked
+``interrupted``; the original file is never modified.
 """
 from __future__ import annotations
 
 import bisect
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -97,14 +103,20 @@ def _latest_before(stamps: list[float], t: float) -> int:
     return max(i, 0)
 
 
-def read_episode_bag(path: str | Path, robot: RobotModel | None = None) -> Episode:
-    """Read a recorded episode back; raises DatasetError naming the file if it is unusable."""
+def read_episode_bag(path: str | Path, robot: RobotModel | None = None, recovered_from: Path | None = None) -> Episode:
+    """Read a recorded episode back; raises DatasetError naming the file if it is unusable.
+
+    Args:
+        recovered_from: the ``.bag.active`` file that ``path`` is a reindexed copy of: errors
+            name it, and an episode without closing metadata is accepted and marked interrupted.
+    """
     robot = robot or default_robot()
     path = Path(path)
+    name = recovered_from or path
     try:
         bag = rosbag.Bag(str(path), "r")
     except (rosbag.ROSBagException, OSError, ValueError) as err:
-        raise DatasetError(f"{path}: cannot be read as a bag ({err})") from err
+        raise DatasetError(f"{name}: cannot be read as a bag ({err})") from err
     rgb, depth, joints, actions, vis, meta = [], [], [], [], [], {}
     try:
         with bag:
@@ -128,14 +140,19 @@ def read_episode_bag(path: str | Path, robot: RobotModel | None = None) -> Episo
                 elif topic == TOPICS["metadata"]:
                     meta = json.loads(msg.data)
     except (rosbag.ROSBagException, OSError, ValueError, KeyError) as err:
-        raise DatasetError(f"{path}: truncated or corrupted bag ({err})") from err
+        raise DatasetError(f"{name}: truncated or corrupted bag ({err})") from err
     if not meta:
-        raise DatasetError(f"{path}: no /episode/metadata message: not an episode bag")
+        raise DatasetError(f"{name}: no /episode/metadata message: not an episode bag")
     if not rgb or not depth or not joints:
-        raise DatasetError(f"{path}: missing images or joint states (rgb {len(rgb)}, depth {len(depth)}, "
+        raise DatasetError(f"{name}: missing images or joint states (rgb {len(rgb)}, depth {len(depth)}, "
                            f"joint_states {len(joints)})")
     if not meta.get("final", True):
-        raise DatasetError(f"{path}: the episode was not closed (no final metadata): truncated recording")
+        if recovered_from is None:
+            raise DatasetError(f"{name}: the episode was not closed (no final metadata): truncated recording")
+        # as recorder_node closes an episode cut short: interrupted, not a success
+        meta.update(interrupted=True, success=False)
+    if recovered_from is not None:
+        meta["recovered_from"] = Path(recovered_from).name
     rgb.sort(key=lambda x: x[0])
     depth.sort(key=lambda x: x[0])
     joints.sort(key=lambda x: x[0])
@@ -162,3 +179,25 @@ def read_episode_bag(path: str | Path, robot: RobotModel | None = None) -> Episo
                    joints=np.array([r[3] for r in rows]), command=command, action_ok=np.ones(len(rows), bool),
                    visible_fraction=np.array([r[4][1] for r in rows], float),
                    ideal_view=np.array([r[4][2] for r in rows], bool), time_s=np.array([r[0] - t_start for r in rows]))
+
+
+def recover_active_bag(active: str | Path, workdir: str | Path, robot: RobotModel | None = None) -> Episode:
+    """The episode in a killed recorder's ``NAME.bag.active``, from a reindexed copy in
+    ``workdir`` (the original is only read). Without closing metadata it is marked
+    ``interrupted: true`` and ``success: false``; ``recovered_from`` names the file.
+
+    Raises:
+        DatasetError: naming ``active``, with the commands to try by hand.
+    """
+    active = Path(active)
+    copy = Path(workdir) / active.name.removesuffix(".active")
+    by_hand = (f"to try by hand: mkdir /tmp/recovered && cp {active} /tmp/recovered/{copy.name} && rosbag reindex "
+               f"/tmp/recovered/{copy.name} && hvp dataset convert /tmp/recovered --out OUT")
+    try:
+        shutil.copyfile(active, copy)
+        with rosbag.Bag(str(copy), "a", allow_unindexed=True) as bag:  # rosbag reindex's own steps
+            for _ in bag.reindex():
+                pass
+    except (rosbag.ROSBagException, OSError, ValueError, EOFError) as err:
+        raise DatasetError(f"{active}: an interrupted recording that could not be reindexed ({err}); {by_hand}") from err
+    return read_episode_bag(copy, robot, recovered_from=active)
