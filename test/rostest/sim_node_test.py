@@ -143,6 +143,25 @@ class SimNodeTest(unittest.TestCase):
         self.assertEqual(len(lines), 1, lines)  # five rejections, one line
         self.assertIn("trajectory rejected, arm stopped", lines[0])
 
+    def test_8_reset_edge_values_are_refused_and_the_scene_kept(self):
+        """viewpoint < -1 is not the home pose; a density above the cap (200) is refused at once
+        (2000 used to stop the simulation and /clock for 24 s), naming the cap."""
+        seed = wait("sim/target_visibility", TargetVisibility).scene_seed
+        q0 = self._joints()
+        for req, words in ((dict(viewpoint=-5, density=0), ("-1 for the home pose", "got -5")),
+                           (dict(viewpoint=0, density=2000), ("1..200", "got 2000", "max_density"))):
+            t_call = rospy.Time.now()
+            res = self.reset(seed=1000003, crop="apple", occlusion="light", **req)
+            self.assertFalse(res.success, res.message)
+            for w in words:
+                self.assertIn(w, res.message)
+            # The arm did not move and the scene was kept: a frame and joint_states after the call.
+            self._wait_for(lambda: wait("sim/target_visibility", TargetVisibility).header.stamp > t_call, "a frame")
+            self.assertEqual(wait("sim/target_visibility", TargetVisibility).scene_seed, seed)
+            np.testing.assert_array_equal(self._joints(), q0)
+            self._wait_for(lambda: any(words[0] in m for m in self.log), "the log line")
+            self.assertEqual(len([m for m in self.log if words[1] in m]), 1)
+
     def _joints(self):
         msg = wait("joint_states", JointState)
         return np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])

@@ -12,7 +12,10 @@ Topics (relative names, remap as you like):
        camera/aligned_depth_to_color/image_raw (32FC1, m), camera/aligned_depth_to_color/camera_info,
        joint_states, /clock, sim/target_visibility (TargetVisibility), sim/target_marker (Marker)
   in   arm_controller/command (trajectory_msgs/JointTrajectory)
-Services: sim/reset (ResetScene).
+Services: sim/reset (ResetScene). A reset holds the simulation (and /clock) while it builds the
+scene and its viewpoints, about 13 ms per lattice point on a 2-core machine (density 72: 0.9 s,
+200: 2.8 s, 2000: 24 s), so a density above ``max_density`` (200) is refused, naming the cap; a
+viewpoint below -1 (the home pose) is refused too.
 
 Trajectories follow ros_control's joint_trajectory_controller: time_from_start counts from
 header.stamp (zero = on arrival; a stamp in the future is taken as now), a new trajectory
@@ -41,7 +44,7 @@ from harvest_view_planning.srv import ResetScene, ResetSceneResponse
 
 from ..camera import intrinsics
 from ..config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
-from ..errors import HvpError
+from ..errors import HvpError, SceneError
 from ..lograte import ReasonLog, reason_key
 from ..robot import CAMERA_FRAME
 from ..sim import Simulator
@@ -64,6 +67,8 @@ class SimNodeConfig:
     viewpoint: int = 0
     density: int = 0  # 0 = from the viewpoint config
     disturbance: str = "none"  # plants that move in every scene: none, sway, offset, sway+offset
+    # A reset stops the clock while it builds the viewpoints (~13 ms each); above this it is refused.
+    max_density: int = 200
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self):
@@ -74,6 +79,8 @@ class SimNodeConfig:
         if self.real_time_factor < 0:
             raise ConfigError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
         SceneConfig(crop=self.crop, occlusion=self.occlusion, disturbance=self.disturbance)  # validates the names
+        if self.max_density < 1:
+            raise ConfigError(f"max_density must be >= 1, got {self.max_density}")
 
     @classmethod
     def from_params(cls, params: dict) -> "SimNodeConfig":
@@ -83,7 +90,7 @@ class SimNodeConfig:
                         physics_dt_s=float(params.get("physics_dt_s", 0.01)),
                         home_joints=tuple(params.get("home_joints", SimConfig().home_joints)))
         keys = ("camera_rate_hz", "joint_state_rate_hz", "real_time_factor", "world_frame", "camera_frame",
-                "target_frame", "seed", "crop", "occlusion", "viewpoint", "density", "disturbance")
+                "target_frame", "seed", "crop", "occlusion", "viewpoint", "density", "disturbance", "max_density")
         return cls(sim=sim, **{k: params[k] for k in keys if k in params})
 
 
@@ -131,6 +138,12 @@ class SimNode:
                                   n_viewpoints=res.n_viewpoints)
 
     def _reset(self, seed: int, crop: str, occlusion: str, viewpoint: int, density: int, wrap: bool = False):
+        if viewpoint < -1:
+            raise SceneError(f"viewpoint must be an index >= 0, or -1 for the home pose; got {viewpoint}")
+        if density < 0 or density > self.config.max_density:
+            raise SceneError(f"density must be in 1..{self.config.max_density} (0 = the configured default); got "
+                             f"{density}: a reset stops the simulation and /clock while it builds the viewpoints, "
+                             f"about 13 ms each (sim_node's max_density caps it)")
         scene_cfg = SceneConfig(crop=crop, occlusion=occlusion, disturbance=self.config.disturbance)
         res = self.sim.reset(seed, scene_cfg, None if viewpoint < 0 else viewpoint, density or None,
                              wrap_viewpoint=wrap)
