@@ -3,6 +3,10 @@
   planner_node: closes the loop at 10 Hz from colour + aligned depth + tf to ViewActions.
   On a real arm with a RealSense, remap the image topics (the defaults already follow
   realsense2_camera) and include ik.launch with command_topic set to the arm's trajectory topic.
+
+  planner_node does not respawn: a restarted one (with autostart) would begin a new episode from
+  wherever the arm stopped. When ik_node stops answering (each action's IkStatus is due within
+  ik_timeout seconds of wall time), the episode ends in state "fault" and no further actions go out.
 -->
 <launch>
   <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline: also reads camera/color/camera_info, joint_states, view_planner/ik_status) or random (a seeded random walk)"/>
@@ -18,6 +22,7 @@
   <arg name="info_topic" default="camera/color/camera_info" doc="rvp: the colour camera's camera_info (its intrinsics)"/>
   <arg name="image_width" default="0" doc="the camera's image width: checked against the policy at start-up (0 = at the first image)"/>
   <arg name="image_height" default="0" doc="the camera's image height (with image_width)"/>
+  <arg name="ik_timeout" default="1.0" doc="wall seconds an action may wait for ik_node's IkStatus before the episode ends as a fault (wall time: under real_time_factor 0 simulated time outruns ik_node's answers); 0 = do not watch (no ik_node, e.g. a bag replay)"/>
   <arg name="required" default="false" doc="end the whole launch when planner_node exits (e.g. it cannot load its checkpoint)"/>
 
   <node name="planner_node" pkg="harvest_view_planning" type="planner_node" output="screen" required="$(arg required)">
@@ -31,6 +36,7 @@
     <param name="use_stop_rule" value="$(arg use_stop_rule)"/>
     <param name="image_width" value="$(arg image_width)"/>
     <param name="image_height" value="$(arg image_height)"/>
+    <param name="ik_timeout_s" value="$(arg ik_timeout)"/>
     <remap from="camera/color/image_raw" to="$(arg color_topic)"/>
     <remap from="camera/aligned_depth_to_color/image_raw" to="$(arg depth_topic)"/>
     <remap from="camera/color/camera_info" to="$(arg info_topic)"/>

@@ -22,6 +22,28 @@ def resize_rgbd(rgb: np.ndarray, depth: np.ndarray, width: int, height: int) -> 
             cv2.resize(depth, (width, height), interpolation=cv2.INTER_NEAREST))
 
 
+def rgbd_problem(rgb: np.ndarray, depth: np.ndarray, min_width: int, min_height: int,
+                 min_valid_depth_fraction: float) -> str | None:
+    """Why an RGB-D frame cannot drive a planner, or None when it can.
+
+    Args:
+        rgb: (H, W, 3) uint8; depth: (H, W) metres, NaN, inf or <= 0 = no return.
+        min_width, min_height: the smallest frame worth resizing to the planner's input (px).
+        min_valid_depth_fraction: the least share of pixels with a depth return (0-1).
+    """
+    h, w = depth.shape[:2]
+    if rgb.shape[:2] != (h, w):
+        return (f"colour {rgb.shape[1]}x{rgb.shape[0]} and depth {w}x{h} differ: depth must be aligned to colour")
+    if w < min_width or h < min_height:
+        return f"a {w}x{h} frame is smaller than the {min_width}x{min_height} the planner needs"
+    with np.errstate(invalid="ignore"):
+        valid = float(np.mean(np.isfinite(depth) & (depth > 0)))
+    if valid < min_valid_depth_fraction:
+        return (f"only {100 * valid:.1f} % of the depth pixels have a return (NaN, inf or <= 0 elsewhere; "
+                f"at least {100 * min_valid_depth_fraction:.0f} % needed)")
+    return None
+
+
 def colourize_depth(depth: np.ndarray, max_m: float | None = None) -> np.ndarray:
     """(H, W) metres -> (H, W, 3) RGB with the turbo colour map; NaN (no return) black."""
     valid = np.isfinite(depth)

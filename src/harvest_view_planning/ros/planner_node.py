@@ -9,12 +9,22 @@ intrinsics), ``joint_states`` (the arm's joints, for its IK checks) and ``view_p
 ``crop`` parameter, which ``view_planner/episode/crop`` overrides per episode (demo_node sets it,
 with ``view_planner/episode/seed`` for its frontier sampling). Output: ViewAction on ``view_planner/action``; its state on ``view_planner/state``
 (PlannerState). Services ``planner/start``, ``planner/stop``, ``planner/reset``
-(std_srvs/Trigger). With ``autostart`` the first episode starts as soon as images and tf arrive.
+(std_srvs/Trigger); ``planner/start`` while an episode runs is refused (stop or reset it first).
+With ``autostart`` the first episode starts as soon as images and tf arrive.
 
-Bad input never crashes the node: images of another size are resized (same aspect) or refused
-with a log line; NaN depth is no return; without tf or images the planner waits and publishes
-nothing; a planner that cannot be built (no checkpoint, wrong image size) stops start-up with a
-message saying how to get one.
+A dead ik_node is noticed: every action is due its IkStatus on ``view_planner/ik_status`` within
+``ik_timeout_s`` of wall time (see :mod:`~harvest_view_planning.liveness` for why wall time) once
+ik_node has answered in this episode, and ik_node's publisher must not vanish; otherwise the
+episode ends in state ``fault`` with the reason and no further actions go out.
+
+Bad input never crashes the node: images of another size are resized (same aspect); frames that
+cannot drive the planner (empty, smaller than its input, colour and depth of different sizes,
+fewer than ``min_valid_depth_fraction`` of the depth pixels with a return, an encoding cv_bridge
+refuses) are refused with the reason and the arm holds (the planner sends nothing until a usable
+frame arrives); NaN depth elsewhere is no return; without tf or images the planner waits, sends
+nothing and says what it waits for in its state (``waiting``). Each reason is logged once, then
+counted every ``log_period_s`` of wall time while it repeats. A planner that cannot be built (no
+checkpoint, wrong image size) stops start-up with a message saying how to get one.
 """
 from __future__ import annotations
 
@@ -34,6 +44,9 @@ from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
 from ..config import ConfigError
 from ..episode import Observation
 from ..errors import HvpError
+from ..images import rgbd_problem
+from ..liveness import AnswerWatch
+from ..lograte import ReasonLog, reason_key
 from ..motion import delta_pose
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as cv
@@ -56,6 +69,11 @@ class PlannerNodeConfig:
     image_height: int = 0
     crop: str = "pepper"  # rvp: the crop whose fruit colour and size it looks for
     max_views: int = 50  # rvp: planning iterations per episode (each followed by an open-loop move)
+    ik_timeout_s: float = 1.0  # wall seconds an action may wait for ik_node's IkStatus (0 = not watched)
+    min_valid_depth_fraction: float = 0.05  # frames with fewer depth returns are refused
+    min_image_width: int = 32  # smaller frames are refused (the ACT planner: its own input size)
+    min_image_height: int = 24
+    log_period_s: float = 10.0  # a repeating warning is logged once, then counted once per this (wall) period
 
     def __post_init__(self):
         if not 0.5 <= self.rate_hz <= 100:
@@ -64,6 +82,12 @@ class PlannerNodeConfig:
             raise ConfigError(f"max_steps must be >= 1, got {self.max_steps}")
         if self.max_views < 1:
             raise ConfigError(f"max_views must be >= 1, got {self.max_views}")
+        if not 0 <= self.min_valid_depth_fraction <= 1:
+            raise ConfigError(f"min_valid_depth_fraction must be in [0, 1], got {self.min_valid_depth_fraction}")
+        if self.min_image_width < 1 or self.min_image_height < 1:
+            raise ConfigError(f"min_image_width/height must be >= 1, got {self.min_image_width}x{self.min_image_height}")
+        if not self.log_period_s > 0:
+            raise ConfigError(f"log_period_s must be > 0, got {self.log_period_s}")
         from ..crops import get_crop
         get_crop(self.crop)  # an unknown crop fails at start-up, naming the choices
 
@@ -78,7 +102,12 @@ class PlannerNode:
         self._images = None  # (rgb, depth, stamp)
         self._last_step_time = None  # ROS time of the last action
         self._prev_pose = None
-        self._last_warning = ""
+        self.log = ReasonLog(config.log_period_s)
+        self.watch = AnswerWatch(config.ik_timeout_s)
+        policy_cfg = getattr(getattr(planner, "policy", None), "config", None)  # act: frames below its input are refused
+        self.min_size = ((policy_cfg.image_width, policy_cfg.image_height) if policy_cfg is not None
+                         else (config.min_image_width, config.min_image_height))
+        self._refused = ""  # why the newest frame was refused ('' = it was not)
         self.state = "idle"
         self.step = 0
         self._t0 = None
@@ -94,40 +123,51 @@ class PlannerNode:
         depth = message_filters.Subscriber("camera/aligned_depth_to_color/image_raw", Image)
         self._sync = message_filters.ApproximateTimeSynchronizer([rgb, depth], queue_size=5, slop=config.sync_slop_s)
         self._sync.registerCallback(self._on_images)
+        # Every planner: ik_node's answers tell that it is alive (and rvp which steps it refused).
+        self.sub_ik = rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=100)
         if hasattr(planner, "begin"):  # rvp: the planner needs the arm and the camera model
             rospy.Subscriber("camera/color/camera_info", CameraInfo, self._on_info, queue_size=2)
             rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
-            rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=10)
         self.srv_start = rospy.Service("planner/start", Trigger, self._on_start)
         self.srv_stop = rospy.Service("planner/stop", Trigger, self._on_stop)
         self.srv_reset = rospy.Service("planner/reset", Trigger, self._on_reset)
         self._publish_state()
 
     # ------------------------------------------------------------------ inputs
-    def _warn_once(self, msg: str) -> None:
-        if msg != self._last_warning:
-            rospy.logwarn("planner_node: %s", msg)
-        self._last_warning = msg
+    def _warn(self, msg: str) -> None:
+        """Log a warning once per kind (its values blanked), then a count per ``log_period_s`` of wall time."""
+        line = self.log.note(reason_key(msg), msg, time.monotonic())
+        if line is not None:
+            rospy.logwarn("planner_node: %s", line)
+
+    def _refuse(self, reason: str) -> None:
+        """The newest frame cannot drive the planner: say why and hold (no frame to act on)."""
+        self._warn(f"image refused, arm holds: {reason}")
+        with self._lock:
+            self._images, self._refused = None, reason
 
     def _on_images(self, rgb_msg: Image, depth_msg: Image) -> None:
+        if 0 in (rgb_msg.width, rgb_msg.height, depth_msg.width, depth_msg.height):
+            self._refuse(f"empty image (colour {rgb_msg.width}x{rgb_msg.height}, depth {depth_msg.width}x{depth_msg.height})")
+            return
         try:
             rgb = cv.msg_to_rgb(rgb_msg)
             depth = cv.msg_to_depth(depth_msg)
         except Exception as err:  # cv_bridge raises its own error types for bad encodings
-            self._warn_once(f"image refused ({rgb_msg.encoding}/{depth_msg.encoding}): {err}")
+            self._refuse(f"({rgb_msg.encoding}/{depth_msg.encoding}): {err}")
             return
-        if rgb.shape[:2] != depth.shape[:2]:
-            self._warn_once(f"colour {rgb.shape[1]}x{rgb.shape[0]} and depth {depth.shape[1]}x{depth.shape[0]} "
-                            "differ: depth must be aligned to colour")
+        problem = rgbd_problem(rgb, depth, *self.min_size, self.config.min_valid_depth_fraction)
+        if problem:
+            self._refuse(problem)
             return
         with self._lock:
-            self._images = (rgb, depth, rgb_msg.header.stamp)
+            self._images, self._refused = (rgb, depth, rgb_msg.header.stamp), ""
 
     def _on_info(self, msg: CameraInfo) -> None:
         try:
             k = cv.msg_to_intrinsics(msg)
         except ValueError as err:
-            self._warn_once(f"camera_info refused: {err}")
+            self._warn(f"camera_info refused: {err}")
             return
         self._intrinsics = k
 
@@ -140,7 +180,13 @@ class PlannerNode:
             self._joints = q
 
     def _on_ik(self, msg: IkStatus) -> None:
-        self._last_ok = bool(msg.success)
+        with self._lock:
+            # Only answers to this episode's actions (not teleop's, not the previous episode's).
+            if self.state != "running" or msg.source != getattr(self.planner, "name", "planner") or (
+                    self._t0 is not None and msg.header.stamp < self._t0):
+                return
+            self._last_ok = bool(msg.success)
+            self.watch.answered(msg.step)
 
     def _episode_settings(self):
         """The crop (CropSpec) and seed of this episode: demo_node's per-episode parameters, else the node's."""
@@ -149,14 +195,14 @@ class PlannerNode:
         try:
             crop = get_crop(name)
         except HvpError as err:
-            self._warn_once(f"{err}; looking for {self.config.crop} instead")
+            self._warn(f"{err}; looking for {self.config.crop} instead")
             crop = get_crop(self.config.crop)
         return crop, int(rospy.get_param("view_planner/episode/seed", self.config.seed))
 
     def _begin_rvp(self) -> bool:
         """rvp: hand the planner the camera model, the arm and the crop once they are known."""
         if self._intrinsics is None or self._joints is None:
-            self._warn_once("rvp waits for camera/color/camera_info and joint_states")
+            self._wait("rvp waits for camera/color/camera_info and joint_states")
             return False
         crop, seed = self._episode_settings()
         self.planner.begin(self.kinematics, self._intrinsics, crop, seed)
@@ -167,13 +213,18 @@ class PlannerNode:
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0))
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as err:
-            self._warn_once(f"waiting for tf {self.config.base_frame} -> {self.config.camera_frame}: {err}")
+            self._wait(f"waiting for tf {self.config.base_frame} -> {self.config.camera_frame}: {err}")
             return None
         return cv.msg_to_transform(tf.transform)
 
     # ------------------------------------------------------------------ services
     def _on_start(self, _req) -> TriggerResponse:
         with self._lock:
+            if self.state == "running":
+                msg = (f"an episode is running (step {self.step}): not restarted; call planner/stop or "
+                       "planner/reset first")
+                rospy.logwarn("planner_node: planner/start refused: %s", msg)
+                return TriggerResponse(success=False, message=msg)
             self._begin()
         return TriggerResponse(success=True, message="running")
 
@@ -181,6 +232,7 @@ class PlannerNode:
         self.planner.reset(None, None)
         self._needs_begin = hasattr(self.planner, "begin")
         self._last_ok = True
+        self.watch.start()
         self.step = 0
         self._prev_pose = None
         self._last_step_time = None
@@ -204,12 +256,30 @@ class PlannerNode:
         return TriggerResponse(success=True, message="idle")
 
     # ------------------------------------------------------------------ loop
-    def _publish_state(self) -> None:
+    def _publish_state(self, waiting: str = "") -> None:
+        """The state; ``waiting``: a running episode that cannot step now, and why."""
         elapsed = (rospy.Time.now() - self._t0).to_sec() if self._t0 is not None else 0.0
         self.pub_state.publish(PlannerState(header=cv.header(rospy.Time.now(), self.config.camera_frame),
-                                            state=self.state, planner=getattr(self.planner, "name", "?"),
-                                            step=self.step, elapsed_s=elapsed, message=self.message,
+                                            state="waiting" if waiting else self.state,
+                                            planner=getattr(self.planner, "name", "?"), step=self.step,
+                                            elapsed_s=elapsed, message=waiting or self.message,
                                             step_compute_s=self._compute_s))
+
+    def _wait(self, why: str) -> None:
+        """A running episode cannot step now: log why (once per kind) and say so in the state."""
+        self._warn(why)
+        self._publish_state(waiting=why)
+
+    def _check_ik_node(self) -> bool:
+        """False (and the episode ended as a fault) when ik_node stopped answering (caller holds the lock)."""
+        self.watch.peers(self.sub_ik.get_num_connections())
+        why = self.watch.fault(time.monotonic())
+        if why is None:
+            return True
+        self.state, self.message = "fault", why
+        rospy.logerr("planner_node: %s; episode aborted as a fault, no further actions", why)
+        self._publish_state()
+        return False
 
     def tick(self) -> None:
         with self._lock:
@@ -219,8 +289,13 @@ class PlannerNode:
             if self.state != "running":
                 self._publish_state()  # a heartbeat at the control rate
                 return
+            if not self._check_ik_node():
+                return
             if images is None:
-                self._warn_once("waiting for synchronised colour and depth images")
+                if self._refused:  # already logged as it arrived
+                    self._publish_state(waiting=f"image refused, arm holds: {self._refused}")
+                else:
+                    self._wait("waiting for synchronised colour and depth images")
                 return
             now = rospy.Time.now()
             if self._last_step_time is not None and now == self._last_step_time:
@@ -228,7 +303,7 @@ class PlannerNode:
             rgb, depth, stamp = images
             age = (now - stamp).to_sec()
             if age > self.config.max_image_age_s:
-                self._warn_once(f"newest image is {age:.2f} s old; waiting for fresh images")
+                self._wait(f"newest image is {age:.2f} s old; waiting for fresh images")
                 return
             pose = self._camera_pose()
             if pose is None:
@@ -254,6 +329,7 @@ class PlannerNode:
             # share one (the clock may advance while the planner thinks, then stand still).
             issued = rospy.Time.now()
             self._last_step_time = issued
+            self.watch.sent(self.step, time.monotonic())
             self.pub_action.publish(cv.view_action_msg(twist, issued, self.config.camera_frame,
                                                        1.0 / self.config.rate_hz, self.step,
                                                        getattr(self.planner, "name", "planner")))
