@@ -12,6 +12,11 @@
     ./env.sh roslaunch harvest_view_planning demo.launch seed:=0 first_episode:=3 episodes:=1 occlusion:=mixed
 
   `make demo` (hvp demo) runs this file and prints the summary.
+
+  Restarts: ik_node and robot_state_publisher respawn (they hold no episode state); sim_node,
+  planner_node and demo_node are required, so the launch ends with any of them. An episode in
+  which ik_node dies is ended as a fault within ik_timeout and counted in summary.json's
+  "faults", not judged as the planner's failure; the next episode waits for ik_node to be back.
 -->
 <launch>
   <arg name="episodes" default="3" doc="number of episodes"/>
@@ -33,6 +38,7 @@
   <arg name="real_time_factor" default="1.0" doc="pace simulated time to this multiple of the wall clock; 0 = as fast as possible"/>
   <arg name="episode_timeout" default="180" doc="wall-clock seconds after which an episode is ended as failed"/>
   <arg name="end_on_ideal" default="false" doc="end each episode at the first ideal view (judges only 'reached'); default: run on until the planner stops or max_steps, judging both 'reached' and 'stopped at ideal' (rvp always ends at the first ideal view)"/>
+  <arg name="ik_timeout" default="1.0" doc="wall seconds a command may wait for ik_node's IkStatus before planner_node and demo_node end the episode as a fault; 0 = do not watch"/>
   <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph stays up, e.g. for a rostest)"/>
 
   <include file="$(find harvest_view_planning)/launch/sim.launch">
@@ -53,6 +59,7 @@
     <arg name="image_width" value="$(arg width)"/>
     <arg name="image_height" value="$(arg height)"/>
     <arg name="required" value="true"/>
+    <arg name="ik_timeout" value="$(arg ik_timeout)"/>
   </include>
 
   <node name="demo_node" pkg="harvest_view_planning" type="demo_node" output="screen" required="$(arg end_when_done)">
@@ -69,6 +76,7 @@
     <param name="episode_timeout_s" value="$(arg episode_timeout)"/>
     <param name="end_when_done" value="$(arg end_when_done)"/>
     <param name="end_on_ideal" value="$(arg end_on_ideal)"/>
+    <param name="ik_timeout_s" value="$(arg ik_timeout)"/>
   </node>
 
   <node if="$(arg rviz)" name="rviz" pkg="harvest_view_planning" type="rviz_if_available" output="screen"

@@ -6,6 +6,11 @@
   joint_trajectory_controller: trajectories are stamped and list every queued waypoint ahead).
   Actions run back to back in time, so the camera never exceeds the speed limits below whatever
   the command rate; config/ik.yaml's queue section says how many may wait and which are dropped.
+
+  ik_node respawns: it keeps no state an episode needs (a fresh one reads joint_states and tf;
+  the controller finishes the last trajectory it was sent, within the limits, and holds). An
+  episode it dies in is not resumed: planner_node and demo_node notice the missing IkStatus
+  within ik_timeout (1 s) and end it as a fault; the next episode starts once it is back.
 -->
 <launch>
   <arg name="config" default="$(find harvest_view_planning)/config/ik.yaml" doc="ik_node parameter file (limits, IK solver)"/>
@@ -13,7 +18,7 @@
   <arg name="max_angular_speed" default="0.5" doc="camera angular speed limit, rad/s"/>
   <arg name="command_topic" default="arm_controller/command" doc="where joint trajectories go"/>
 
-  <node name="ik_node" pkg="harvest_view_planning" type="ik_node" output="screen">
+  <node name="ik_node" pkg="harvest_view_planning" type="ik_node" output="screen" respawn="true" respawn_delay="1">
     <rosparam command="load" file="$(arg config)"/>
     <param name="limits/max_linear_speed_mps" value="$(arg max_linear_speed)"/>
     <param name="limits/max_angular_speed_rad_s" value="$(arg max_angular_speed)"/>

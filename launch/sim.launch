@@ -4,6 +4,9 @@
   robot_state_publisher for tf. Everything runs on simulated time from sim_node's /clock.
 
     roslaunch harvest_view_planning sim.launch crop:=tomato seed:=1000003
+
+  Restarts: sim_node is required (a restarted simulator would lose the scene and send /clock
+  backwards, so the launch ends with it); robot_state_publisher holds no state and respawns.
 -->
 <launch>
   <arg name="crop" default="pepper" doc="pepper, tomato, apple, orange, lemon, banana, strawberry, peach or eggplant"/>
@@ -16,6 +19,7 @@
   <arg name="camera_rate" default="10.0" doc="camera frames per simulated second"/>
   <arg name="real_time_factor" default="1.0" doc="pace simulated time to this multiple of the wall clock; 0 = as fast as possible"/>
   <arg name="config" default="$(find harvest_view_planning)/config/sim.yaml" doc="sim_node parameter file"/>
+  <arg name="max_density" default="200" doc="largest viewpoint density sim/reset accepts: a reset stops the simulation and /clock about 13 ms per lattice point (72: 0.9 s, 200: 2.8 s, 2000: 24 s on 2 cores); above it a reset is refused"/>
 
   <param name="/use_sim_time" value="true"/>
   <param name="robot_description" textfile="$(find harvest_view_planning)/urdf/ur5e_camera.urdf"/>
@@ -31,9 +35,10 @@
     <param name="camera/height" value="$(arg height)"/>
     <param name="camera_rate_hz" value="$(arg camera_rate)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
+    <param name="max_density" value="$(arg max_density)"/>
   </node>
 
-  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher">
+  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" respawn="true">
     <param name="publish_frequency" value="50.0"/>
   </node>
 </launch>

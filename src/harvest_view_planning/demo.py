@@ -91,6 +91,7 @@ class EpisodeTrace:
     stopped: bool = False  # the planner declared itself done
     stop_step: int = -1  # commands issued before its stop
     time_to_stop_s: float = float("nan")  # simulated seconds from the first command to its stop
+    fault: str = ""  # why the graph cut the episode short (ik_node stopped answering): not the planner's failure
 
     def add(self, time_s: float, camera_pose: np.ndarray, joints: np.ndarray, visible_fraction: float,
             ideal_view: bool, action_ok: bool = True) -> None:
@@ -138,7 +139,7 @@ class EpisodeTrace:
                                          else self.visible_fraction[0]),
             "final_visible_fraction": self.visible_fraction[-1],
             "wall_time_per_step_s": float(np.mean(self.compute_s)) if self.compute_s else 0.0,
-            "stop_reason": self.stop_reason,
+            "stop_reason": self.stop_reason, "fault": self.fault,
             "stopped": bool(self.stopped), "stop_step": int(self.stop_step),
             # judged on the closing view: the arm has finished its last command after the stop
             "stopped_at_ideal": bool(self.stopped and self.ideal_view and self.ideal_view[-1]),

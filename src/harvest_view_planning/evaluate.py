@@ -53,10 +53,16 @@ def episode_row(ep) -> dict:
         "joint_travel_rad": float(np.sum(np.abs(np.diff(ep.joints, axis=0)))),
         "ik_failures": m["ik_failures"], "initial_visible_fraction": m["initial_visible_fraction"],
         "final_visible_fraction": m["final_visible_fraction"], "wall_time_per_step_s": m["wall_time_per_step_s"],
+        # '' or why the episode was cut short by a fault of the graph (a dead ik_node), not by the planner
+        "fault": m.get("fault", ""),
     }
 
 
 def summarise(rows: list[dict]) -> dict:
+    """Figures over the episodes the planner was judged on; a faulted episode (the graph failed
+    it, e.g. ik_node died: the row's ``fault``) is counted in ``faults``, not as a failure."""
+    faulted = [r for r in rows if r.get("fault")]
+    rows = [r for r in rows if not r.get("fault")]
     n = len(rows)
     ok = [r for r in rows if r["success"]]
     lo, hi = wilson_interval(len(ok), n)
@@ -85,6 +91,7 @@ def summarise(rows: list[dict]) -> dict:
         "mean_joint_travel_rad": mean("joint_travel_rad"), "ik_failures": int(sum(r["ik_failures"] for r in rows)),
         "wall_time_per_step_ms": 1000 * mean("wall_time_per_step_s"),
         "per_crop": {c: {"success_rate": s / t, "episodes": t} for c, (s, t) in sorted(per_crop.items())},
+        "faults": len(faulted), "fault_episodes": [{"seed": r["seed"], "fault": r["fault"]} for r in faulted],
     }
 
 
@@ -106,6 +113,9 @@ def markdown_table(summary: dict) -> str:
              f"{f(summary['median_time_s'], '.2f')} s | {stopped} | {f(summary['mean_steps'], '.1f')} | "
              f"{f(summary['mean_path_length_m'], '.2f')} m | {f(summary['mean_joint_travel_rad'], '.1f')} rad | "
              f"{summary['ik_failures']} | {f(summary['wall_time_per_step_ms'], '.1f')} ms |"]
+    if summary.get("faults"):
+        lines += ["", f"Not judged: {summary['faults']} episode(s) cut short by a fault of the graph, not the planner: "
+                  + "; ".join(f"scene {e['seed']}: {e['fault']}" for e in summary.get("fault_episodes", []))]
     if len(summary.get("per_crop", {})) > 1:
         lines += ["", "| crop | episodes | success |", "| --- | ---: | ---: |"]
         lines += [f"| {c} | {v['episodes']} | {v['success_rate']:.0%} |" for c, v in summary["per_crop"].items()]

@@ -10,7 +10,12 @@ planner may know of the episode: the crop it looks for, a seed), and watches:
 ``view_planner/state`` (the planner's own stop, its compute time per step) and
 ``sim/target_visibility`` (the simulator's ground truth: *reached* is the first ideal view).
 An episode ends when the planner stops, after ``max_steps`` commands or after
-``episode_timeout_s`` of wall time, and is judged twice, as ``hvp evaluate`` judges it: reached
+``episode_timeout_s`` of wall time, or as a *fault* when ik_node stops answering (a command
+without its IkStatus ``ik_timeout_s`` of wall time after ik_node last answered in the episode, or
+ik_node's publisher gone; or planner_node's own ``fault`` state): a faulted episode is written
+with its ``fault`` in episodes.csv and counted in summary.json's ``faults``, not judged as the
+planner's failure. Before each episode it waits for ik_node (a publisher on
+``view_planner/ik_status``; ik.launch respawns it). A judged episode is judged twice, as ``hvp evaluate`` judges it: reached
 (an ideal view within the budget) and stopped at ideal (the planner's own stop, in an ideal view,
 the view after its last motion). With ``end_on_ideal`` (and always for the RVP-style planner,
 whose one stop rule is its view budget) it ends at the first ideal view instead. Then it writes before/after pictures, and at the
@@ -44,6 +49,7 @@ from ..demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, 
 from ..errors import HvpError
 from ..evaluate import episode_row, summarise, write_results
 from ..images import write_png
+from ..liveness import AnswerWatch
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as cv
 
@@ -64,14 +70,15 @@ class DemoNodeConfig:
     startup_timeout_s: float = 120.0  # wall clock, for sim_node's and planner_node's services
     end_when_done: bool = True  # demo.launch marks this node required: the launch ends with it
     end_on_ideal: bool = False  # end at the first ideal view (only the reached figure), not at the planner's stop
+    ik_timeout_s: float = 1.0  # wall seconds a command may wait for its IkStatus before the episode is a fault (0 = not watched)
 
     def __post_init__(self):
         if not self.out_dir:
             raise ConfigError("out_dir must be set (an absolute folder for the pictures, episodes.csv, summary.json)")
         if not Path(self.out_dir).is_absolute():
             raise ConfigError(f"out_dir must be an absolute path (nodes run in ~/.ros), got {self.out_dir!r}")
-        if self.settle_s < 0 or self.episode_timeout_s <= 0 or self.startup_timeout_s <= 0:
-            raise ConfigError("settle_s must be >= 0 and the timeouts > 0")
+        if self.settle_s < 0 or self.episode_timeout_s <= 0 or self.startup_timeout_s <= 0 or self.ik_timeout_s < 0:
+            raise ConfigError("settle_s and ik_timeout_s must be >= 0 and the other timeouts > 0")
 
 
 class DemoNode:
@@ -96,6 +103,8 @@ class DemoNode:
         self._ended = ""
         self._last_compute_step = -1
         self._run_on = not config.end_on_ideal and spec.planner != "rvp"
+        self.watch = AnswerWatch(config.ik_timeout_s)
+        self._source = ""  # the planner's ViewAction.source in this episode
         self.pub_path = rospy.Publisher(PATH_TOPIC, Marker, queue_size=2, latch=True)
         self.pub_status = rospy.Publisher(STATUS_TOPIC, Marker, queue_size=2, latch=True)
         rospy.Subscriber("sim/target_visibility", TargetVisibility, self._on_vis, queue_size=5)
@@ -105,7 +114,7 @@ class DemoNode:
         rospy.Subscriber("sim/target_marker", Marker, self._on_target_marker, queue_size=1)
         rospy.Subscriber("view_planner/state", PlannerState, self._on_state, queue_size=10)
         rospy.Subscriber("view_planner/action", ViewAction, self._on_action, queue_size=10)
-        rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=10)
+        self.sub_ik = rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=100)
 
     # ------------------------------------------------------------------ inputs
     def _on_image(self, msg: Image) -> None:
@@ -159,6 +168,8 @@ class DemoNode:
             t = msg.header.stamp.to_sec()
             if self._t0 is None:
                 self._t0 = t
+            self._source = msg.source
+            self.watch.sent(msg.step, time.monotonic())
             self._action_stamps.append(t)
             self._step_row[int(msg.step)] = len(tr.time_s)
             self._add_row(t - self._t0)  # the view this command was chosen from
@@ -168,7 +179,11 @@ class DemoNode:
     def _on_ik(self, msg: IkStatus) -> None:
         with self._lock:
             tr = self._trace
-            if tr is None or self._t0 is None or msg.success:
+            if tr is None or self._t0 is None:
+                return
+            if msg.source == self._source:
+                self.watch.answered(msg.step)
+            if msg.success:
                 return
             tr.add_ik_failure(msg.reason)
             row = self._step_row.get(int(msg.step))
@@ -197,8 +212,10 @@ class DemoNode:
             if msg.state == "running" and msg.step > 0 and msg.step != self._last_compute_step:
                 self._trace.compute_s.append(msg.step_compute_s)
                 self._last_compute_step = msg.step
-            elif msg.state in ("done", "aborted") and not self._ended:
+            elif msg.state in ("done", "aborted", "fault") and not self._ended:
                 self._ended = f"planner {msg.state}: {msg.message}"
+                if msg.state == "fault":
+                    self._trace.fault = msg.message
                 if msg.state == "done" and self._t0 is not None:
                     self._trace.stopped, self._trace.stop_step = True, int(msg.step)
                     self._trace.time_to_stop_s = msg.header.stamp.to_sec() - self._t0
@@ -237,6 +254,27 @@ class DemoNode:
         self.srv_stop = rospy.ServiceProxy("planner/stop", Trigger)
         self.srv_planner_reset = rospy.ServiceProxy("planner/reset", Trigger)
 
+    def _wait_for_ik_node(self) -> None:
+        """ik_node is up (a publisher on view_planner/ik_status): after a kill it respawns."""
+        if self.config.ik_timeout_s == 0 or self.sub_ik.get_num_connections() > 0:
+            return
+        rospy.loginfo("demo: waiting for ik_node (nothing publishes view_planner/ik_status)")
+        w_end = time.monotonic() + self.config.startup_timeout_s
+        while self.sub_ik.get_num_connections() == 0:
+            if rospy.is_shutdown() or time.monotonic() > w_end:
+                raise HvpError(f"ik_node is not running: nothing published view_planner/ik_status for "
+                               f"{self.config.startup_timeout_s:.0f} s")
+            time.sleep(0.05)
+
+    def _check_ik_node(self, trace: EpisodeTrace) -> None:
+        """End the open episode as a fault when ik_node stopped answering (caller holds the lock)."""
+        self.watch.peers(self.sub_ik.get_num_connections())
+        why = self.watch.fault(time.monotonic())
+        if why and not self._ended:
+            trace.fault = why
+            self._ended = f"fault: {why}"
+            rospy.logerr("demo: %s; the episode ends as a fault (not judged as the planner's)", why)
+
     def _wait_sim(self, cond, sim_s: float, wall_s: float) -> bool:
         """Poll ``cond()`` until it holds; False after ``sim_s`` simulated or ``wall_s`` wall seconds."""
         t_end, w_end = rospy.Time.now() + rospy.Duration.from_sec(sim_s), time.monotonic() + wall_s
@@ -273,9 +311,11 @@ class DemoNode:
         rospy.loginfo("demo: episode %d/%d: %s scene %d (%s occlusion), viewpoint %d of %d, visible %.2f", i + 1, n,
                       scene_cfg.crop, seed, scene_cfg.occlusion, res.viewpoint, res.n_viewpoints, res.visible_fraction)
         self._publish_status(f"episode {i + 1}/{n}: scene {seed}, visible {res.visible_fraction:.2f}")
+        self._wait_for_ik_node()
         with self._lock:
             self._trace, self._t0, self._ended = trace, None, ""
             self._action_stamps, self._step_row, self._last_compute_step = [], {}, -1
+            self.watch.start()
             self._t_start = rospy.Time.now()
             self._publish_path_clear()
         # What a planner may know of the episode (rvp: the crop's colour and size; a seed).
@@ -290,6 +330,8 @@ class DemoNode:
             if time.monotonic() > w_end:
                 self._ended = f"timeout: {self.config.episode_timeout_s:.0f} s of wall time"
                 break
+            with self._lock:
+                self._check_ik_node(trace)
             k = len(self._action_stamps)
             if k >= last_report + 10:
                 last_report = k
@@ -348,7 +390,9 @@ class DemoNode:
             traces.append(trace)
             rows.append(row)
             verdict = f"IDEAL VIEW after {row['time_s']:.1f} s" if row["success"] else f"no ideal view ({trace.stop_reason})"
-            if self._run_on:
+            if trace.fault:
+                verdict = f"FAULT, not judged: {trace.fault}"
+            elif self._run_on:
                 verdict += (f"; stopped at an ideal view after {row['time_to_stop_s']:.1f} s" if row["stopped_at_ideal"]
                             else "; stopped in a view that is not ideal" if row["stopped"] else "; never stopped itself")
             rospy.loginfo("demo: episode %d/%d scene %d: %s, %d steps, visible %.2f -> %.2f, path %.3f m, "
@@ -367,11 +411,12 @@ class DemoNode:
                    "stop_reasons": [t.stop_reason for t in traces]}
         csv_path, json_path = write_results(self.out, rows, summary)
         rospy.loginfo("demo: %d/%d episodes reached the ideal view (%.0f %%), mean time %.2f s sim, %.1f steps; "
-                      "%s; wrote %s, %s, %s and the before/after pictures in %s", summary["successes"],
+                      "%s%s; wrote %s, %s, %s and the before/after pictures in %s", summary["successes"],
                       summary["episodes"], 100 * summary["success_rate"], summary["mean_time_s"], summary["mean_steps"],
                       (f"{summary['stopped_at_ideal']}/{summary['episodes']} stopped at an ideal view on their own"
                        if self._run_on else "stopped at ideal not judged (episodes end at the first ideal view)"),
-                      csv_path.name, json_path.name, plot.name, self.out)
+                      (f"; {summary['faults']} more cut short by a fault of the graph (not judged)"
+                       if summary["faults"] else ""), csv_path.name, json_path.name, plot.name, self.out)
         return summary
 
 

@@ -1,0 +1,110 @@
+#!/usr/bin/env python3
+"""rostest: kill -9 of ik_node mid-episode is reported as a fault, not as the planner's failure,
+and the respawned ik_node serves the next episode. ``~detector`` says whose watch is on:
+``planner`` (ik_fault.test: planner_node notices, demo_node reads its fault state) or ``demo``
+(ik_fault_demo.test: planner_node's watch is off, demo_node notices on its own)."""
+import os
+import signal
+import time
+import unittest
+import xmlrpc.client
+from pathlib import Path
+
+import rosgraph
+import rospy
+import rostest
+from rosgraph_msgs.msg import Log
+
+from harvest_view_planning.evaluate import read_results
+from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
+
+FIRST, SECOND = 1000003, 1000004
+
+
+def until(cond, timeout_s, what):
+    """Wait for ``cond()`` (the timeout only guards against a hang)."""
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > deadline or rospy.is_shutdown():
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+def pid_of(node: str) -> int:
+    api = rosgraph.Master(rospy.get_name()).lookupNode(node)
+    code, msg, pid = xmlrpc.client.ServerProxy(api).getPid(rospy.get_name())
+    assert code == 1, msg
+    return int(pid)
+
+
+class IkFaultTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node("ik_fault_test")
+        cls.out = Path(rospy.get_param("~out_dir"))
+        cls.detector = rospy.get_param("~detector")
+        cls.states, cls.actions, cls.answers, cls.log = [], [], [], []
+        # Arrival order (wall clock), not stamps: each sim/reset starts simulated time again at 0.
+        cls.arrived = {}
+        rospy.Subscriber("view_planner/state", PlannerState, lambda m: cls._arrive(cls.states, m), queue_size=None)
+        rospy.Subscriber("view_planner/action", ViewAction, lambda m: cls._arrive(cls.actions, m), queue_size=None)
+        rospy.Subscriber("view_planner/ik_status", IkStatus, lambda m: cls._arrive(cls.answers, m), queue_size=None)
+        rospy.Subscriber("/rosout", Log, lambda m: cls.log.append((m.name, m.msg)), queue_size=None)
+        started = time.time()
+        # A few commands into the first episode, ik_node having answered them, kill it for real.
+        until(lambda: any(a.step >= 3 for a in cls.actions) and cls.answers, 200.0, "the first episode's commands")
+        cls.killed_pid = pid_of("/ik_node")
+        os.kill(cls.killed_pid, signal.SIGKILL)
+        cls.t_kill, cls.t_kill_wall = rospy.Time.now(), time.monotonic()
+        if cls.detector == "planner":
+            until(lambda: cls._fault(), 60.0, "planner_node's fault state")
+        summary = cls.out / "summary.json"
+        until(lambda: summary.is_file() and summary.stat().st_mtime > started, 240.0, "demo_node's summary.json")
+        until(lambda: any("episodes reached the ideal view" in m for n, m in cls.log if n == "/demo_node"), 30.0,
+              "demo_node's closing summary line (written after summary.json)")
+        cls.rows, cls.summary = read_results(cls.out)
+
+    @classmethod
+    def _arrive(cls, into, msg):
+        cls.arrived[id(msg)] = time.monotonic()
+        into.append(msg)
+
+    @classmethod
+    def _fault(cls):
+        return next((s for s in cls.states if s.state == "fault"), None)
+
+    def test_1_planner_node_ends_the_episode_as_a_fault_and_sends_nothing_more(self):
+        if self.detector != "planner":
+            self.skipTest("planner_node's watch is off here")
+        fault = self._fault()
+        self.assertGreater(fault.header.stamp, self.t_kill)
+        self.assertIn("ik_node", fault.message)
+        # Nothing more until demo_node resets it for the next episode (its "idle" state after the fault).
+        t_fault = self.arrived[id(fault)]
+        t_next = next(self.arrived[id(s)] for s in self.states if s.state == "idle" and self.arrived[id(s)] > t_fault)
+        late = [a.step for a in self.actions if t_fault < self.arrived[id(a)] < t_next]
+        self.assertEqual(late, [])
+        lines = [m for n, m in self.log if n == "/planner_node" and "aborted as a fault" in m]
+        self.assertEqual(len(lines), 1, lines)
+
+    def test_2_demo_node_writes_it_as_a_fault_not_a_failure(self):
+        self.assertEqual([r["seed"] for r in self.rows], [FIRST, SECOND])
+        self.assertIn("ik_node", self.rows[0]["fault"])
+        self.assertEqual(self.summary["faults"], 1)
+        self.assertEqual([e["seed"] for e in self.summary["fault_episodes"]], [FIRST])
+        self.assertEqual(self.summary["episodes"], 1)  # judged: the second one only
+        lines = [m for n, m in self.log if n == "/demo_node" and "FAULT, not judged" in m]
+        self.assertEqual(len(lines), 1, lines)
+        self.assertIn(f"scene {FIRST}", lines[0])
+        own = [m for n, m in self.log if n == "/demo_node" and "the episode ends as a fault" in m]
+        self.assertEqual(len(own), 1 if self.detector == "demo" else 0, own)
+
+    def test_3_ik_node_respawned_and_served_the_next_episode(self):
+        self.assertNotEqual(pid_of("/ik_node"), self.killed_pid)
+        self.assertEqual(self.rows[1]["fault"], "")
+        self.assertTrue(any(self.arrived[id(a)] > self.t_kill_wall for a in self.answers),
+                        "no IkStatus from the respawned ik_node")
+
+
+if __name__ == "__main__":
+    rostest.rosrun("harvest_view_planning", "ik_fault", IkFaultTest)

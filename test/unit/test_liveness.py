@@ -1,0 +1,70 @@
+"""A dead executor is noticed (AnswerWatch); frames without usable depth are named
+(images.rgbd_problem); a faulted episode is counted as a fault, not judged (evaluate.summarise)."""
+import numpy as np
+import pytest
+
+from harvest_view_planning.errors import ConfigError
+from harvest_view_planning.evaluate import summarise
+from harvest_view_planning.images import rgbd_problem
+from harvest_view_planning.liveness import AnswerWatch
+
+
+def test_an_unanswered_command_is_a_fault_only_once_the_peer_answered_and_the_deadline_passed():
+    w = AnswerWatch(timeout_s=1.0)
+    w.sent(0, now_s=0.0)  # lost while the subscriber connected: not armed yet
+    assert w.fault(5.0) is None
+    w.answered(0)
+    w.sent(1, now_s=5.0)
+    assert w.fault(5.9) is None
+    why = w.fault(6.1)
+    assert "ik_node did not answer step 1 within 1.0 s" in why and "wall time" in why
+    w.answered(1)
+    assert w.fault(9.0) is None
+    w.start()  # a new episode forgets the old one
+    w.sent(0, now_s=10.0)
+    assert w.fault(20.0) is None
+
+
+def test_the_answer_topic_losing_its_publisher_is_a_fault():
+    w = AnswerWatch(timeout_s=1.0)
+    w.peers(0)
+    assert w.fault(0.0) is None  # never had one (no ik_node in this graph)
+    w.peers(1)
+    w.peers(0)
+    assert "ik_node is gone" in w.fault(0.0)
+
+
+def test_timeout_zero_never_faults_and_negative_is_refused():
+    w = AnswerWatch(timeout_s=0)
+    w.answered(0)
+    w.sent(1, 0.0)
+    w.peers(1)
+    w.peers(0)
+    assert w.fault(100.0) is None
+    with pytest.raises(ConfigError, match="-1"):
+        AnswerWatch(timeout_s=-1)
+
+
+def test_rgbd_problem_names_what_makes_a_frame_unusable():
+    rgb, depth = np.zeros((96, 128, 3), np.uint8), np.full((96, 128), 0.5, np.float32)
+    assert rgbd_problem(rgb, depth, 128, 96, 0.05) is None
+    assert "4x3 frame is smaller than the 128x96" in rgbd_problem(rgb[:3, :4], depth[:3, :4], 128, 96, 0.05)
+    nan = np.full_like(depth, np.nan)
+    assert "only 0.0 % of the depth pixels" in rgbd_problem(rgb, nan, 128, 96, 0.05)
+    assert "differ" in rgbd_problem(rgb, depth[:, :64], 128, 96, 0.05)
+    depth[:90] = np.nan  # 6 of 96 rows with returns: 6 %
+    assert rgbd_problem(rgb, depth, 128, 96, 0.05) is None
+
+
+def _row(seed, success, fault=""):
+    return {"seed": seed, "crop": "pepper", "success": success, "time_s": 1.0 if success else float("nan"),
+            "stopped_at_ideal": False, "stopped": False, "time_to_stop_s": float("nan"), "steps": 10,
+            "path_length_m": 0.1, "joint_travel_rad": 0.2, "ik_failures": 0, "wall_time_per_step_s": 0.004,
+            "fault": fault}
+
+
+def test_a_faulted_episode_is_counted_as_a_fault_not_a_failure():
+    s = summarise([_row(1, True), _row(2, False, fault="ik_node did not answer step 3 within 1.0 s")])
+    assert (s["episodes"], s["successes"], s["success_rate"], s["faults"]) == (1, 1, 1.0, 1)
+    assert s["fault_episodes"] == [{"seed": 2, "fault": "ik_node did not answer step 3 within 1.0 s"}]
+    assert summarise([_row(1, True), _row(2, False)])["success_rate"] == 0.5
