@@ -286,6 +286,10 @@ class QueueConfig:
             raise ConfigError(f"queue.waypoints must be an integer in 1..50, got {self.waypoints!r}")
 
 
+#: a hold before the next action shorter than this is no hold: the action starts at the queue's end
+MIN_HOLD_S = 1e-3
+
+
 class MotionQueue:
     """ViewActions back to back in time: the camera's motion is the time integral of the
     commanded (clamped) twists, never faster, whatever the rate or burst of commands.
@@ -358,6 +362,10 @@ class MotionQueue:
         cfg = self.config
         if self.busy(now_s):
             start_s = max(now_s + cfg.start_lead_s, self.end_s)
+            if start_s - self.end_s < MIN_HOLD_S:
+                # no hold point a hair after the queue's end: a trajectory in nanoseconds would
+                # carry two waypoints at one time, which a controller rejects (sim_node did)
+                start_s = self.end_s
             wait = start_s - now_s
             if wait > cfg.max_queue_s:
                 self.dropped += 1

@@ -206,6 +206,20 @@ def test_a_burst_fills_the_queue_then_drops(executor):
     assert traj[-1][0] == pytest.approx(0.25, abs=1e-3)
 
 
+@pytest.mark.parametrize("late_s", [0.0, 1e-12, 1e-9, 5e-4])
+def test_an_action_arriving_as_the_queue_ends_gives_strictly_increasing_times(executor, late_s):
+    """The next action arrives so that its start (now + lead) falls a hair after the queued
+    motion's end: no hold point at (almost) the end's time, so the trajectory, in nanoseconds as
+    ROS sends it, never has two waypoints at one time (sim_node rejected such trajectories)."""
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    assert queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    now = queue.end_s - queue.config.start_lead_s + late_s
+    assert queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), now, HOME, fk(HOME)).success
+    ns = [round(t * 1e9) for t, _ in queue.trajectory(now)]
+    assert all(b > a for a, b in zip(ns[:-1], ns[1:])), ns
+
+
 def test_the_queue_is_dropped_when_the_arm_leaves_the_plan(executor):
     queue = MotionQueue(executor)
     fk = executor.kin.fk
