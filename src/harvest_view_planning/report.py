@@ -62,9 +62,9 @@ def _checkpoint_facts(checkpoint: str | None) -> dict:
     it, read from the checkpoint itself; {} when it is not there."""
     if not checkpoint or not Path(checkpoint).is_file():
         return {}
-    import torch
+    from .torchfiles import load_weights_only
     try:
-        payload = torch.load(checkpoint, map_location="cpu", weights_only=True)
+        payload = load_weights_only(checkpoint)
         extra = payload.get("extra") or {}
         count = [len(v) if isinstance(v, list) else int(v) for v in (extra["train_episodes"], extra["val_episodes"])]
         return {"temporal_ensemble": bool(payload["config"]["temporal_ensemble"]), "demos": sum(count)}
