@@ -29,3 +29,16 @@ def test_planner_launch_sets_only_parameters_planner_node_reads():
     params = {p.get("name") for p in node.findall("param")}
     assert params <= {f.name for f in fields(PlannerNodeConfig)}, params - {f.name for f in fields(PlannerNodeConfig)}
     assert {"planner", "crop", "max_views", "max_steps"} <= params
+
+
+def test_ik_launch_defaults_are_the_codes_limits():
+    """ik.launch's speed args override config/ik.yaml: their defaults must be the limits
+    MotionLimits documents (and the in-process runner uses)."""
+    from harvest_view_planning.motion import MotionLimits
+    root = ET.parse(next(p for p in LAUNCH if p.name == "ik.launch")).getroot()
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}
+    params = {p.get("name"): p.get("value") for p in root.find("node").findall("param")}
+    assert params["limits/max_linear_speed_mps"] == "$(arg max_linear_speed)"
+    assert params["limits/max_angular_speed_rad_s"] == "$(arg max_angular_speed)"
+    assert float(args["max_linear_speed"]) == MotionLimits().max_linear_speed_mps
+    assert float(args["max_angular_speed"]) == MotionLimits().max_angular_speed_rad_s

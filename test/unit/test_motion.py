@@ -4,9 +4,9 @@ import pytest
 from harvest_view_planning.config import SimConfig
 from harvest_view_planning.geometry import axis_angle_to_matrix, look_at, rotation_angle
 from harvest_view_planning.kinematics import Kinematics
-from harvest_view_planning.motion import (MotionExecutor, MotionLimits, MotionQueue, QueueConfig, ViewCommand,
-                                          apply_delta, compose_view_action, delta_pose)
-from harvest_view_planning.robot import default_robot
+from harvest_view_planning.motion import (MotionExecutor, MotionLimits, MotionQueue, QueueConfig, ViewCommand, adjoint,
+                                          apply_delta, clamp_twist, compose_view_action, delta_pose)
+from harvest_view_planning.robot import CAMERA_FRAME, default_robot
 from harvest_view_planning.trajectory import TrajectoryFollower, TrajectoryPoint
 
 HOME = np.array(SimConfig().home_joints)
@@ -56,6 +56,8 @@ def cmd(twist, duration=0.1, **kw):
     (cmd([0, 0, np.inf, 0, 0, 0]), None, "finite"),
     (cmd([0, 0, 0.05, 0, 0, 0], duration=0.0), None, "duration"),
     (cmd([0, 0, 0.05, 0, 0, 0], duration=-0.1), None, "duration"),
+    (cmd([0, 0, 0.05, 0, 0, 0], duration=np.nan), None, "duration"),  # compares false both ways
+    (cmd([0, 0, 0.05, 0, 0, 0], duration=np.inf), None, "duration"),
     (cmd([0, 0, 0.05, 0, 0, 0], stamp_s=10.0), 11.0, "stale"),
     (cmd([0, 0, 0.05, 0, 0, 0], stamp_s=12.0), 11.0, "future"),
     (cmd([0, 0, 0.05, 0, 0, 0], frame_id="map"), None, "unknown frame_id"),
@@ -114,6 +116,68 @@ def test_refusals_carry_a_code_without_the_values(executor):
     assert codes == {"nonfinite", "too_fast", "duration", "frame", "stale", "future"}
 
 
+def test_random_twists_in_every_accepted_frame_move_the_camera_within_the_limits(executor):
+    """The limits hold for the optical frame's motion whatever frame the command names. The
+    optical frame is 1.5 to 3.5 cm off tool0's and camera_link's origins, so clamping the twist
+    as sent and converting it afterwards let the camera reach 0.11 m/s."""
+    rng = np.random.default_rng(17)
+    lim, robot, start = executor.limits, executor.robot, executor.kin.fk(HOME)
+    for frame in (CAMERA_FRAME, "", "tool0", "camera_link"):
+        ad = adjoint(robot.fk(np.zeros(6), frame, base=CAMERA_FRAME)) if frame else np.eye(6)
+        for k in range(60):
+            sent = rng.normal(size=6) * (0.02, 0.2, 2.0)[k % 3]  # within, around and well above the limits
+            got, clamped = executor.check(cmd(sent, frame_id=frame))
+            v, w = np.linalg.norm(got[:3]), np.linalg.norm(got[3:])
+            assert v <= lim.max_linear_speed_mps * (1 + 1e-9) and w <= lim.max_angular_speed_rad_s * (1 + 1e-9), \
+                (frame, sent, v, w)
+            motion = ad @ sent  # the same motion, in the optical frame
+            scale = min(1.0, lim.max_linear_speed_mps / np.linalg.norm(motion[:3]),
+                        lim.max_angular_speed_rad_s / np.linalg.norm(motion[3:]))
+            np.testing.assert_allclose(got, motion * scale, rtol=1e-9, atol=1e-12)  # direction kept, scaled once
+            assert clamped == (scale < 1.0)
+            if k < 3:  # the arm really moves the camera that much in 0.1 s, no more
+                plan = executor.plan_path(cmd(sent, frame_id=frame), HOME)
+                assert plan.success, plan.reason
+                end = executor.kin.fk(plan.joints)
+                np.testing.assert_allclose(end, compose_view_action(start, got, 0.1), atol=1e-5)
+                assert np.linalg.norm(end[:3, 3] - start[:3, 3]) <= lim.max_linear_speed_mps * 0.1 + 1e-5
+                assert rotation_angle(start[:3, :3].T @ end[:3, :3]) <= lim.max_angular_speed_rad_s * 0.1 + 1e-5
+
+
+def test_clamp_twist_is_the_executors_clamp(executor):
+    """DART and recovery labels go through motion.clamp_twist: the same scaling as commands."""
+    rng = np.random.default_rng(5)
+    for k in range(60):
+        twist = rng.normal(size=6) * (0.02, 0.2, 2.0)[k % 3]
+        got = clamp_twist(twist, executor.limits)
+        np.testing.assert_allclose(got, executor.check(cmd(twist))[0], rtol=1e-12, atol=1e-15)
+        assert np.linalg.norm(got[:3]) <= LIN * (1 + 1e-12) and np.linalg.norm(got[3:]) <= ANG * (1 + 1e-12)
+
+
+def test_a_swing_is_refused_by_plan_and_by_plan_path(executor):
+    """A yaw of 0.2 rad in one command turns the wrist about 0.2 rad: fine under the default
+    0.35 rad, a swing under 0.1 rad, whether IK jumps there at once (plan) or in four waypoints
+    of 0.05 rad that each pass the limit (plan_path sums them)."""
+    yaw = cmd([0, 0, 0, 0, 0, 0.5], duration=0.4)
+    free = executor.plan_path(yaw, HOME)
+    assert free.success and executor.plan(yaw, HOME).success, free.reason
+    assert 0.15 < np.max(np.abs(free.joints - HOME)) < 0.35
+    tight = MotionExecutor(executor.kin, MotionLimits(max_joint_step_rad=0.1))
+    single = tight.plan(yaw, HOME)
+    assert not single.success and single.code == "swing" and single.joints is None, single.reason
+    path = tight.plan_path(yaw, HOME, waypoints=4)
+    assert not path.success and path.code == "swing" and "the path moves a joint" in path.reason, path.reason
+    assert path.joints is None
+
+
+def test_ik_yaml_holds_the_codes_limits():
+    """config/ik.yaml is what ik_node runs; the in-process runner uses the dataclass defaults."""
+    from harvest_view_planning import CONFIG_DIR
+    from harvest_view_planning.config import load_config
+    assert load_config(MotionLimits, CONFIG_DIR / "ik.yaml", "limits") == MotionLimits()
+    assert load_config(QueueConfig, CONFIG_DIR / "ik.yaml", "queue") == QueueConfig()
+
+
 def test_plan_path_lands_on_the_composed_pose_through_waypoints(executor):
     kin = executor.kin
     twist = np.array([0.02, -0.03, 0.05, 0.1, -0.2, 0.3])
@@ -132,7 +196,7 @@ LIN, ANG = MotionLimits().max_linear_speed_mps, MotionLimits().max_angular_speed
 JOINT = default_robot().velocity_limits()
 
 
-def run_stream(executor, rate_hz, twist, n, dt=0.001, duration=0.1):
+def run_stream(executor, rate_hz, twist, n, dt=0.001, duration=0.1, frame_id=CAMERA_FRAME):
     """Send ``n`` actions at ``rate_hz`` through a MotionQueue to a trajectory follower (what
     sim_node runs), stepping in ``dt``; returns the joints every step, the queue and the
     twists it accepted."""
@@ -143,7 +207,7 @@ def run_stream(executor, rate_hz, twist, n, dt=0.001, duration=0.1):
     while t < n * period + 1.0:
         if sent < n and t + 1e-9 >= sent * period:
             q = follower.positions
-            plan = queue.submit(cmd(twist, duration, step=sent), t, q, executor.kin.fk(q))
+            plan = queue.submit(cmd(twist, duration, step=sent, frame_id=frame_id), t, q, executor.kin.fk(q))
             plans.append(plan)
             if plan.success:
                 accepted.append(plan.twist)
@@ -187,6 +251,30 @@ def test_camera_speed_holds_whatever_the_rate(executor, rate_hz, twist, n):
     got = executor.kin.fk(joints[-1])
     assert np.linalg.norm(got[:3, 3] - expected[:3, 3]) < 1e-6
     assert rotation_angle(got[:3, :3].T @ expected[:3, :3]) < 1e-6
+
+
+@pytest.mark.parametrize("frame, twist", [
+    (CAMERA_FRAME, [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), (CAMERA_FRAME, [0.6, -0.8, 0.0, 0.0, 0.0, 0.0]),
+    (CAMERA_FRAME, [0.0, 0.0, 0.0, 0.0, 3.0, 0.0]), ("tool0", [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+    ("camera_link", [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), ("tool0", [0.0, 0.0, 0.0, 0.0, 0.0, 3.0])])
+def test_an_overspeed_command_moves_the_camera_exactly_as_far_as_the_limit_allows(executor, frame, twist):
+    """Ten times a limit for one 0.1 s period, through the queue and the trajectory follower
+    (what ik_node and sim_node run): the camera ends 0.01 m or 0.05 rad from where it started,
+    along the commanded motion, whatever frame the command was in."""
+    joints, _, accepted, _ = run_stream(executor, 10, twist, 1, frame_id=frame)
+    start, end = executor.kin.fk(HOME), executor.kin.fk(joints[-1])
+    motion = adjoint(executor.robot.fk(np.zeros(6), frame, base=CAMERA_FRAME)) @ np.asarray(twist)  # optical frame
+    moved = np.linalg.norm(end[:3, 3] - start[:3, 3])
+    turned = rotation_angle(start[:3, :3].T @ end[:3, :3])
+    if np.any(motion[3:]):
+        assert turned == pytest.approx(ANG * 0.1, abs=1e-6)
+    else:
+        assert moved == pytest.approx(LIN * 0.1, abs=1e-6)
+    v, w = np.linalg.norm(motion[:3]), np.linalg.norm(motion[3:])
+    scale = min(LIN / v if v else np.inf, ANG / w if w else np.inf)
+    expected = compose_view_action(start, motion * scale, 0.1)
+    assert np.linalg.norm(end[:3, 3] - expected[:3, 3]) < 1e-6 and rotation_angle(end[:3, :3].T @ expected[:3, :3]) < 1e-6
+    assert len(accepted) == 1
 
 
 def test_a_10hz_stream_is_not_dropped(executor):
