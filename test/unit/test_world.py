@@ -65,6 +65,39 @@ def test_too_far_is_not_ideal(world):
     assert vis.visible_fraction == pytest.approx(1.0) and vis.in_frame and not vis.ideal_view
 
 
+def scene_with_leaf_beside(offset_y_m: float) -> SceneSpec:
+    """The orange with the 12 x 12 cm sheet slid ``offset_y_m`` sideways, so that only its edge
+    hides a sliver of the fruit's side (from the camera 0.3 m away along -x)."""
+    scene = constructed_scene(with_leaf=True)
+    scene.bodies[1].position = TARGET + [-0.08, offset_y_m, 0]
+    return scene
+
+
+@pytest.mark.parametrize("scene, distance_m, band, ideal", [
+    pytest.param(lambda: scene_with_leaf_beside(0.082), 0.3, (0.92, 0.94), False, id="visible_93"),
+    pytest.param(lambda: scene_with_leaf_beside(0.085), 0.3, (0.96, 0.97), True, id="visible_96"),
+    pytest.param(lambda: constructed_scene(with_leaf=False), 0.14, (1.0, 1.0), False, id="at_0.14m"),
+    pytest.param(lambda: constructed_scene(with_leaf=False), 0.16, (1.0, 1.0), True, id="at_0.16m"),
+    pytest.param(lambda: constructed_scene(with_leaf=False), 0.59, (1.0, 1.0), True, id="at_0.59m"),
+    pytest.param(lambda: constructed_scene(with_leaf=False), 0.61, (1.0, 1.0), False, id="at_0.61m"),
+])
+def test_the_ideal_view_boundaries(world, scene, distance_m, band, ideal):
+    """The success definition pinned on either side of each boundary of VisibilityConfig's
+    defaults: 95 % visible, 0.15 m and 0.60 m from the fruit's centre (in frame throughout)."""
+    world.build(scene())
+    vis = world.visibility(look_at(TARGET + [-distance_m, 0, 0], TARGET))
+    assert band[0] <= vis.visible_fraction <= band[1] and vis.in_frame, vis  # the case is what it says
+    assert vis.distance_m == pytest.approx(distance_m)
+    assert vis.ideal_view == ideal, vis
+
+
+def test_sim_yaml_defines_the_ideal_view_as_the_code_does():
+    """sim_node reads config/sim.yaml; the in-process runner uses VisibilityConfig's defaults."""
+    from harvest_view_planning import CONFIG_DIR
+    from harvest_view_planning.config import VisibilityConfig, load_config
+    assert load_config(VisibilityConfig, CONFIG_DIR / "sim.yaml", "visibility") == VisibilityConfig()
+
+
 def test_same_seed_gives_same_scene_and_same_pixels(world):
     a, b = generate_scene(11, SceneConfig(crop="tomato")), generate_scene(11, SceneConfig(crop="tomato"))
     assert a.summary() == b.summary()
