@@ -41,6 +41,24 @@ def test_evaluation_refuses_training_scenes():
         evaluate(EvalSpec(planner="random", scenes=1, max_steps=1, training_seeds={TEST_SEED_OFFSET}), progress=False)
 
 
+def test_evaluating_a_checkpoint_on_its_training_scenes_is_refused(tmp_path, capsys):
+    """End to end through `hvp evaluate`: the scenes a checkpoint says it trained on (its
+    extra.train_seeds) are refused, in-process and with --ros (before any graph starts); the
+    same checkpoint still runs on scenes it has not seen."""
+    from harvest_view_planning.act.policy import load_checkpoint, save_checkpoint
+    from harvest_view_planning.act.shipped import shipped_checkpoint
+    from harvest_view_planning.cli import main
+    policy = load_checkpoint(shipped_checkpoint())
+    seen = save_checkpoint(tmp_path / "seen.pt", policy, extra={**policy.extra, "train_seeds": [TEST_SEED_OFFSET + 1]})
+    run = ["evaluate", "--planner", "act", "--checkpoint", str(seen), "--max-steps", "1", "--occlusion", "medium"]
+    assert main([*run, "--scenes", "1", "--out", str(tmp_path / "unseen")]) == 0  # scene 1000000: not trained on
+    capsys.readouterr()
+    for ros in ([], ["--ros"]):
+        assert main([*run, "--scenes", "2", "--out", str(tmp_path / "seen"), *ros]) == 2, ros
+        err = capsys.readouterr().err
+        assert f"scene {TEST_SEED_OFFSET + 1} is in the checkpoint's training data; evaluation refuses it" in err, (ros, err)
+
+
 def test_markdown_table_of_a_summary():
     from harvest_view_planning.evaluate import markdown_table
     rows = [dict(crop="pepper", success=True, time_s=1.5, steps=15, path_length_m=0.1, joint_travel_rad=1.0,
