@@ -2,6 +2,8 @@
 base_frame: base_link
 camera_frame: camera_color_optical_frame
 log_period_s: 10.0             # a repeating refusal is logged once, then counted once per this period
+await_clock_s: 0.2             # a ViewAction stamped up to this far ahead of ik_node's clock waits for it (clock skew
+                               # between nodes on /clock); further ahead than that, limits/max_future_s refuses it
 limits:
   max_linear_speed_mps: 0.10   # camera speed limits; faster twists are scaled down, direction kept
   max_angular_speed_rad_s: 0.5

@@ -124,6 +124,19 @@ class IkNodeTest(unittest.TestCase):
         status = [s for s in self.statuses if s.step == 201][0]
         self.assertTrue(status.success and status.clamped)
 
+    def test_3b_a_command_a_little_ahead_of_the_clock_waits_for_it(self):
+        """0.1 s ahead (past limits/max_future_s 0.05, within await_clock_s 0.2): the skew of nodes
+        on one /clock; ik_node waits for its clock and runs the action instead of refusing it."""
+        del self.statuses[:]
+        sent = rospy.Time.now() + rospy.Duration(0.1)
+        self.send([0, 0, 0.02, 0, 0, 0], stamp=sent, step=251)
+        deadline = rospy.Time.now() + rospy.Duration(10)
+        while rospy.Time.now() < deadline and not [s for s in self.statuses if s.step == 251]:
+            rospy.sleep(0.05)
+        status = [s for s in self.statuses if s.step == 251][0]
+        self.assertTrue(status.success, status.reason)
+        self.assertGreaterEqual(status.header.stamp, sent)  # it ran once the clock had reached the stamp
+
     def test_4_solve_service(self):
         rospy.sleep(0.5)
         pose = PoseStamped()

@@ -18,6 +18,7 @@ unbounded, so none is lost silently). Refusals are logged once per reason, then 
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,16 +48,23 @@ class IkNodeConfig:
     queue: QueueConfig = field(default_factory=QueueConfig)
     ik: IkConfig = field(default_factory=IkConfig)
     log_period_s: float = 10.0  # a repeating refusal is logged once, then counted once per this period
+    # A ViewAction stamped ahead of this node's clock by up to this much waits (at most 1 s of wall
+    # time) until the clock reaches its stamp, then runs: nodes on /clock see each tick at slightly
+    # different moments (0.07 s apart at real_time_factor 0). Further ahead is refused as "future".
+    await_clock_s: float = 0.2
 
     def __post_init__(self):
         if not self.log_period_s > 0:
             raise ConfigError(f"log_period_s must be > 0, got {self.log_period_s}")
+        if not 0 <= self.await_clock_s <= 1.0:
+            raise ConfigError(f"await_clock_s must be in [0, 1] s, got {self.await_clock_s}")
 
     @classmethod
     def from_params(cls, params: dict) -> "IkNodeConfig":
         return cls(base_frame=params.get("base_frame", BASE_FRAME), camera_frame=params.get("camera_frame", CAMERA_FRAME),
                    limits=section(params, "limits", MotionLimits), queue=section(params, "queue", QueueConfig),
-                   ik=section(params, "ik", IkConfig), log_period_s=float(params.get("log_period_s", 10.0)))
+                   ik=section(params, "ik", IkConfig), log_period_s=float(params.get("log_period_s", 10.0)),
+                   await_clock_s=float(params.get("await_clock_s", 0.2)))
 
 
 def command_from_msg(msg: ViewAction) -> ViewCommand:
@@ -133,8 +141,20 @@ class IkNode:
             return MotionPlan(False, "no camera tf yet", np.zeros(6), False, code="no_tf")
         return q.submit(cmd, now, self._joints, pose)
 
+    def _await_clock(self, stamp_s: float) -> None:
+        """Wait until this node's clock reaches ``stamp_s`` if that is at most ``await_clock_s``
+        ahead (bounded by 1 s of wall time: a paused /clock must not hang the node)."""
+        ahead = stamp_s - rospy.Time.now().to_sec()
+        if not 0 < ahead <= self.config.await_clock_s:
+            return
+        deadline = time.monotonic() + 1.0
+        while rospy.Time.now().to_sec() < stamp_s and time.monotonic() < deadline and not rospy.is_shutdown():
+            time.sleep(0.0005)
+
     def _on_action(self, msg: ViewAction) -> None:
         cmd = command_from_msg(msg)
+        if cmd.stamp_s > 0:
+            self._await_clock(cmd.stamp_s)
         with self._lock:
             now_stamp = rospy.Time.now()
             now = now_stamp.to_sec()
