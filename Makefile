@@ -2,6 +2,7 @@
 #   make demo    set up what is missing, then run the demo (writes into out/demo)
 #   make test    set up what is missing, then run every test
 #   make bench   set up what is missing, then run the benchmarks (docs/BENCHMARKS.md)
+#   make mutation  break each safety, honesty and metric guard on purpose; the unit tests must notice
 # `make setup` is idempotent: a second run on a set-up machine only checks and takes seconds.
 SHELL := /bin/bash
 .DEFAULT_GOAL := demo
@@ -24,7 +25,7 @@ APT_PACKAGES := python3-rospy python3-rosbag python3-rostest python3-roslaunch p
 
 CATKIN_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg srv/*.srv)
 
-.PHONY: setup apt demo test bench model clean
+.PHONY: setup apt demo test bench mutation model clean
 setup: apt $(STAMP)/venv $(STAMP)/catkin
 
 # Checks with dpkg-query (well under a second); installs only what is missing.
@@ -60,6 +61,11 @@ test: setup
 
 bench: setup
 	./env.sh hvp bench --write docs/BENCHMARKS.md
+
+# Each mutation in test/mutation/mutations.py, applied to a scratch copy of the tree, must make
+# the unit tests named for it fail (about a minute); non-zero exit if one survives or is stale.
+mutation: setup
+	./env.sh python test/mutation/run.py
 
 # Remake models/act_pepper.pt (about 45 minutes on 2 CPU cores, one thread): 200 expert
 # demonstrations with DART noise and deeper goals (~11 min), 6000 training steps (~30 min when the

@@ -1,0 +1,114 @@
+"""The named mutations ``make mutation`` applies (test/mutation/run.py): each breaks one safety,
+honesty or metric guard the way a careless edit could, and names the unit tests that must then
+fail. An edit is (file, exact text found once, replacement); a mutation whose text is no longer
+in the file is reported stale, so a refactor cannot retire a mutation silently."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+MOTION = "src/harvest_view_planning/motion.py"
+T_MOTION = "test/unit/test_motion.py"
+T_WORLD = "test/unit/test_world.py"
+
+
+@dataclass(frozen=True)
+class Mutation:
+    name: str
+    what: str
+    edits: tuple[tuple[str, str, str], ...]  # (path from the repository root, old text, new text)
+    tests: tuple[str, ...]  # pytest node ids that must fail
+
+
+MUTATIONS = [
+    # ----------------------------------------------------------------- files from anywhere
+    Mutation("weights_only_false", "checkpoints and detector models unpickled with code allowed",
+             (("src/harvest_view_planning/torchfiles.py", 'torch.load(path, map_location="cpu", weights_only=True)',
+               'torch.load(path, map_location="cpu", weights_only=False)'),),
+             ("test/unit/test_act.py::test_a_malicious_checkpoint_is_refused_without_advice_to_load_it_anyway",
+              "test/unit/test_detector.py::test_a_malicious_model_file_is_refused_without_advice_to_load_it_anyway")),
+    # ----------------------------------------------------------------- the speed limits
+    Mutation("speed_limit_012", "the code's default linear limit no longer the one config/ik.yaml and ik.launch set",
+             ((MOTION, "max_linear_speed_mps: float = 0.10", "max_linear_speed_mps: float = 0.12"),),
+             (f"{T_MOTION}::test_ik_yaml_holds_the_codes_limits",
+              "test/unit/test_launch_files.py::test_ik_launch_defaults_are_the_codes_limits")),
+    Mutation("clamp_off", "the command's speed is never clamped",
+             ((MOTION, "scale = _speed_scale(v, w, lim)", "scale = 1.0"),),
+             (f"{T_MOTION}::test_overspeed_is_clamped_keeping_the_direction",)),
+    Mutation("clamp_angular_off", "only the linear speed is clamped",
+             ((MOTION, "lim.max_angular_speed_rad_s / w if w > 0 else 1.0)", "1.0)"),),
+             (f"{T_MOTION}::test_overspeed_is_clamped_keeping_the_direction",)),
+    Mutation("clamp_before_frame", "the clamp applied to the twist as sent, before tool0/camera_link -> optical",
+             ((MOTION, "            twist = self._frame_adjoint[cmd.frame_id] @ twist\n", ""),
+              (MOTION, "        return twist * scale, scale < 1.0",
+               "        return self._frame_adjoint[cmd.frame_id] @ (twist * scale), scale < 1.0")),
+             (f"{T_MOTION}::test_random_twists_in_every_accepted_frame_move_the_camera_within_the_limits",)),
+    Mutation("label_clamp_off", "DART and recovery labels (motion.clamp_twist) not clamped",
+             ((MOTION, "    return twist * _speed_scale(float(np.linalg.norm(twist[:3])), float(np.linalg.norm(twist[3:])), limits)",
+               "    return twist"),),
+             (f"{T_MOTION}::test_clamp_twist_is_the_executors_clamp",)),
+    Mutation("queue_overlap", "a queued action starts now instead of when the queued motion ends",
+             ((MOTION, "start_s = max(now_s + cfg.start_lead_s, self.end_s)", "start_s = now_s + cfg.start_lead_s"),
+              (MOTION, "if start_s - self.end_s < MIN_HOLD_S:", "if False:")),
+             (f"{T_MOTION}::test_camera_speed_holds_whatever_the_rate",)),
+    Mutation("queue_never_full", "a burst of commands queues without bound",
+             ((MOTION, "if wait > cfg.max_queue_s:", "if False:"),),
+             (f"{T_MOTION}::test_a_burst_fills_the_queue_then_drops",)),
+    # ----------------------------------------------------------------- the command rules
+    Mutation("nan_twist_unchecked", "a NaN or infinite twist is not refused as such",
+             ((MOTION, "if twist.shape != (6,) or not np.all(np.isfinite(twist)):", "if twist.shape != (6,):"),),
+             (f"{T_MOTION}::test_bad_commands_are_refused_with_the_reason",
+              f"{T_MOTION}::test_refusals_carry_a_code_without_the_values")),
+    Mutation("nan_duration_unchecked", "a NaN duration passes the duration rule",
+             ((MOTION, "if not np.isfinite(cmd.duration_s) or cmd.duration_s <= 0", "if cmd.duration_s <= 0"),),
+             (f"{T_MOTION}::test_bad_commands_are_refused_with_the_reason",)),
+    Mutation("stale_unchecked", "old commands are run",
+             ((MOTION, "if age > lim.max_age_s:", "if False:"),),
+             (f"{T_MOTION}::test_bad_commands_are_refused_with_the_reason",)),
+    # ----------------------------------------------------------------- swings
+    Mutation("swing_guard_ik", "IK returns a far solution instead of refusing the swing",
+             (("src/harvest_view_planning/kinematics.py",
+               "if max_joint_step_rad is not None and best_dist > max_joint_step_rad:", "if False:"),),
+             ("test/unit/test_kinematics.py::test_a_large_jump_is_rejected_as_a_swing",)),
+    Mutation("swing_limit_not_passed", "MotionExecutor.plan asks IK without the swing limit",
+             ((MOTION, "res = self.kin.ik(target, joints, max_joint_step_rad=self.limits.max_joint_step_rad)",
+               "res = self.kin.ik(target, joints)"),),
+             (f"{T_MOTION}::test_a_swing_is_refused_by_plan_and_by_plan_path",)),
+    Mutation("swing_guard_path", "plan_path lets small waypoint steps add up to a swing",
+             ((MOTION, "if step > lim.max_joint_step_rad:", "if False:"),),
+             (f"{T_MOTION}::test_a_swing_is_refused_by_plan_and_by_plan_path",)),
+    # ----------------------------------------------------------------- the success metric
+    Mutation("visible_threshold_040", "an ideal view needs only 40 % of the fruit visible",
+             (("src/harvest_view_planning/config.py", "min_visible_fraction: float = 0.95", "min_visible_fraction: float = 0.40"),),
+             (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
+    Mutation("min_distance_0", "no minimum distance to the fruit",
+             (("src/harvest_view_planning/config.py", "min_distance_m: float = 0.15", "min_distance_m: float = 0.0"),),
+             (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
+    Mutation("max_distance_085", "an ideal view as far as 0.85 m",
+             (("src/harvest_view_planning/config.py", "max_distance_m: float = 0.60", "max_distance_m: float = 0.85"),),
+             (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
+    Mutation("ideal_ignores_distance", "the distance rule dropped from ideal_view",
+             (("src/harvest_view_planning/world.py", "and in_frame and vc.min_distance_m <= distance <= vc.max_distance_m",
+               "and in_frame"),),
+             (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
+    Mutation("stopped_at_ideal_ignores_view", "any planner stop counts as stopped at ideal",
+             (("src/harvest_view_planning/episode.py", '"stopped_at_ideal": bool(planner_stopped and log.ideal_view[-1])',
+               '"stopped_at_ideal": bool(planner_stopped)'),),
+             ("test/unit/test_closed_loop.py::test_a_planner_stop_ends_the_episode_and_is_judged_on_the_view_it_stopped_in",)),
+    # ----------------------------------------------------------------- honest evaluation
+    Mutation("training_seeds_empty", "a checkpoint's training scenes are not read, so not refused",
+             (("src/harvest_view_planning/evaluate.py", 'return set(int(s) for s in meta.get("train_seeds", [])), ckpt',
+               "return set(), ckpt"),),
+             ("test/unit/test_evaluate.py::test_evaluating_a_checkpoint_on_its_training_scenes_is_refused",)),
+    Mutation("split_always_test", "split_of calls every scene a test scene",
+             (("src/harvest_view_planning/viewpoints.py", '    if seed < VAL_SEED_OFFSET:\n        return "train"\n'
+               '    return "val" if seed < TEST_SEED_OFFSET else "test"', '    return "test"'),),
+             ("test/unit/test_closed_loop.py::test_the_validation_split_is_a_reserved_block_disjoint_from_train_and_test",)),
+    # ----------------------------------------------------------------- the policy
+    Mutation("ensemble_oldest_first", "the temporal ensemble weights the oldest prediction most (the original ACT code)",
+             (("src/harvest_view_planning/act/ensembler.py", "w = self.weights[:n]  # (n,)", "w = self.weights[:n][::-1]  # (n,)"),),
+             ("test/unit/test_act.py::test_ensemble_equals_the_papers_weighted_sum",)),
+    Mutation("ensemble_unnormalised", "the temporal ensemble's weights not normalised",
+             (("src/harvest_view_planning/act/ensembler.py", "(w[:, None] * preds).sum(axis=0) / w.sum()",
+               "(w[:, None] * preds).sum(axis=0)"),),
+             ("test/unit/test_act.py::test_ensemble_equals_the_papers_weighted_sum",)),
+]
