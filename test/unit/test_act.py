@@ -466,11 +466,14 @@ def test_planner_ignores_the_simulator_and_stops_on_small_actions(tiny_policy, t
     assert not planner.done()
 
 
-def test_benchmark_reports_its_keys(tiny_policy, tmp_path):
+def test_benchmark_reports_what_it_measured(tiny_policy, tmp_path):
+    """What make bench's row says about the run, not how fast it was (speed is make bench's)."""
     from harvest_view_planning.act.bench import benchmark_policy_step
     threads = torch.get_num_threads()
-    r = benchmark_policy_step(save_checkpoint(tmp_path / "p.pt", tiny_policy), n=5)
-    assert torch.get_num_threads() == threads
-    for key in ("policy_step_ms_p50", "policy_step_ms_p99", "parameters", "checkpoint_mb"):
-        assert r[key] > 0
+    path = save_checkpoint(tmp_path / "p.pt", tiny_policy)
+    r = benchmark_policy_step(path, n=5)
+    assert torch.get_num_threads() == threads  # one thread inside, restored after
+    assert (r["n"], r["threads"], r["image_size"], r["checkpoint"]) == (5, 1, f"{W}x{H}", str(path))
     assert r["parameters"] == tiny_policy.n_parameters
+    assert r["checkpoint_mb"] == round(path.stat().st_size / 1e6, 3)
+    assert r["policy_step_ms_p50"] <= r["policy_step_ms_p99"]

@@ -2,8 +2,8 @@
 a tiny training run, checkpoints, and the shipped model's confidence on clear vs occluded views."""
 import numpy as np
 import pytest
+import torch  # a requirement: a broken environment fails here rather than skipping the detector's tests
 
-torch = pytest.importorskip("torch")
 torch.set_num_threads(1)
 
 from harvest_view_planning.config import SceneConfig  # noqa: E402
@@ -201,5 +201,5 @@ def test_hvp_detect_image_json(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["width"] == 320 and out["detections"] == []  # a blank wall holds no fruit
     assert (tmp_path / "annotated.png").is_file()
-    assert main(["detect", "image", str(tmp_path / "missing.png")]) == 2
+    assert main(["detect", "image", str(tmp_path / "missing.png")]) == 1
     assert "no image file" in capsys.readouterr().err

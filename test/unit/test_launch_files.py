@@ -22,7 +22,8 @@ def test_every_declared_arg_has_a_doc(path):
 
 
 def test_planner_launch_sets_only_parameters_planner_node_reads():
-    pytest.importorskip("rospy")  # planner_node's module imports rospy (a sourced workspace)
+    # planner_node's module imports rospy and the generated messages: without a sourced
+    # workspace this fails, as it should (make test runs under env.sh), instead of skipping.
     from harvest_view_planning.ros.planner_node import PlannerNodeConfig
     root = ET.parse(next(p for p in LAUNCH if p.name == "planner.launch")).getroot()
     node = root.find("node")
