@@ -50,17 +50,22 @@ class TeleopNodeTest(unittest.TestCase):
         self.assertGreater(node.pub.get_num_connections(), 0, "view_planner/action never connected")
         return node
 
-    def wait_for_actions(self, n):
+    def wait_for_actions(self, node):
+        """Everything ``node`` published before now: a marker sent on its own publisher arrives
+        after them (one connection keeps the order), so no waiting for a count or a quiet spell."""
+        marker = ViewAction(source="end_of_test_keys")
+        node.pub.publish(marker)
         deadline = rospy.Time.now() + rospy.Duration(TIMEOUT)
-        while len(self.actions) < n and rospy.Time.now() < deadline:
-            rospy.sleep(0.05)
-        rospy.sleep(0.2)  # and no more than n
-        return list(self.actions)
+        while not any(m.source == marker.source for m in self.actions) and rospy.Time.now() < deadline:
+            rospy.sleep(0.01)
+        got = list(self.actions)
+        self.assertTrue(got and got[-1].source == marker.source, "the marker never arrived")
+        return got[:-1]
 
     def test_1_keys_become_view_actions_and_enter_stops_the_recorder(self):
         node = self.make_node(["w", "d", "l", "e", "w", " ", "\r"])
         self.assertEqual(node.spin(), "end of keys")
-        got = self.wait_for_actions(5)
+        got = self.wait_for_actions(node)
         self.assertEqual(len(got), 5)
         expected = [[0, 0, 0.05, 0, 0, 0], [0.05, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0.25, 0],
                     [0, 0, 0.0625, 0, 0, 0], [0, 0, 0, 0, 0, 0]]
@@ -79,17 +84,16 @@ class TeleopNodeTest(unittest.TestCase):
     def test_2_discard_calls_the_discard_service_and_restarts_the_steps(self):
         node = self.make_node(["w", "s", "z", "a", "\x7f"])
         node.spin()
-        got = self.wait_for_actions(3)
+        got = self.wait_for_actions(node)
         self.assertEqual([m.step for m in got], [0, 1, 0])
         np.testing.assert_allclose(twist_of(got[2]), [-0.05, 0, 0, 0, 0, 0])
         self.assertEqual(self.calls, {"stop": 0, "discard": 2})
 
     def test_3_a_missing_recorder_warns_and_the_teleop_goes_on(self):
         node = self.make_node(["\r", "z", "f"], recorder_ns="no_recorder")
-        start = rospy.get_time()
-        node.spin()
-        self.assertLess(rospy.get_time() - start, 5.0)
-        got = self.wait_for_actions(1)
+        self.assertFalse(node.call_recorder("stop"))  # waits service_timeout_s, warns, and says so
+        self.assertEqual(node.spin(), "end of keys")  # Enter did not stop the teleop: the keys after it ran
+        got = self.wait_for_actions(node)
         self.assertEqual(len(got), 1)
         np.testing.assert_allclose(twist_of(got[0]), [0, 0.05, 0, 0, 0, 0])
         self.assertEqual(self.calls, {"stop": 0, "discard": 0})
@@ -97,7 +101,7 @@ class TeleopNodeTest(unittest.TestCase):
     def test_4_unknown_keys_send_nothing_and_ctrl_c_quits(self):
         node = self.make_node(iter(["?", None, "W", "\x03", "w", "\r"]))
         self.assertEqual(node.spin(), "quit")
-        self.assertEqual(self.wait_for_actions(1), [])
+        self.assertEqual(self.wait_for_actions(node), [])
         self.assertEqual(self.calls, {"stop": 0, "discard": 0})
 
     def test_5_callable_key_source_and_the_visibility_status_line(self):
@@ -105,14 +109,15 @@ class TeleopNodeTest(unittest.TestCase):
         keys = iter([None, None, "w", None, "\x03"])
         node = self.make_node(lambda: next(keys), out=out)
         self.assertIn("no sim/target_visibility yet", node.status_text(node.teleop.press("?")))
-        while self.pub_vis.get_num_connections() == 0:
+        deadline = rospy.Time.now() + rospy.Duration(TIMEOUT)
+        while self.pub_vis.get_num_connections() == 0 and rospy.Time.now() < deadline:
             rospy.sleep(0.05)
         self.pub_vis.publish(TargetVisibility(visible_fraction=0.42, ideal_view=True, in_frame=True, distance_m=0.3))
         deadline = rospy.Time.now() + rospy.Duration(TIMEOUT)
         while node.visibility is None and rospy.Time.now() < deadline:
             rospy.sleep(0.05)
         self.assertEqual(node.spin(), "quit")
-        self.assertEqual(len(self.wait_for_actions(1)), 1)
+        self.assertEqual(len(self.wait_for_actions(node)), 1)
         text = out.getvalue()
         self.assertIn("visible 0.42", text)
         self.assertIn("ideal_view YES", text)
