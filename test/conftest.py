@@ -16,9 +16,10 @@ def sim():
     s.close()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def pepper_scene(sim):
-    """Scene 3 (train split), pepper, medium occlusion, at occluded viewpoint 0."""
+    """Scene 3 (train split), pepper, medium occlusion, at occluded viewpoint 0; reset for each
+    test that asks, since the simulator is shared and other tests reset it to other scenes."""
     return sim.reset(3, SceneConfig(crop="pepper", occlusion="medium"), 0)
 
 
