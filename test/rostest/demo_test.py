@@ -28,10 +28,16 @@ class DemoTest(unittest.TestCase):
         started = time.time()
         summary = cls.out / "summary.json"
         deadline = time.monotonic() + 150
-        while not (summary.is_file() and summary.stat().st_mtime > started) and time.monotonic() < deadline:
+        while time.monotonic() < deadline:
+            if summary.is_file() and summary.stat().st_mtime > started:
+                try:  # demo_node writes summary.json last, after episodes.csv and the pictures
+                    cls.rows, cls.summary = read_results(cls.out)
+                    break
+                except ValueError:  # read while being written: not whole JSON yet
+                    pass
             time.sleep(0.2)
-        time.sleep(0.5)  # summary.json is written after episodes.csv; let it be complete
-        cls.rows, cls.summary = read_results(cls.out)
+        else:
+            raise AssertionError(f"no complete {summary} within 150 s")
 
     def test_1_the_episode_reaches_the_ideal_view_within_50_steps(self):
         self.assertEqual(len(self.rows), 1)

@@ -81,17 +81,19 @@ class DetectorNodeTest(unittest.TestCase):
         empty.header.frame_id = "empty"
         truncated = Image(encoding="rgb8", width=640, height=480, step=1920, data=b"\0" * 100)
         truncated.header.frame_id = "truncated"
-        for m in (bad, empty, truncated):
+        def warned(reason):
+            return any(reason in m.msg for m in self.got.get("rosout", []) if m.name == "/detector_node"
+                       and m.level == Log.WARN)
+        # The node keeps only the newest image: send the next one once it has warned about this one.
+        for m, reason in ((bad, "'mono16' is not a colour image"), (empty, "empty image (0x0)"),
+                          (truncated, "truncated image")):
             self.pub.publish(m)
-            rospy.sleep(0.5)  # the node keeps only the newest image: one at a time
-        rospy.sleep(0.5)
-        self.assertFalse([d for d in self.got.get("detections", []) if d.header.frame_id in ("bad_encoding", "empty", "truncated")])
-        with self.cond:
-            warnings = [m.msg for m in self.got.get("rosout", []) if m.name == "/detector_node" and m.level == Log.WARN]
-        for reason in ("'mono16' is not a colour image", "empty image (0x0)", "truncated image"):
-            self.assertTrue(any(reason in w for w in warnings), (reason, warnings))
+            with self.cond:
+                self.assertTrue(self.cond.wait_for(lambda: warned(reason), timeout=30.0), reason)
         sent, reply = self.send_until("detections", lambda: self.good("after_bad_images"))
         self.assertEqual(reply.header.stamp, sent.header.stamp)
+        # Its answer to the good image came after anything it sent for the bad ones: there was none.
+        self.assertFalse([d for d in self.got.get("detections", []) if d.header.frame_id in ("bad_encoding", "empty", "truncated")])
 
     def test_2_the_target_fruit_is_detected(self):
         sent, reply = self.send_until("detections", lambda: self.good("camera_color_optical_frame"))

@@ -43,16 +43,21 @@ class ReplayTest(unittest.TestCase):
         with rosbag.Bag(str(cls.bag)) as b:
             cls.t_start, cls.t_end = b.get_start_time(), b.get_end_time()
             cls.topics = set(b.get_type_and_topic_info().topics)
-        cls.actions = []
-        rospy.Subscriber("view_planner/action", ViewAction, cls.actions.append, queue_size=100)
+        received = []
+        sub = rospy.Subscriber("view_planner/action", ViewAction, received.append, queue_size=100)
         rospy.wait_for_service("planner/start", timeout=90.0)  # planner_node is up (policy loaded)
         rospy.wait_for_service("play/pause_playback", timeout=90.0)
-        time.sleep(1.0)  # the subscriber above connects before playback starts
+        deadline = time.monotonic() + 30.0
+        while sub.get_num_connections() == 0 and time.monotonic() < deadline:  # before playback starts
+            time.sleep(0.05)
+        assert sub.get_num_connections() > 0, "view_planner/action never connected"
         rospy.ServiceProxy("play/pause_playback", SetBool)(False)
         deadline = time.monotonic() + 60.0  # the bag lasts 2.6 s
         while time.monotonic() < deadline and rospy.Time.now().to_sec() < cls.t_end - 0.15:
             time.sleep(0.1)
-        time.sleep(0.5)
+        # What arrived by the bag's end, in order; an action still in flight is left out rather
+        # than waited for (none of the checks needs the last one).
+        cls.actions = list(received)
 
     def test_1_the_bag_holds_what_the_planner_needs(self):
         for topic in ("/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw", "/tf"):
@@ -81,8 +86,7 @@ class ReplayTest(unittest.TestCase):
         stamps = np.array([a.header.stamp.to_sec() for a in self.actions])
         self.assertTrue(np.all(stamps >= self.t_start - 1e-6), stamps)
         self.assertTrue(np.all(stamps <= self.t_end + 1.0), (stamps, self.t_end))
-        self.assertTrue(np.all(np.diff(stamps) > 0), stamps)
-        self.assertAlmostEqual(float(np.median(np.diff(stamps))), 0.1, delta=0.02)  # 10 Hz in bag time
+        self.assertTrue(np.all(np.diff(stamps) > 0), stamps)  # never two on one stamp (the rate is make bench's)
 
 
 if __name__ == "__main__":
