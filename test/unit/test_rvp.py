@@ -70,15 +70,50 @@ def test_config_rejects_a_map_too_large():
         RvpConfig(voxel_m=0.002, map_size_m=1.0)
 
 
-def test_rvp_through_the_runner_finds_the_ideal_view(sim):
-    """Test scene 1000006 (pepper, its viewpoint 6): a few planned views."""
+class _Only:
+    """Stands in for an object and answers only the attributes given; reading any other fails
+    the test, naming it."""
+
+    def __init__(self, label, **allowed):
+        self._label, self._allowed = label, allowed
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if name not in self._allowed:
+            raise AssertionError(f"the RVP planner read privileged state: {self._label}.{name}")
+        return self._allowed[name]
+
+
+class _OnARealArm:
+    """The planner as it would run on a real arm: at reset it sees the arm's kinematics and the
+    camera's configuration, of the scene only the crop (nominal colour and size) and the seed;
+    never the simulator's world or the fruit's position."""
+
+    def __init__(self, planner):
+        self.planner, self.name = planner, planner.name
+
+    def reset(self, sim, reset):
+        self.planner.reset(_Only("sim", kinematics=sim.kinematics, config=_Only("sim.config", camera=sim.config.camera)),
+                           _Only("reset", scene=_Only("reset.scene", crop=reset.scene.crop, seed=reset.scene.seed)))
+
+    def act(self, obs):
+        return self.planner.act(obs)
+
+    def done(self):
+        return self.planner.done()
+
+
+def test_rvp_through_the_runner_finds_the_ideal_view_with_only_what_a_real_arm_has(sim):
+    """Test scene 1000006 (pepper, its viewpoint 6): a few planned views, the planner kept from
+    the simulator's ground truth (the ACT planner's test does the same)."""
     from harvest_view_planning.collect import CollectSpec
     from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
     from harvest_view_planning.motion import MotionExecutor
     seed, cfg, vp = CollectSpec(episodes=7, seed=0, crop="pepper", split="test").episode_plan(6)
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=300, record_images=False))
     planner = RvpPlanner()
-    ep = runner.run(planner, seed, cfg, vp, 72, wrap_viewpoint=True)
+    ep = runner.run(_OnARealArm(planner), seed, cfg, vp, 72, wrap_viewpoint=True)
     assert ep.success, ep.metadata
     assert planner.views >= 1 and planner.map.roi.any()
     # The ROI estimate lies near the true fruit (never shown to the planner).
