@@ -103,6 +103,10 @@ MUTATIONS = [
              (("src/harvest_view_planning/viewpoints.py", '    if seed < VAL_SEED_OFFSET:\n        return "train"\n'
                '    return "val" if seed < TEST_SEED_OFFSET else "test"', '    return "test"'),),
              ("test/unit/test_closed_loop.py::test_the_validation_split_is_a_reserved_block_disjoint_from_train_and_test",)),
+    Mutation("rvp_peeks_at_the_fruit", "the RVP planner reads the simulator's fruit position at reset",
+             (("src/harvest_view_planning/rvp.py", "reset.scene.crop,\n                       int(reset.scene.seed))",
+               "reset.scene.crop,\n                       int(reset.scene.seed + 0 * reset.scene.target_position[0]))"),),
+             ("test/unit/test_rvp.py::test_rvp_through_the_runner_finds_the_ideal_view_with_only_what_a_real_arm_has",)),
     # ----------------------------------------------------------------- the policy
     Mutation("ensemble_oldest_first", "the temporal ensemble weights the oldest prediction most (the original ACT code)",
              (("src/harvest_view_planning/act/ensembler.py", "w = self.weights[:n]  # (n,)", "w = self.weights[:n][::-1]  # (n,)"),),
