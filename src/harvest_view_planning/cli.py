@@ -513,10 +513,30 @@ def cmd_bench(args) -> int:
     return 0
 
 
+JSON_HELP = "print the result as one JSON object on stdout (progress and messages stay on stderr)"
+
+
+def package_version() -> str:
+    """The version in package.xml (the catkin package's, which setup.py shares)."""
+    import re
+    from importlib import metadata
+    xml = Path(__file__).resolve().parents[2] / "package.xml"
+    if xml.is_file():
+        found = re.search(r"<version>([^<]+)</version>", xml.read_text())
+        if found:
+            return found.group(1).strip()
+    try:
+        return metadata.version("harvest_view_planning")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .config import OCCLUSION_LEVELS
     from .crops import CROP_NAMES
-    p = argparse.ArgumentParser(prog="hvp", description="harvest_view_planning command line")
+    p = argparse.ArgumentParser(prog="hvp", description="harvest_view_planning command line. Exit status: 0 done, "
+                                "1 a run-time error (the message says why), 2 a usage error, 130 interrupted (Ctrl-C)")
+    p.add_argument("--version", action="version", version=f"hvp (harvest_view_planning) {package_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("scene", help="build a seeded scene and write its initial RGB, depth and segmentation PNGs")
@@ -527,18 +547,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--density", type=int, default=None, help="viewpoints on the cap (default from config)")
     s.add_argument("--clutter", action="store_true", help="add background clutter")
     s.add_argument("--out", default="out/scene", help="folder for the PNGs")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("--json", action="store_true", help=JSON_HELP)
     s.set_defaults(func=cmd_scene)
 
     f = sub.add_parser("fk", help="forward kinematics: tool0 and camera poses in base_link")
     f.add_argument("joints", nargs=6, type=float, metavar="J", help="six joint positions, rad")
-    f.add_argument("--json", action="store_true")
+    f.add_argument("--json", action="store_true", help=JSON_HELP)
     f.set_defaults(func=cmd_fk)
 
     k = sub.add_parser("ik", help="inverse kinematics: joints for a camera pose in base_link")
     k.add_argument("pose", nargs=7, type=float, metavar="V", help="X Y Z QX QY QZ QW of camera_color_optical_frame")
     k.add_argument("--seed-joints", nargs=6, type=float, metavar="J", help="start the search here (default: home)")
-    k.add_argument("--json", action="store_true")
+    k.add_argument("--json", action="store_true", help=JSON_HELP)
     k.set_defaults(func=cmd_ik)
 
     d = sub.add_parser("demo", help="the view-planning demo through ROS (launch/demo.launch): pictures, "
@@ -561,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true", help="do not echo roslaunch's output (it is kept in OUT/roslaunch.log)")
     d.add_argument("--in-process", action="store_true",
                    help="no ROS: every crop's initial view (crops.png) and ACT episodes in-process")
-    d.add_argument("--json", action="store_true")
+    d.add_argument("--json", action="store_true", help=JSON_HELP)
     d.set_defaults(func=cmd_demo)
 
     c = sub.add_parser("collect", help="scripted-expert demonstrations on the train split")
@@ -587,20 +607,20 @@ def build_parser() -> argparse.ArgumentParser:
     from .disturbance import DISTURBANCES
     c.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="demonstrate on plants that move (sway, offset, sway+offset; see hvp evaluate)")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--json", action="store_true", help=JSON_HELP)
     c.set_defaults(func=cmd_collect)
 
     ds = sub.add_parser("dataset", help="inspect or convert demonstration data")
     dsub = ds.add_subparsers(dest="dataset_command", required=True)
     di = dsub.add_parser("info", help="episodes, steps, success rate and action statistics")
     di.add_argument("dir")
-    di.add_argument("--json", action="store_true")
+    di.add_argument("--json", action="store_true", help=JSON_HELP)
     di.set_defaults(func=cmd_dataset_info)
     dc = dsub.add_parser("convert", help="recorded bags -> HDF5 training episodes (smoothed actions)")
     dc.add_argument("bags", help="folder of episode bags (a killed recorder's NAME.bag.active is converted from a "
                                  "reindexed copy, marked interrupted; the file itself is never modified)")
     dc.add_argument("--out", required=True)
-    dc.add_argument("--json", action="store_true")
+    dc.add_argument("--json", action="store_true", help=JSON_HELP)
     dc.set_defaults(func=cmd_dataset_convert)
 
     t = sub.add_parser("train", help="train the ACT policy on a demonstration folder")
@@ -663,7 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--ros: published image width (default 128, the in-process size, so that both paths see "
                         "the same pixels; 640 for RealSense-sized frames the planners resize)")
     e.add_argument("--height", type=int, default=96, help="--ros: published image height (default 96)")
-    e.add_argument("--json", action="store_true")
+    e.add_argument("--json", action="store_true", help=JSON_HELP)
     e.set_defaults(func=cmd_evaluate)
 
     ts = sub.add_parser("tune-stop", help="choose an ACT checkpoint's stop rule on validation scenes (one set of "
@@ -676,13 +696,13 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("--out", default="runs/tune_stop", help="folder: rollouts.npz, sweep.json, sweep.md, sweep.png")
     ts.add_argument("--from", dest="rollouts", default=None, metavar="NPZ",
                     help="replay the rules on rollouts recorded before (OUT/rollouts.npz) instead of running")
-    ts.add_argument("--json", action="store_true")
+    ts.add_argument("--json", action="store_true", help=JSON_HELP)
     ts.set_defaults(func=cmd_tune_stop)
 
     b = sub.add_parser("bench", help="timing benchmarks (docs/BENCHMARKS.md)")
     b.add_argument("--write", default=None, help="update this markdown file's generated section")
     b.add_argument("--quick", action="store_true", help="fewer repetitions (smoke test)")
-    b.add_argument("--json", action="store_true")
+    b.add_argument("--json", action="store_true", help=JSON_HELP)
     b.set_defaults(func=cmd_bench)
 
     r = sub.add_parser("report", help="the paper's Table I, per-crop and demos-curve tables and plots, from "
@@ -698,7 +718,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "policy's closed-loop gain")
     r.add_argument("--out", default="docs/RESULTS.md", help="markdown file to write")
     r.add_argument("--images", default="docs/images", help="folder for the PNGs")
-    r.add_argument("--json", action="store_true")
+    r.add_argument("--json", action="store_true", help=JSON_HELP)
     r.set_defaults(func=cmd_report)
 
     st = sub.add_parser("study", help="multi-stage experiments: collect, train, evaluate (resumable)")
@@ -716,7 +736,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="training steps (default 6000, as every published checkpoint here)")
         q.add_argument("--scenes", type=int, default=None, help="test scenes per evaluation (default 100 curve, 50 crops)")
         q.add_argument("--seed", type=int, default=0, help="first train scene and first test scene offset")
-        q.add_argument("--json", action="store_true")
+        q.add_argument("--json", action="store_true", help=JSON_HELP)
     st.set_defaults(func=cmd_study)
 
     from .detector.commands import add_detect_parser
@@ -725,9 +745,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv)  # usage errors exit with 2 (argparse)
     try:
         return args.func(args)
     except HvpError as err:
         print(f"hvp {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return 1
+    except KeyboardInterrupt:
+        print(f"\nhvp {args.command}: interrupted; files finished before the interrupt are complete", file=sys.stderr)
+        return 130

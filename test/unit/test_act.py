@@ -345,7 +345,7 @@ def test_hvp_train_names_and_skips_bad_episode_files_or_refuses_with_strict(tmp_
     metrics = json.loads(out)
     assert sorted(metrics["train_episodes"]) == ["data/episode_0000.hdf5", "data/episode_0004.hdf5"]
     assert [why.split(":")[0] for why in metrics["skipped_files"]] == [str(data / name) for name in bad]
-    assert main(argv + ["--out", str(tmp_path / "strict"), "--strict"]) == 2
+    assert main(argv + ["--out", str(tmp_path / "strict"), "--strict"]) == 1
     err = capsys.readouterr().err
     assert "refused (strict): 3 of 5 episode files are bad" in err and all(str(data / n) in err for n in bad), err
     assert not (tmp_path / "strict").exists()

@@ -24,9 +24,9 @@ def test_hvp_fk_json(capsys):
 
 
 def test_hvp_errors_are_clear(capsys):
-    assert main(["fk", "0", "0", "9", "0", "0", "0"]) == 2
+    assert main(["fk", "0", "0", "9", "0", "0", "0"]) == 1
     assert "outside its limits" in capsys.readouterr().err
-    assert main(["scene", "--seed", "3", "--viewpoint", "500", "--out", "/tmp/hvp-unused"]) == 2
+    assert main(["scene", "--seed", "3", "--viewpoint", "500", "--out", "/tmp/hvp-unused"]) == 1
     assert "index 500 does not exist" in capsys.readouterr().err
 
 
@@ -40,3 +40,50 @@ def test_hvp_ik_json_round_trips_with_fk(capsys):
     assert out["joints"] == pytest.approx([-0.6, -1.9, 2.3, -0.3, 0.9, -1.6], abs=1e-3)
     assert main(["ik", "3", "0", "0", "0", "0", "0", "1", "--json"]) == 1
     assert json.loads(capsys.readouterr().out)["success"] is False
+
+
+def test_exit_status_tells_usage_errors_from_run_time_errors(capsys):
+    with pytest.raises(SystemExit) as usage:
+        main(["evaluate", "--scenes", "many"])  # argparse: a usage error
+    assert usage.value.code == 2
+    assert main(["fk", "0", "0", "9", "0", "0", "0"]) == 1  # a run-time error, with its reason
+    assert "error:" in capsys.readouterr().err
+
+
+def test_version_and_json_help(capsys):
+    import re
+    from pathlib import Path
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    want = re.search(r"<version>([^<]+)</version>", (Path(__file__).parents[2] / "package.xml").read_text()).group(1)
+    assert capsys.readouterr().out.strip() == f"hvp (harvest_view_planning) {want}"
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    assert "one JSON object on stdout" in capsys.readouterr().out
+
+
+def test_ctrl_c_ends_a_long_command_without_a_traceback_and_keeps_finished_files(tmp_path):
+    """SIGINT to hvp collect once its first episode file is written: exit 130, one line, no
+    traceback, and every episode file it finished loads."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from harvest_view_planning.dataset import load_dataset
+    out = tmp_path / "demos"
+    hvp = Path(__file__).parents[2] / "scripts" / "hvp"
+    proc = subprocess.Popen([sys.executable, str(hvp), "collect", "--episodes", "50",
+                             "--out", str(out)], stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    deadline = time.monotonic() + 300
+    while not list(out.glob("episode_*.hdf5")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and "interrupted" in err
+    assert len(load_dataset(out)) >= 1

@@ -54,7 +54,7 @@ def test_evaluating_a_checkpoint_on_its_training_scenes_is_refused(tmp_path, cap
     assert main([*run, "--scenes", "1", "--out", str(tmp_path / "unseen")]) == 0  # scene 1000000: not trained on
     capsys.readouterr()
     for ros in ([], ["--ros"]):
-        assert main([*run, "--scenes", "2", "--out", str(tmp_path / "seen"), *ros]) == 2, ros
+        assert main([*run, "--scenes", "2", "--out", str(tmp_path / "seen"), *ros]) == 1, ros
         err = capsys.readouterr().err
         assert f"scene {TEST_SEED_OFFSET + 1} is in the checkpoint's training data; evaluation refuses it" in err, (ros, err)
 

@@ -110,7 +110,7 @@ def add_detect_parser(sub) -> None:
     d.add_argument("--seed", type=int, default=0, help="first train scene")
     d.add_argument("--views", type=int, default=6, help="camera poses per scene")
     d.add_argument("--out", required=True, help="output .npz file")
-    d.add_argument("--json", action="store_true")
+    d.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     d.set_defaults(func=cmd_detect_data)
 
     t = gs.add_parser("train", help="train the detector (CPU, deterministic for a seed)")
@@ -121,7 +121,7 @@ def add_detect_parser(sub) -> None:
     t.add_argument("--batch-size", type=int, default=None, help="images per step (default 32)")
     t.add_argument("--seed", type=int, default=0, help="seed of the split, sampling and initialisation")
     t.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    t.add_argument("--json", action="store_true")
+    t.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     t.set_defaults(func=cmd_detect_train)
 
     c = gs.add_parser("confidence", help="detector confidence in the target at the initial vs the final viewpoint")
@@ -136,7 +136,7 @@ def add_detect_parser(sub) -> None:
     c.add_argument("--max-steps", type=int, default=50)
     c.add_argument("--min-score", type=float, default=0.05, help="ignore detections scoring below this")
     c.add_argument("--out", default=None, help="folder for episodes.csv, summary.json/.md and the PNGs")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     c.set_defaults(func=cmd_detect_confidence)
 
     i = gs.add_parser("image", help="run the detector on one image file")
@@ -144,6 +144,6 @@ def add_detect_parser(sub) -> None:
     i.add_argument("--model", default=None, help="detector model (default: the shipped one)")
     i.add_argument("--min-score", type=float, default=0.25)
     i.add_argument("--out", default=None, help="write the image with its detections drawn here (PNG)")
-    i.add_argument("--json", action="store_true")
+    i.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     i.set_defaults(func=cmd_detect_image)
 
