@@ -48,44 +48,56 @@ def counts_on_disk(active):
             return {topic: info.message_count for topic, info in bag.get_type_and_topic_info().topics.items()}
 
 
+def record_episode_on_disk(test, name, seed):
+    """Open episode ``name`` on /recorder_node and send it ACTIONS steps (joints, depth, colour,
+    an action each), then colour images until every action is on disk; returns the episode's
+    NAME.bag.active and the node's pid."""
+    bag_dir = Path(rospy.get_param("~bag_dir"))
+    rospy.wait_for_service("recorder/start", timeout=60.0)
+    pubs = {"rgb": rospy.Publisher("camera/color/image_raw", Image, queue_size=100),
+            "depth": rospy.Publisher("camera/aligned_depth_to_color/image_raw", Image, queue_size=100),
+            "joints": rospy.Publisher("joint_states", JointState, queue_size=100),
+            "action": rospy.Publisher("view_planner/action", ViewAction, queue_size=100)}
+    r = rospy.ServiceProxy("recorder/start", StartEpisode)(name=name, **ARGS)
+    test.assertTrue(r.success, r.message)
+    while any(p.get_num_connections() == 0 for p in pubs.values()) and not rospy.is_shutdown():
+        rospy.sleep(0.05)
+    rng = np.random.default_rng(seed)  # noise: LZ4 cannot shrink it below a chunk
+    t0 = rospy.Time.now()
+    for k in range(ACTIONS):
+        stamp = t0 + rospy.Duration(0.1 * k)
+        pubs["joints"].publish(JointState(header=rospy.Header(stamp=stamp), name=list(ARM_JOINTS),
+                                          position=[0.0, -1.5, 1.5, -1.5, -1.5, 0.1 * k]))
+        pubs["depth"].publish(image(stamp, "32FC1", rng.uniform(0.2, 2.0, (H, W)).astype(np.float32)))
+        pubs["rgb"].publish(image(stamp, "rgb8", rng.integers(0, 256, (H, W, 3), dtype=np.uint8)))
+        action = ViewAction(step=k, source="test", duration=0.1)
+        action.header.stamp = stamp
+        action.twist.linear.x = 0.05
+        pubs["action"].publish(action)
+    active = bag_dir / f"{name}.bag.active"
+    k = ACTIONS
+    # Await every action on disk: each further image closes the chunk holding what came before.
+    while counts_on_disk(active).get("/view_planner/action", 0) < ACTIONS and not rospy.is_shutdown():
+        pubs["rgb"].publish(image(t0 + rospy.Duration(0.1 * k), "rgb8",
+                                  rng.integers(0, 256, (H, W, 3), dtype=np.uint8)))
+        k += 1
+    node = rosgraph.Master(rospy.get_name()).lookupNode("/recorder_node")
+    return active, xmlrpc.client.ServerProxy(node).getPid(rospy.get_name())[2]
+
+
+def wait_until_dead(pid):
+    while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
+        rospy.sleep(0.05)  # dead (a zombie until roslaunch reaps it) or gone
+
+
 class RecorderKilledTest(unittest.TestCase):
     def test_a_killed_recorders_active_bag_is_converted_marked_interrupted(self):
         rospy.init_node("recorder_killed_test")
         bag_dir = Path(rospy.get_param("~bag_dir"))
-        rospy.wait_for_service("recorder/start", timeout=60.0)
-        pubs = {"rgb": rospy.Publisher("camera/color/image_raw", Image, queue_size=100),
-                "depth": rospy.Publisher("camera/aligned_depth_to_color/image_raw", Image, queue_size=100),
-                "joints": rospy.Publisher("joint_states", JointState, queue_size=100),
-                "action": rospy.Publisher("view_planner/action", ViewAction, queue_size=100)}
         name = f"killed_{uuid.uuid4().hex[:8]}"
-        r = rospy.ServiceProxy("recorder/start", StartEpisode)(name=name, **ARGS)
-        self.assertTrue(r.success, r.message)
-        while any(p.get_num_connections() == 0 for p in pubs.values()) and not rospy.is_shutdown():
-            rospy.sleep(0.05)
-        rng = np.random.default_rng(0)  # noise: LZ4 cannot shrink it below a chunk
-        t0 = rospy.Time.now()
-        for k in range(ACTIONS):
-            stamp = t0 + rospy.Duration(0.1 * k)
-            pubs["joints"].publish(JointState(header=rospy.Header(stamp=stamp), name=list(ARM_JOINTS),
-                                              position=[0.0, -1.5, 1.5, -1.5, -1.5, 0.1 * k]))
-            pubs["depth"].publish(image(stamp, "32FC1", rng.uniform(0.2, 2.0, (H, W)).astype(np.float32)))
-            pubs["rgb"].publish(image(stamp, "rgb8", rng.integers(0, 256, (H, W, 3), dtype=np.uint8)))
-            action = ViewAction(step=k, source="test", duration=0.1)
-            action.header.stamp = stamp
-            action.twist.linear.x = 0.05
-            pubs["action"].publish(action)
-        active = bag_dir / f"{name}.bag.active"
-        k = ACTIONS
-        # Await every action on disk: each further image closes the chunk holding what came before.
-        while counts_on_disk(active).get("/view_planner/action", 0) < ACTIONS and not rospy.is_shutdown():
-            pubs["rgb"].publish(image(t0 + rospy.Duration(0.1 * k), "rgb8",
-                                      rng.integers(0, 256, (H, W, 3), dtype=np.uint8)))
-            k += 1
-        node = rosgraph.Master(rospy.get_name()).lookupNode("/recorder_node")
-        pid = xmlrpc.client.ServerProxy(node).getPid(rospy.get_name())[2]
+        active, pid = record_episode_on_disk(self, name, seed=0)
         os.kill(pid, signal.SIGKILL)
-        while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
-            rospy.sleep(0.05)  # dead (a zombie until roslaunch reaps it) or gone
+        wait_until_dead(pid)
         self.assertTrue(active.is_file() and not (bag_dir / f"{name}.bag").exists())
         before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in bag_dir.iterdir()}
 
