@@ -107,6 +107,10 @@ MUTATIONS = [
              (("src/harvest_view_planning/rvp.py", "reset.scene.crop,\n                       int(reset.scene.seed))",
                "reset.scene.crop,\n                       int(reset.scene.seed + 0 * reset.scene.target_position[0]))"),),
              ("test/unit/test_rvp.py::test_rvp_through_the_runner_finds_the_ideal_view_with_only_what_a_real_arm_has",)),
+    # ----------------------------------------------------------------- recording (rostest tier: ~5 s)
+    Mutation("recorder_sigint_not_closed", "recorder_node leaves its episode open when stopped with Ctrl-C",
+             (("src/harvest_view_planning/ros/recorder_node.py", "rospy.on_shutdown(self.shutdown)", "pass"),),
+             ("test/rostest/test_rostests.py::test_rostest[recorder_sigint]",)),
     # ----------------------------------------------------------------- the policy
     Mutation("ensemble_oldest_first", "the temporal ensemble weights the oldest prediction most (the original ACT code)",
              (("src/harvest_view_planning/act/ensembler.py", "w = self.weights[:n]  # (n,)", "w = self.weights[:n][::-1]  # (n,)"),),

@@ -49,6 +49,13 @@ def scratch_env(scratch: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(scratch / "src"), env.get("PYTHONPATH", "")])
     env["HVP_ROOT"] = str(scratch)
+    # rostest and roslaunch find the package (launch files, scripts) in the scratch copy only:
+    # not through the catkin workspace either, whose devel space points at the real tree
+    # (Debian's ROS packages are found in /usr/share whatever the paths say).
+    env["ROS_PACKAGE_PATH"] = str(scratch)
+    workspace = str(ROOT / ".catkin_ws")
+    env["CMAKE_PREFIX_PATH"] = os.pathsep.join(p for p in env.get("CMAKE_PREFIX_PATH", "").split(os.pathsep)
+                                               if p and not p.startswith(workspace))
     # A mutation and its restore can leave a source file with the same size and mtime second as
     # the cached bytecode of the other version: never cache, so every run compiles what is there.
     env["PYTHONDONTWRITEBYTECODE"] = "1"
@@ -62,6 +69,11 @@ def check_imports_scratch(scratch: Path, env: dict) -> None:
     if out.returncode != 0 or Path(root).resolve() != scratch.resolve():
         sys.exit(f"mutation: the scratch copy is not what gets imported (package root {root!r}, "
                  f"expected {scratch}): {out.stderr.strip()}")
+    probe = "import rospkg; print(rospkg.RosPack().get_path('harvest_view_planning'))"
+    out = subprocess.run([sys.executable, "-c", probe], cwd=scratch, env=env, capture_output=True, text=True)
+    if out.returncode == 0 and Path(out.stdout.strip()).resolve() != scratch.resolve():
+        sys.exit(f"mutation: roslaunch would find the package at {out.stdout.strip()!r}, not in the scratch copy "
+                 f"{scratch}")
 
 
 def pytest(scratch: Path, env: dict, tests, timeout_s: float) -> tuple[str, float, str]:
