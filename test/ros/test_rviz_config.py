@@ -47,15 +47,17 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    """sim.launch on a private master, with demo_node's Marker topics advertised; yields the
-    master URI and {topic: type} of what is published."""
+    """sim.launch on a private master, with a DemoNode's topics advertised; yields the master URI
+    and {topic: type} of what is published."""
     port = _free_port()
     uri = f"http://127.0.0.1:{port}"
-    log = open(tmp_path_factory.mktemp("rviz") / "roslaunch.log", "w")
+    work = tmp_path_factory.mktemp("rviz")
+    log = open(work / "roslaunch.log", "w")
     env = {**os.environ, "ROS_MASTER_URI": uri, "OMP_NUM_THREADS": "1"}
     launch = subprocess.Popen(["roslaunch", "-p", str(port), "harvest_view_planning", "sim.launch", "width:=320",
                                "height:=240"], env=env, stdout=log, stderr=subprocess.STDOUT)
-    helper = subprocess.Popen(["python", "-c", _PUBLISH_DEMO_TOPICS], env=env, stdout=log, stderr=subprocess.STDOUT)
+    helper = subprocess.Popen(["python", "-c", _PUBLISH_DEMO_TOPICS, str(work / "demo")], env=env, stdout=log,
+                              stderr=subprocess.STDOUT)
     try:
         import rosgraph
         master = rosgraph.Master("/test_rviz_config", master_uri=uri)
@@ -82,13 +84,15 @@ def graph(tmp_path_factory):
         log.close()
 
 
-# Publishes on demo_node's RViz topics with demo_node's types, as it does during an episode.
+# A real DemoNode, built as demo_node's main() builds it but never run: what it advertises (its
+# RViz topics and their types) is what the graph has during a demo.
 _PUBLISH_DEMO_TOPICS = """
-import rospy
-from visualization_msgs.msg import Marker
-from harvest_view_planning.ros.demo_node import PATH_TOPIC, STATUS_TOPIC
-rospy.init_node("fake_demo_node")
-pubs = [rospy.Publisher(t, Marker, queue_size=1, latch=True) for t in (PATH_TOPIC, STATUS_TOPIC)]
+import sys
+import rospy, tf2_ros
+from harvest_view_planning.demo import DemoSpec
+from harvest_view_planning.ros.demo_node import DemoNode, DemoNodeConfig
+rospy.init_node("demo_node")
+node = DemoNode(DemoNodeConfig(out_dir=sys.argv[1]), DemoSpec(), 72, tf2_ros.Buffer())
 rospy.spin()
 """
 
