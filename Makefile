@@ -20,7 +20,8 @@ APT_PACKAGES := python3-rospy python3-rosbag python3-rostest python3-roslaunch p
   python3-tf2-geometry-msgs ros-std-msgs ros-sensor-msgs ros-geometry-msgs python3-std-msgs \
   ros-std-srvs python3-std-srvs ros-trajectory-msgs python3-trajectory-msgs \
   ros-visualization-msgs python3-visualization-msgs python3-message-filters \
-  ros-robot-state-publisher python3-h5py python3-yaml \
+  ros-robot-state-publisher python3-h5py python3-yaml python3-tf2-msgs python3-rosgraph-msgs \
+  rosbash tf2-tools ros-image-view \
   rviz xvfb xauth
 
 CATKIN_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg srv/*.srv)

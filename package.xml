@@ -27,6 +27,9 @@
   <exec_depend>rospy</exec_depend>
   <exec_depend>rosbag</exec_depend>
   <exec_depend>tf2_ros</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>roslaunch</exec_depend>
   <exec_depend>cv_bridge</exec_depend>
   <exec_depend>message_filters</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>
@@ -35,8 +38,11 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-h5py</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- optional: rviz (launch/rviz.launch; the demo runs without it), image_view to watch the camera -->
 
   <test_depend>rostest</test_depend>
-  <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>rosgraph</test_depend>
   <test_depend>python3-pytest</test_depend>
 </package>

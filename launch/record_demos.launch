@@ -5,7 +5,7 @@
 
   By hand (teleop): the recorder drives the scenes, Enter ends an episode, Backspace discards it:
     ./env.sh roslaunch harvest_view_planning record_demos.launch demonstrator:=teleop bag_dir:=$PWD/demos/bags
-  (watch the camera with `rqt_image_view /camera/color/image_raw` or RViz; if the keyboard does not
+  (watch the camera with `/usr/lib/image_view/image_view image:=/camera/color/image_raw` or RViz; if the keyboard does not
   reach the teleop node, start it in its own terminal with `./env.sh teleop`), then convert the
   bags with `hvp dataset convert demos/bags` and its out option (see the README).
   Scripted: `hvp collect` with its ros option launches this file with demonstrator:=expert auto:=false.

@@ -8,7 +8,7 @@
     roslaunch harvest_view_planning teleop.launch
     (or: rosrun harvest_view_planning teleop)
 
-  Watch the camera image with `rqt_image_view /camera/color/image_raw`, or in RViz.
+  Watch the camera image with `/usr/lib/image_view/image_view image:=/camera/color/image_raw`, or in RViz.
 -->
 <launch>
   <arg name="config" default="$(find harvest_view_planning)/config/teleop.yaml" doc="teleop parameter file (step sizes, speed scale, recorder)"/>
