@@ -17,7 +17,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from harvest_view_planning.geometry import rotation_angle
 from harvest_view_planning.kinematics import Kinematics
-from harvest_view_planning.motion import MotionLimits, compose_view_action
+from harvest_view_planning.motion import MotionLimits, QueueConfig, compose_view_action
 from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as cv
@@ -72,8 +72,17 @@ class IkNodeTest(unittest.TestCase):
         msg = rospy.wait_for_message("joint_states", JointState, timeout=TIMEOUT)
         return np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
 
+    def settled_after(self, statuses):
+        """Wait until the arm is at rest in joint_states stamped after the planned end of any
+        motion these verdicts started (from rest a motion starts start_lead_s after its verdict
+        and lasts trajectory_duration_s; a refused one has none)."""
+        lead = QueueConfig().start_lead_s
+        ends = [s.header.stamp.to_sec() + lead + s.trajectory_duration_s + 0.02 for s in statuses]
+        return self.wait_still(max([rospy.Time.now().to_sec() - 0.1] + ends))
+
     def test_1_a_stream_of_actions_lands_on_the_composed_pose(self):
-        rospy.sleep(1.0)
+        self.settled_after(self.statuses)  # whatever earlier tests sent is over
+        del self.statuses[:]
         start = self.camera_pose()
         rng = np.random.default_rng(7)
         twists = [np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.25, 0.25, 3)]) for _ in range(12)]
@@ -83,7 +92,9 @@ class IkNodeTest(unittest.TestCase):
             self.send(tw, 0.1, step=k)
             expected = compose_view_action(expected, tw, 0.1)
             rate.sleep()
-        rospy.sleep(1.5)  # let the last motion finish and tf catch up
+        mine = lambda: [s for s in self.statuses if s.source == "test"]  # noqa: E731
+        wait_until(lambda: len(mine()) >= 12, what="12 IkStatus")
+        self.settled_after(mine())  # the last motion over: tf has the pose it ends at
         got = self.camera_pose()
         self.assertLess(np.linalg.norm(got[:3, 3] - expected[:3, 3]), 0.002)
         angle = math.acos(np.clip((np.trace(got[:3, :3].T @ expected[:3, :3]) - 1) / 2, -1, 1))
@@ -92,7 +103,7 @@ class IkNodeTest(unittest.TestCase):
         self.assertGreaterEqual(len(ok), 12)
 
     def test_2_bad_actions_are_refused_and_the_arm_holds(self):
-        rospy.sleep(1.0)
+        self.settled_after(self.statuses)  # whatever earlier tests sent is over
         q0 = self.joints()
         del self.statuses[:]
         now = rospy.Time.now()
@@ -112,8 +123,8 @@ class IkNodeTest(unittest.TestCase):
                            (105, "unknown frame_id"), (106, "duration"), (107, "implausibly fast")]:
             self.assertFalse(verdicts[step].success)
             self.assertIn(word, verdicts[step].reason)
-        rospy.sleep(0.5)
-        np.testing.assert_allclose(self.joints(), q0, atol=1e-9)
+        self.settled_after(verdicts.values())
+        np.testing.assert_allclose(self.joint_log[-1][1], q0, atol=1e-9)
 
     def test_3_overspeed_is_clamped_not_refused(self):
         del self.statuses[:]
@@ -138,7 +149,7 @@ class IkNodeTest(unittest.TestCase):
         self.assertGreaterEqual(status.header.stamp, sent)  # it ran once the clock had reached the stamp
 
     def test_4_solve_service(self):
-        rospy.sleep(0.5)
+        self.settled_after(self.statuses)  # whatever earlier tests sent is over
         pose = PoseStamped()
         pose.header.frame_id = "base_link"
         pose.pose = cv.pose_to_msg(self.camera_pose())
