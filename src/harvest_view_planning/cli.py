@@ -240,7 +240,10 @@ def cmd_collect(args) -> int:
         from .ros.collect_ros import collect_ros
         summary = collect_ros(spec)
     else:
-        summary = collect(spec)
+        write_bag = None
+        if spec.bags:
+            from .ros.bags import write_episode_bag as write_bag  # the ROS edge, handed to the core
+        summary = collect(spec, write_bag=write_bag)
     if args.json:
         _print_json(summary)
     else:

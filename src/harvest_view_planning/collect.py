@@ -24,7 +24,7 @@ import numpy as np
 from .config import OCCLUSION_LEVELS, SceneConfig
 from .crops import CROP_NAMES
 from .dataset import write_episode
-from .errors import SceneError
+from .errors import HvpError, SceneError
 from .viewpoints import scene_seed
 
 
@@ -115,8 +115,9 @@ class NoisyExpert:
         return out
 
 
-def collect(spec: CollectSpec, progress: bool = True) -> dict:
-    """Run the expert in-process over ``spec.episodes`` episodes; returns the summary."""
+def collect(spec: CollectSpec, progress: bool = True, write_bag=None) -> dict:
+    """Run the expert in-process over ``spec.episodes`` episodes; returns the summary.
+    ``write_bag(path, episode, vfov_deg)`` writes each episode's rosbag when ``spec.bags``."""
     import sys
 
     from tqdm import tqdm
@@ -130,9 +131,11 @@ def collect(spec: CollectSpec, progress: bool = True) -> dict:
                            RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps))
     expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth))
     noisy = NoisyExpert(expert, spec.noise, spec.seed) if spec.noise > 0 else None
-    write_bag = None
-    if spec.bags:
-        from .ros.bags import write_episode_bag as write_bag
+    if spec.bags and write_bag is None:
+        raise HvpError("bags were asked for but no bag writer was given (the command line passes "
+                       "ros.bags.write_episode_bag; the core does not import the ROS edge)")
+    if not spec.bags:
+        write_bag = None
     t0 = time.perf_counter()
     rows = []
     bar = tqdm(range(spec.episodes), desc="collect", unit="ep", file=sys.stderr, disable=not progress)

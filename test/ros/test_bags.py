@@ -82,3 +82,21 @@ def test_an_unclosed_active_bag_is_converted_from_a_reindexed_copy_marked_interr
     assert m["interrupted"] and not m["success"] and m["recovered_from"] == "b_killed.bag.active", m
     assert 2 <= recovered.length < good.length  # the chunks written before the kill
     np.testing.assert_array_equal(recovered.images[:-1], good.images[: recovered.length - 1])
+
+
+def test_hvp_collect_bags_writes_one_bag_per_episode_matching_its_hdf5(tmp_path):
+    """The command line hands the ROS edge's bag writer to the core's collect (which never imports
+    ros/): one bag per episode, the same frames and actions as the HDF5 beside it."""
+    assert main(["collect", "--episodes", "1", "--seed", "5", "--bags", "--out", str(tmp_path)]) == 0
+    from harvest_view_planning.dataset import uint16_to_rgbd
+    ep = load_episode(tmp_path / "episode_0000.hdf5")
+    back = read_episode_bag(tmp_path / "bags" / "episode_0000.bag")
+    assert back.length == ep.length and ep.metadata["success"]
+    np.testing.assert_array_equal(back.rgb, uint16_to_rgbd(ep.images)[0])
+
+
+def test_collect_refuses_bags_without_a_writer(tmp_path):
+    from harvest_view_planning.collect import CollectSpec, collect
+    from harvest_view_planning.errors import HvpError
+    with pytest.raises(HvpError, match="no bag writer"):
+        collect(CollectSpec(episodes=1, out=tmp_path, bags=True), progress=False)
