@@ -60,7 +60,11 @@ class SimNodeTest(unittest.TestCase):
         self.assertGreater(np.nanmin(d), 0.09)
 
     def test_2_visibility_ground_truth_is_occluded_at_start(self):
+        # The launch's scene, built again here, so that this test does not depend on running first.
+        self.assertTrue(self.reset(seed=1000001, crop="pepper", occlusion="medium", viewpoint=0, density=0).success)
         vis = wait("sim/target_visibility", TargetVisibility)
+        while vis.scene_seed != 1000001:  # one published before the reset
+            vis = wait("sim/target_visibility", TargetVisibility)
         self.assertEqual(vis.scene_seed, 1000001)
         self.assertLess(vis.visible_fraction, 0.6)
         self.assertFalse(vis.ideal_view)
@@ -195,11 +199,15 @@ class SimNodeTest(unittest.TestCase):
     def test_5_bad_trajectories_do_not_move_the_arm(self):
         rospy.sleep(0.5)
         q0 = self._joints()
-        self._send([float("nan")] * 6)
-        self._send(q0 + np.array([0, 0, 5.0, 0, 0, 0]))
-        self._send(q0[:5] + 0.1, names=ARM_JOINTS[:5])
-        self._send(q0 + 0.1, names=["bogus"] + list(ARM_JOINTS[1:]))
-        rospy.sleep(1.0)
+        before = len([m for m in self.log if "trajectory rejected" in m])
+        bad = [([float("nan")] * 6, None), (q0 + np.array([0, 0, 5.0, 0, 0, 0]), None),
+               (q0[:5] + 0.1, ARM_JOINTS[:5]), (q0 + 0.1, ["bogus"] + list(ARM_JOINTS[1:]))]
+        for k, (positions, names) in enumerate(bad):
+            # one at a time, each awaited: a dropped message must not pass for a refused one
+            kw = {"names": names} if names is not None else {}
+            self._send(positions, **kw)
+            self._wait_for(lambda: len([m for m in self.log if "trajectory rejected" in m]) >= before + k + 1,
+                           f"the rejection of bad trajectory {k}")
         np.testing.assert_allclose(self._joints(), q0, atol=1e-9)
         self.assertTrue(rospy.wait_for_message("camera/color/image_raw", Image, timeout=TIMEOUT))  # still running
 
