@@ -1,6 +1,6 @@
 # ik_node parameters; the same limits apply to the in-process episode runner (MotionLimits).
-base_frame: base_link
-camera_frame: camera_color_optical_frame
+base_frame: base_link                    # the chain IK solves, read from robot_description (the packaged
+camera_frame: camera_color_optical_frame  # URDF when there is none); tf is looked up along it
 log_period_s: 10.0             # a repeating refusal is logged once, then counted once per this period
 await_clock_s: 0.2             # a ViewAction stamped up to this far ahead of ik_node's clock waits for it (clock skew
                                # between nodes on /clock); further ahead than that, limits/max_future_s refuses it

@@ -6,6 +6,8 @@
   joint_trajectory_controller: trajectories are stamped and list every queued waypoint ahead).
   Actions run back to back in time, so the camera never exceeds the speed limits below whatever
   the command rate; config/ik.yaml's queue section says how many may wait and which are dropped.
+  Its kinematics come from robot_description (the one robot_state_publisher turns into tf: a
+  calibrated camera mount is the one IK solves for), the packaged URDF when there is none.
 
   ik_node respawns: it keeps no state an episode needs (a fresh one reads joint_states and tf;
   the controller finishes the last trajectory it was sent, within the limits, and holds). An

@@ -1,7 +1,8 @@
 """Forward and inverse kinematics of the camera on the UR5e with PyKDL.
 
-The KDL chain is built from the project's URDF by :mod:`robot` (kdl_parser_py is not in Debian),
-from ``base_link`` to ``camera_color_optical_frame``. Inverse kinematics uses KDL's
+The KDL chain is built from a URDF by :mod:`robot` (kdl_parser_py is not in Debian), from
+``base_link`` to ``camera_color_optical_frame``: the project's, or a lab's ``robot_description``
+(:func:`kinematics_from_description`). Inverse kinematics uses KDL's
 Levenberg-Marquardt solver seeded with the current joints, then seeded random restarts when it
 fails; joint values are wrapped by 2 pi towards the seed inside the limits, and the solution
 closest to the seed wins. A solution that moves any joint more than ``max_joint_step_rad`` is
@@ -10,14 +11,14 @@ rejected as a swing.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import PyKDL as kdl
 
 from .errors import KinematicsError
 from .geometry import rotation_angle
-from .robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, Joint, RobotModel, default_robot
+from .robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, Joint, RobotModel, default_robot, robot_from_description
 
 
 @dataclass
@@ -198,3 +199,14 @@ class Kinematics:
                             f"swing: nearest solution moves a joint {best_dist:.3f} rad > {max_joint_step_rad:.3f} rad",
                             attempts)
         return IkResult(True, best, pos_err, rot_err, elapsed, "", attempts)
+
+
+def kinematics_from_description(urdf_xml: str | None, base_frame: str = BASE_FRAME, tip_frame: str = CAMERA_FRAME,
+                                config: IkConfig | None = None) -> tuple[RobotModel, Kinematics]:
+    """The robot a ``robot_description`` (URDF text; ``None`` = the packaged model) describes and
+    the kinematics of its chain ``base_frame -> tip_frame``, whatever frames ``config`` names.
+
+    Raises UrdfError naming a frame the description lacks, KinematicsError when the chain does
+    not run through the six arm joints."""
+    robot = robot_from_description(urdf_xml)
+    return robot, Kinematics(robot, replace(config or IkConfig(), base_frame=base_frame, tip_frame=tip_frame))

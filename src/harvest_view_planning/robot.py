@@ -97,8 +97,10 @@ class RobotModel:
 
     def chain(self, base: str, tip: str) -> list[Joint]:
         """Joints from ``base`` down to ``tip`` (tip must be a descendant of base)."""
-        if tip not in self.links or base not in self.links:
-            raise UrdfError(f"unknown link in chain {base!r} -> {tip!r}")
+        for frame in (base, tip):
+            if frame not in self.links:
+                raise UrdfError(f"the robot description {self.name!r} has no link {frame!r} "
+                                f"(wanted the chain {base!r} -> {tip!r}; its links: {', '.join(self.links)})")
         out: list[Joint] = []
         link = tip
         while link != base:
@@ -195,6 +197,15 @@ def dh_fk(q: np.ndarray, a=UR5E_DH_A, d=UR5E_DH_D, alpha=UR5E_DH_ALPHA) -> np.nd
 
 
 _DEFAULT_MODEL: RobotModel | None = None
+
+
+def robot_from_description(urdf_xml: str | None) -> RobotModel:
+    """The robot a ``robot_description`` describes (URDF text), or the packaged UR5e + camera
+    model when there is none (``None`` or blank): what the nodes build their kinematics from, so
+    a lab's calibrated camera mount is the one IK uses. Raises UrdfError naming what is wrong."""
+    if urdf_xml is None or not urdf_xml.strip():
+        return default_robot()
+    return RobotModel.from_urdf_string(urdf_xml)
 
 
 def default_robot() -> RobotModel:

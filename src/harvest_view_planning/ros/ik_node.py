@@ -9,6 +9,12 @@ camera's speed limits and the joints' velocity limits. Each verdict goes out on
 ``view_planner/ik_status`` (IkStatus, with the running count of dropped actions). Service
 ``ik_node/solve`` (SolveIK) solves a given camera pose without moving anything.
 
+The kinematics (chain ``base_frame -> camera_frame``, joint limits, the rigid frames' offsets)
+come from ``robot_description`` (searched from the node's namespace upwards), the one
+robot_state_publisher turns into tf, so a calibrated camera mount is the one IK solves for; the
+packaged URDF stands in when the parameter does not exist. A description without the chain
+stops start-up with a message naming the missing frame.
+
 Actions run back to back in time: one that arrives while the queued motion is under way starts
 where and when that motion ends, so a stream of actions integrates exactly and a burst cannot
 make the camera faster than the limits; one that would wait more than ``queue/max_queue_s`` is
@@ -30,14 +36,14 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.srv import SolveIK, SolveIKResponse
 
-from ..config import ConfigError
+from ..config import ConfigError, from_dict
 from ..errors import HvpError
-from ..kinematics import IkConfig, Kinematics
+from ..kinematics import IkConfig
 from ..lograte import ReasonLog
 from ..motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
-from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, default_robot
+from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as cv
-from .params import private_params, section
+from .params import kinematics_from_param, private_params, section
 
 
 @dataclass
@@ -54,6 +60,13 @@ class IkNodeConfig:
     await_clock_s: float = 0.2
 
     def __post_init__(self):
+        # One chain for IK, tf and the twists' frame: base_frame -> camera_frame.
+        if (self.ik.base_frame, self.ik.tip_frame) != (self.base_frame, self.camera_frame):
+            raise ConfigError(f"ik/base_frame, ik/tip_frame ({self.ik.base_frame}, {self.ik.tip_frame}) differ from "
+                              f"base_frame, camera_frame ({self.base_frame}, {self.camera_frame}): set only the latter")
+        if self.limits.camera_frame != self.camera_frame:
+            raise ConfigError(f"limits/camera_frame {self.limits.camera_frame!r} differs from camera_frame "
+                              f"{self.camera_frame!r}: set only the latter")
         if not self.log_period_s > 0:
             raise ConfigError(f"log_period_s must be > 0, got {self.log_period_s}")
         if not 0 <= self.await_clock_s <= 1.0:
@@ -61,9 +74,11 @@ class IkNodeConfig:
 
     @classmethod
     def from_params(cls, params: dict) -> "IkNodeConfig":
-        return cls(base_frame=params.get("base_frame", BASE_FRAME), camera_frame=params.get("camera_frame", CAMERA_FRAME),
-                   limits=section(params, "limits", MotionLimits), queue=section(params, "queue", QueueConfig),
-                   ik=section(params, "ik", IkConfig), log_period_s=float(params.get("log_period_s", 10.0)),
+        base, camera = params.get("base_frame", BASE_FRAME), params.get("camera_frame", CAMERA_FRAME)
+        ik = from_dict(IkConfig, {"base_frame": base, "tip_frame": camera, **(params.get("ik") or {})})
+        limits = from_dict(MotionLimits, {"camera_frame": camera, **(params.get("limits") or {})})
+        return cls(base_frame=base, camera_frame=camera, limits=limits, queue=section(params, "queue", QueueConfig),
+                   ik=ik, log_period_s=float(params.get("log_period_s", 10.0)),
                    await_clock_s=float(params.get("await_clock_s", 0.2)))
 
 
@@ -195,11 +210,12 @@ def main() -> None:
     rospy.init_node("ik_node")
     try:
         config = IkNodeConfig.from_params(private_params())
-        robot = default_robot()
-        executor = MotionExecutor(Kinematics(robot, config.ik), config.limits, robot)
+        robot, kinematics, source = kinematics_from_param(config.base_frame, config.camera_frame, config.ik)
+        executor = MotionExecutor(kinematics, config.limits, robot)
     except HvpError as err:
         rospy.logfatal("ik_node: cannot start: %s", err)
         raise SystemExit(1)
+    rospy.loginfo("ik_node: kinematics %s -> %s from %s", config.base_frame, config.camera_frame, source)
     buffer = tf2_ros.Buffer()
     tf2_ros.TransformListener(buffer)
     IkNode(config, executor, buffer)

@@ -5,7 +5,9 @@ a RealSense's ``/camera/color/image_raw`` and ``/camera/aligned_depth_to_color/i
 depth in mm is converted), and tf ``base_frame -> camera_frame`` for the pose change Δp between
 steps. The RVP-style planner (``planner:=rvp``) also reads ``camera/color/camera_info`` (its
 intrinsics), ``joint_states`` (the arm's joints, for its IK checks) and ``view_planner/ik_status``
-(a refused step makes it look and plan again); it looks for the fruit colour and size of the
+(a refused step makes it look and plan again), and builds its IK from ``robot_description`` (the packaged
+URDF when there is none; a description without ``base_frame -> camera_frame`` stops start-up
+naming the frame); it looks for the fruit colour and size of the
 ``crop`` parameter, which ``view_planner/episode/crop`` overrides per episode (demo_node sets it,
 with ``view_planner/episode/seed`` for its frontier sampling). Output: ViewAction on ``view_planner/action``; its state on ``view_planner/state``
 (PlannerState). Services ``planner/start``, ``planner/stop``, ``planner/reset``
@@ -380,22 +382,21 @@ def build_planner(config: PlannerNodeConfig):
 
 
 def main() -> None:
-    from .params import private_params
+    from .params import kinematics_from_param, private_params
     rospy.init_node("planner_node")
     params = private_params()
+    kinematics = None
     try:
         config = PlannerNodeConfig(**{k: v for k, v in params.items() if k in PlannerNodeConfig.__dataclass_fields__})
         planner = build_planner(config)
+        if hasattr(planner, "begin"):  # rvp: IK for its reachability checks, on the arm tf describes
+            _, kinematics, source = kinematics_from_param(config.base_frame, config.camera_frame)
+            rospy.loginfo("planner_node: kinematics %s -> %s from %s", config.base_frame, config.camera_frame, source)
     except HvpError as err:
         rospy.logfatal("planner_node: cannot start: %s", err)
         raise SystemExit(1)
     buffer = tf2_ros.Buffer()
     tf2_ros.TransformListener(buffer)
-    kinematics = None
-    if hasattr(planner, "begin"):
-        from ..kinematics import Kinematics
-        from ..robot import default_robot
-        kinematics = Kinematics(default_robot())
     node = PlannerNode(config, planner, buffer, kinematics)
     rospy.loginfo("planner_node: %s planner at %.1f Hz%s", config.planner, config.rate_hz,
                   " (autostart)" if config.autostart else "; call planner/start")
