@@ -9,7 +9,8 @@
   DH formula gives base -> tool0. Joint limits +-2 pi (elbow +-pi), velocity limits 3.14 rad/s.
   The arm stands on a 0.70 m pedestal in `world` so the plant in front of it is within reach.
   camera_link follows realsense2_camera (x forward, y left, z up) and looks along tool0's z;
-  camera_color_optical_frame is z forward, x right, y down (REP 103).
+  camera_color_frame (the colour sensor, 15 mm along camera_link's y) is oriented as camera_link,
+  and camera_color_optical_frame below it is z forward, x right, y down (REP 103), as the driver's.
   Geometry is simple primitives: enough for RViz and for PyBullet, nothing to download.
 -->
 <robot name="ur5e_camera">
@@ -233,10 +234,20 @@
     </collision>
     <inertial><mass value="0.072"/><inertia ixx="0.00005" ixy="0" ixz="0" iyy="0.00001" iyz="0" izz="0.00005"/></inertial>
   </link>
-  <joint name="camera_color_optical_joint" type="fixed">
+  <!-- realsense2_camera's tree below camera_link: camera_color_frame (the colour sensor, oriented
+       as camera_link) -> camera_color_optical_frame. ik_node and planner_node need the chain down
+       to the optical frame in robot_description, so with a real camera keep these two here and
+       start the driver with publish_tf:=false (README, "On a real UR5e and RealSense D435"). -->
+  <joint name="camera_color_joint" type="fixed">
     <parent link="camera_link"/>
+    <child link="camera_color_frame"/>
+    <origin xyz="0 0.015 0" rpy="0 0 0"/>
+  </joint>
+  <link name="camera_color_frame"/>
+  <joint name="camera_color_optical_joint" type="fixed">
+    <parent link="camera_color_frame"/>
     <child link="camera_color_optical_frame"/>
-    <origin xyz="0 0.015 0" rpy="-1.570796326794897 0 -1.570796326794897"/>
+    <origin xyz="0 0 0" rpy="-1.570796326794897 0 -1.570796326794897"/>
   </joint>
   <link name="camera_color_optical_frame"/>
 </robot>

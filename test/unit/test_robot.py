@@ -38,6 +38,22 @@ def test_optical_frame_looks_along_tool0_z_with_x_right_y_down():
     np.testing.assert_allclose(t_link_cam[:3, :3], [[0, 0, 1], [-1, 0, 0], [0, -1, 0]], atol=1e-12)
 
 
+def test_camera_frames_follow_realsense2_camera():
+    """camera_link -> camera_color_frame -> camera_color_optical_frame, as the driver publishes
+    them (one parent each when its tf runs next to a description without them): the colour frame
+    oriented as camera_link, 15 mm along its y; the optical frame only rotated. The optical frame
+    sits where it sat before camera_color_frame existed (tool0 -> optical pinned)."""
+    robot = default_robot()
+    assert [j.child for j in robot.chain("camera_link", CAMERA_FRAME)] == ["camera_color_frame", CAMERA_FRAME]
+    t_link_color = robot.fk(np.zeros(6), "camera_color_frame", base="camera_link")
+    np.testing.assert_allclose(t_link_color, [[1, 0, 0, 0], [0, 1, 0, 0.015], [0, 0, 1, 0], [0, 0, 0, 1]], atol=1e-15)
+    t_color_optical = robot.fk(np.zeros(6), CAMERA_FRAME, base="camera_color_frame")
+    np.testing.assert_allclose(t_color_optical[:3, 3], 0, atol=1e-15)
+    np.testing.assert_allclose(t_color_optical[:3, :3], [[0, 0, 1], [-1, 0, 0], [0, -1, 0]], atol=1e-15)
+    np.testing.assert_allclose(robot.fk(np.zeros(6), CAMERA_FRAME, base=TOOL_FRAME),
+                               [[0, 1, 0, 0], [-1, 0, 0, 0.015], [0, 0, 1, 0.035], [0, 0, 0, 1]], atol=1e-15)
+
+
 def test_kdl_chain_agrees_with_urdf_fk():
     robot = default_robot()
     kin = Kinematics(robot)
