@@ -16,15 +16,19 @@ class RandomPlanner:
         self.seed = seed
         self.limits = limits or MotionLimits()
         self.inertia = inertia
-        self._episode = 0
+        self._episode = 0  # episodes that have acted: the k-th draws from rng (seed, k)
         self.reset(None, None)
 
     def reset(self, sim, reset) -> None:
-        self._rng = np.random.default_rng([self.seed, self._episode])
-        self._episode += 1
+        """Start an episode. Resets before its first action do not count twice, so planner_node
+        (reset, then start) and the in-process runner draw the same walk for the same episode."""
+        self._rng = None
         self._twist = np.zeros(6)
 
     def act(self, obs) -> np.ndarray:
+        if self._rng is None:
+            self._rng = np.random.default_rng([self.seed, self._episode])
+            self._episode += 1
         noise = self._rng.normal(0.0, 1.0, 6)
         self._twist = self.inertia * self._twist + (1 - self.inertia) * noise
         v = self._twist[:3] / max(np.linalg.norm(self._twist[:3]), 1e-9) * 0.5 * self.limits.max_linear_speed_mps

@@ -19,10 +19,17 @@ def _both(planner, tmp_path, seed=0):
 def test_random_walk_follows_the_same_path_in_process_and_through_ros(tmp_path):
     """The random walk ignores images: both paths send the same twists, so the camera paths
     must nearly coincide (the ROS path differs only by message timing at the IK node)."""
+    import numpy as np
     a, b, _, _ = _both("random", tmp_path)
     assert (a["seed"], a["viewpoint"], a["success"], a["steps"]) == (b["seed"], b["viewpoint"], b["success"], b["steps"])
-    assert b["path_length_m"] == pytest.approx(a["path_length_m"], rel=0.15)
     assert b["initial_visible_fraction"] == pytest.approx(a["initial_visible_fraction"], abs=0.02)
+    # The camera paths themselves, step by step (base_link), not just their lengths.
+    with np.load(tmp_path / "inproc" / "trajectories.npz") as za, np.load(tmp_path / "ros" / "trajectories.npz") as zb:
+        key = f"camera_{a['seed']}"
+        pa, pb = za[key], zb[key]
+        np.testing.assert_allclose(za[f"target_{a['seed']}"], zb[f"target_{a['seed']}"], atol=1e-6)
+    assert len(pa) == len(pb)
+    assert np.max(np.linalg.norm(pa - pb, axis=1)) < 0.01  # within 1 cm at every step
 
 
 def test_act_reaches_the_ideal_view_in_process_and_through_ros(tmp_path):

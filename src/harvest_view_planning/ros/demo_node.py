@@ -403,6 +403,11 @@ class DemoNode:
         if not rows:
             raise HvpError("shut down before the first episode ended")
         plot = trajectory_plot(traces, self.out / "trajectories.png")
+        # The camera's path per step and the fruit, in base_link: what hvp evaluate writes in-process.
+        np.savez_compressed(self.out / "trajectories.npz", **{
+            key: value for t in traces if t.camera_pose for key, value in (
+                (f"camera_{t.seed}", np.array([p[:3, 3] for p in t.camera_pose], np.float32)),
+                *(((f"target_{t.seed}", np.asarray(t.target_position, float)),) if t.target_position is not None else ()))})
         summary = {"planner": rows[0]["planner"], "checkpoint": self.config.checkpoint or None,
                    "density": self.density, "run_on": self._run_on, **summarise(rows), "wall_time_s": round(time.perf_counter() - t0, 1),
                    "ros": True, "out": str(self.out),
