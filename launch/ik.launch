@@ -19,6 +19,9 @@
   <arg name="max_linear_speed" default="0.10" doc="camera speed limit, m/s"/>
   <arg name="max_angular_speed" default="0.5" doc="camera angular speed limit, rad/s"/>
   <arg name="command_topic" default="arm_controller/command" doc="where joint trajectories go"/>
+  <arg name="use_sim_time" default="keep" doc="true: every node follows /clock (a simulator, or a bag played with rosbag play --clock: replay.launch sets it); false: wall time (a real arm); keep: leave /use_sim_time as it is (sim.launch sets it true, so demo.launch keeps it)"/>
+
+  <param if="$(eval arg('use_sim_time') != 'keep')" name="/use_sim_time" type="bool" value="$(arg use_sim_time)"/>
 
   <node name="ik_node" pkg="harvest_view_planning" type="ik_node" output="screen" respawn="true" respawn_delay="1">
     <rosparam command="load" file="$(arg config)"/>

@@ -24,6 +24,9 @@
   <arg name="image_height" default="0" doc="the camera's image height (with image_width)"/>
   <arg name="ik_timeout" default="1.0" doc="wall seconds an action may wait for ik_node's IkStatus before the episode ends as a fault (wall time: under real_time_factor 0 simulated time outruns ik_node's answers); 0 = do not watch (no ik_node, e.g. a bag replay)"/>
   <arg name="required" default="false" doc="end the whole launch when planner_node exits (e.g. it cannot load its checkpoint)"/>
+  <arg name="use_sim_time" default="keep" doc="true: every node follows /clock (a simulator, or a bag played with rosbag play --clock: replay.launch sets it); false: wall time (a real arm); keep: leave /use_sim_time as it is (sim.launch sets it true, so demo.launch keeps it)"/>
+
+  <param if="$(eval arg('use_sim_time') != 'keep')" name="/use_sim_time" type="bool" value="$(arg use_sim_time)"/>
 
   <node name="planner_node" pkg="harvest_view_planning" type="planner_node" output="screen" required="$(arg required)">
     <param name="planner" value="$(arg planner)"/>

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest: a demonstration bag played with --clock drives planner_node (no simulator)."""
+"""rostest: replay.launch plays a demonstration bag with --clock into planner_node (no simulator)."""
 import time
 import unittest
 from pathlib import Path
@@ -12,34 +12,12 @@ from std_srvs.srv import SetBool
 
 from harvest_view_planning.msg import ViewAction
 
-SCENE, VIEWPOINT = 11, 0  # train scene 11, pepper, light: the expert reaches the ideal view in 26 steps (2.6 s)
-
-
-def write_demonstration(path: Path) -> Path:
-    """One scripted-expert episode, in-process and deterministic, as a recorder-format bag."""
-    from harvest_view_planning.config import SceneConfig
-    from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
-    from harvest_view_planning.expert import ScriptedExpert
-    from harvest_view_planning.motion import MotionExecutor
-    from harvest_view_planning.ros.bags import write_episode_bag
-    from harvest_view_planning.sim import Simulator
-    sim = Simulator()
-    try:
-        runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))
-        ep = runner.run(ScriptedExpert(), SCENE, SceneConfig(crop="pepper", occlusion="light"), viewpoint=VIEWPOINT,
-                        demonstrator="expert")
-        return write_episode_bag(path, ep, sim.config.camera.vfov_deg)  # written as .active, then renamed
-    finally:
-        sim.close()
-
 
 class ReplayTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         rospy.init_node("replay_test")
-        cls.bag = Path(rospy.get_param("~bag"))
-        cls.bag.unlink(missing_ok=True)
-        write_demonstration(cls.bag)
+        cls.bag = Path(rospy.get_param("~bag"))  # written by test/rostest/demonstration_bag before the nodes started
         with rosbag.Bag(str(cls.bag)) as b:
             cls.t_start, cls.t_end = b.get_start_time(), b.get_end_time()
             cls.topics = set(b.get_type_and_topic_info().topics)
@@ -59,6 +37,9 @@ class ReplayTest(unittest.TestCase):
         # than waited for (none of the checks needs the last one).
         cls.actions = list(received)
 
+    def test_0_replay_launch_runs_on_the_bags_clock(self):
+        self.assertIs(rospy.get_param("/use_sim_time"), True)
+
     def test_1_the_bag_holds_what_the_planner_needs(self):
         for topic in ("/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw", "/tf"):
             self.assertIn(topic, self.topics)
@@ -67,6 +48,7 @@ class ReplayTest(unittest.TestCase):
     def test_2_the_planner_publishes_actions_from_the_bag(self):
         acts = [a for a in self.actions if a.source == "act"]
         self.assertEqual(len(acts), len(self.actions), "only planner_node publishes on view_planner/action")
+        self.assertIn("/view_planner/action", self.topics)  # the expert's, which replay.launch does not play
         self.assertGreaterEqual(len(acts), 10, f"{len(acts)} actions during a {self.t_end - self.t_start:.1f} s bag")
         self.assertEqual([a.step for a in acts], list(range(len(acts))))
 
@@ -84,6 +66,7 @@ class ReplayTest(unittest.TestCase):
 
     def test_4_stamps_come_from_the_bags_clock(self):
         stamps = np.array([a.header.stamp.to_sec() for a in self.actions])
+        self.assertGreaterEqual(len(stamps), 10)
         self.assertTrue(np.all(stamps >= self.t_start - 1e-6), stamps)
         self.assertTrue(np.all(stamps <= self.t_end + 1.0), (stamps, self.t_end))
         self.assertTrue(np.all(np.diff(stamps) > 0), stamps)  # never two on one stamp (the rate is make bench's)
