@@ -68,15 +68,18 @@ bench: setup
 mutation: setup
 	./env.sh python test/mutation/run.py
 
-# Remake models/act_pepper.pt (about 45 minutes on 2 CPU cores, one thread): 200 expert
-# demonstrations with DART noise and deeper goals (~11 min), 6000 training steps (~30 min when the
-# machine is not shared, ~25 min), then the stop rule tuned on the val split set in the checkpoint
-# (weights unchanged). Deterministic for a given machine and library versions.
+# Remake models/act_pepper.pt (about 80 minutes on 2 CPU cores, one thread): 400 expert
+# demonstrations with DART noise and deeper goals, half of them on plants that move (~11 min each
+# when the machine is not shared), 8000 training steps (49 min measured on a shared machine), then
+# the stop rule chosen on the val split (hvp tune-stop --checkpoint runs/train_grid/policy_last.pt
+# --scenes 100) set in the checkpoint (weights unchanged). Deterministic for a given machine and
+# library versions.
 model: setup
 	./env.sh hvp collect --episodes 200 --seed 0 --crop pepper --noise 1.5 --goal-depth 0.3 --out data/pepper_dart200
-	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper_dart200 --config config/experiments/act_closed_loop.yaml --out runs/dart200_closed_loop --seed 0
-	./env.sh scripts/ship_checkpoint runs/dart200_closed_loop/policy_last.pt models/act_pepper.pt done_threshold=0.8 done_patience=3 done_max_twist=0.05
-	cp runs/dart200_closed_loop/metrics.json models/act_pepper.metrics.json
+	./env.sh hvp collect --episodes 200 --seed 200 --crop pepper --noise 1.5 --goal-depth 0.3 --disturbance sway+offset --out data/pepper_dart_moving200
+	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper_dart200 --data data/pepper_dart_moving200 --config config/experiments/act_closed_loop_grid.yaml --out runs/train_grid --seed 0
+	./env.sh scripts/ship_checkpoint runs/train_grid/policy_last.pt models/act_pepper.pt done_threshold=0.8 done_patience=3 done_max_twist=0.0
+	cp runs/train_grid/metrics.json models/act_pepper.metrics.json
 
 clean:
 	rm -rf $(WS) $(STAMP) out
