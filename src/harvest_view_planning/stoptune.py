@@ -210,8 +210,10 @@ def plot(results: list[RuleResult], path: str | Path) -> Path:
         ax.text(j, i, f"{grid[i, j] * 100:.0f}", ha="center", va="center", fontsize=8,
                 color="white" if grid[i, j] < 0.6 else "black")
     best = results[0]
-    ax.set_title(f"stopped at an ideal view, % of {n} val scenes\n(best: P > {best.done_threshold:g} for "
-                 f"{best.done_patience}, twist < {best.done_max_twist:g}: {best.stopped_at_ideal}/{n})", fontsize=9)
+    twist = f", twist < {best.done_max_twist:g}" if best.done_max_twist > 0 else ""
+    ax.set_title(f"stopped at an ideal view, % of {n} val scenes (each cell: its best twist bound)\n"
+                 f"best: P > {best.done_threshold:g} for {best.done_patience} steps{twist}: "
+                 f"{best.stopped_at_ideal}/{n}", fontsize=9)
     fig.colorbar(im, ax=ax, label="%")
     fig.tight_layout()
     path = Path(path)
