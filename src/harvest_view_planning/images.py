@@ -41,7 +41,16 @@ def rgbd_problem(rgb: np.ndarray, depth: np.ndarray, min_width: int, min_height:
     if valid < min_valid_depth_fraction:
         return (f"only {100 * valid:.1f} % of the depth pixels have a return (NaN, inf or <= 0 elsewhere; "
                 f"at least {100 * min_valid_depth_fraction:.0f} % needed)")
+    spread = float(np.ptp(rgb)) if rgb.size else 0.0
+    if spread < MIN_COLOUR_SPREAD:
+        # A covered lens or a dead sensor: the learned done head has never seen such a frame and
+        # may call it ideal (on a blank grey image the shipped one stops within 3 steps).
+        return (f"the colour image is uniform (values span {spread:.0f} of 255): lens covered or camera fault")
     return None
+
+
+#: a colour frame whose values span less than this (of 255) shows nothing
+MIN_COLOUR_SPREAD = 8
 
 
 def colourize_depth(depth: np.ndarray, max_m: float | None = None) -> np.ndarray:

@@ -65,6 +65,8 @@ class PlannerBadInputTest(unittest.TestCase):
                 b = Image(header=cv.header(stamp, CAMERA_FRAME), encoding="32FC1")
             else:
                 r, d = (rgb[:3, :4], depth[:3, :4]) if mode == "tiny" else (rgb, depth)
+                if mode == "grey":
+                    r = np.full_like(rgb, 127)  # a covered lens: the done head would call it ideal
                 if mode == "nan":
                     d = np.full_like(d, np.nan)
                 a, b = cv.rgb_to_msg(r, stamp, CAMERA_FRAME), cv.depth_to_msg(d, stamp, CAMERA_FRAME)
@@ -112,6 +114,9 @@ class PlannerBadInputTest(unittest.TestCase):
 
     def test_5_stale_frames_are_logged_once(self):
         self._refused("stale", "s old; waiting for fresh images")
+
+    def test_5b_a_uniform_grey_frame_is_refused(self):
+        self._refused("grey", "the colour image is uniform")
 
     def test_6_start_while_running_is_refused_and_the_episode_goes_on(self):
         self._actions_resume()

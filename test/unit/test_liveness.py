@@ -46,12 +46,16 @@ def test_timeout_zero_never_faults_and_negative_is_refused():
 
 
 def test_rgbd_problem_names_what_makes_a_frame_unusable():
-    rgb, depth = np.zeros((96, 128, 3), np.uint8), np.full((96, 128), 0.5, np.float32)
+    rgb = np.random.default_rng(0).integers(0, 256, (96, 128, 3), dtype=np.uint8)
+    depth = np.full((96, 128), 0.5, np.float32)
     assert rgbd_problem(rgb, depth, 128, 96, 0.05) is None
     assert "4x3 frame is smaller than the 128x96" in rgbd_problem(rgb[:3, :4], depth[:3, :4], 128, 96, 0.05)
     nan = np.full_like(depth, np.nan)
     assert "only 0.0 % of the depth pixels" in rgbd_problem(rgb, nan, 128, 96, 0.05)
     assert "differ" in rgbd_problem(rgb, depth[:, :64], 128, 96, 0.05)
+    grey = np.full_like(rgb, 127)  # hvp evaluate --ablate blank-image's frame: the done head calls it ideal
+    assert "uniform" in rgbd_problem(grey, depth, 128, 96, 0.05)
+    assert rgbd_problem(grey + (np.arange(grey.shape[1]) % 16).astype(np.uint8)[None, :, None], depth, 128, 96, 0.05) is None
     depth[:90] = np.nan  # 6 of 96 rows with returns: 6 %
     assert rgbd_problem(rgb, depth, 128, 96, 0.05) is None
 
