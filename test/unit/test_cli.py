@@ -76,14 +76,22 @@ def test_ctrl_c_ends_a_long_command_without_a_traceback_and_keeps_finished_files
     from harvest_view_planning.dataset import load_dataset
     out = tmp_path / "demos"
     hvp = Path(__file__).parents[2] / "scripts" / "hvp"
+    # As a shell in a terminal starts it: SIGINT at its default. A runner that starts the suite in
+    # the background leaves SIGINT ignored, which a child inherits (Python then installs no
+    # KeyboardInterrupt handler at all).
     proc = subprocess.Popen([sys.executable, str(hvp), "collect", "--episodes", "50",
-                             "--out", str(out)], stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+                             "--out", str(out)], stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 300
     while not list(out.glob("episode_*.hdf5")) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
     assert proc.poll() is None, proc.stderr.read()
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    try:
+        _, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
     assert proc.returncode == 130, err[-2000:]
     assert "Traceback" not in err and "interrupted" in err
     assert len(load_dataset(out)) >= 1
