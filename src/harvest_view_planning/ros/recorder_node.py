@@ -1,9 +1,10 @@
 """recorder_node: one rosbag per episode, written with the rosbag Python API.
 
 Records, while an episode is open: colour and aligned depth images with their camera_info,
-view_planner/action, joint_states, /tf and /tf_static, sim/target_visibility, and the episode
-metadata on /episode/metadata (JSON; the closing message carries ``success``, judged by the
-simulator's ground truth at the end, and ``final: true``). /tf_static is latched: its
+view_planner/action (every one: its queue is unbounded, so a burst loses none), joint_states,
+/tf and /tf_static, sim/target_visibility, and the episode metadata on /episode/metadata (JSON;
+the closing message carries ``success``, judged by the simulator's ground truth at the end, and
+``final: true``). /tf_static is latched: its
 publishers (robot_state_publisher: the camera mount) send it once, long before any episode, so
 the recorder keeps the newest static transform of each child frame (tf2's rule) and writes them
 all as one /tf_static message at the start of every bag; a bag alone knows the mount.
@@ -79,7 +80,13 @@ class RecorderNode:
         self._counts: dict[str, int] = {}
         self._static: dict[str, object] = {}  # child frame -> newest static TransformStamped
         self.note = ""  # what open_episode changed about the requested name
-        self._subs = [rospy.Subscriber(topic, cls, self._make_cb(topic), queue_size=50) for topic, cls in RECORDED]
+        # The actions are the demonstration's labels and come in bursts (a teleop key held, a
+        # planner catching up): rospy drops the oldest silently when a queue is full, and with
+        # 50 a 1 kHz burst lost 9 of 500 while the bag wrote images (fuzz.test). Unbounded, as
+        # ik_node's; the other topics arrive at a steady camera or joint rate.
+        self._subs = [rospy.Subscriber(topic, cls, self._make_cb(topic),
+                                       queue_size=None if topic == TOPICS["action"] else 50)
+                      for topic, cls in RECORDED]
         self.srv_start = rospy.Service("recorder/start", StartEpisode, self._on_start)
         self.srv_stop = rospy.Service("recorder/stop", Trigger, self._on_stop)
         self.srv_discard = rospy.Service("recorder/discard", Trigger, self._on_discard)
