@@ -91,12 +91,35 @@ class TrajectoryFollower:
         the arm."""
         elapsed_s = max(0.0, float(elapsed_s))
         ahead = [p for p in points if p.time_from_start_s > elapsed_s]
-        if points and not ahead:  # all past: go to the last point, as fast as the limits allow
-            ahead = [TrajectoryPoint(elapsed_s, points[-1].positions)]
+        past = [p for p in points if p.time_from_start_s <= elapsed_s]
+        if points and not ahead:  # all past: go to the last point
+            ahead = [points[-1]]
+            past = past[:-1]
+        if past:
+            ahead = self._no_faster_than_planned(past[-1], ahead, elapsed_s)
+        elif ahead[:1] and ahead[0].time_from_start_s <= elapsed_s:  # one point, past: as fast as the limits allow
+            ahead = [TrajectoryPoint(elapsed_s, ahead[0].positions)]
         self._points = ahead
         self._start_positions = self.positions.copy()
         self._start_s = elapsed_s
         self._elapsed = elapsed_s
+
+    def _no_faster_than_planned(self, before: TrajectoryPoint, ahead: list[TrajectoryPoint],
+                                elapsed_s: float) -> list[TrajectoryPoint]:
+        """A trajectory that arrives late (points already past) is shifted later, never run
+        faster: the arm, still near ``before``, gets at least the planned time (pro rata of the
+        joint distance left) to the first point ahead. Catching up on the original schedule
+        squeezed a from-rest start that arrived 0.07 s late into a fifth of its time, the camera
+        at twice its limit (an ik_node clock lagging /clock during a burst)."""
+        first = ahead[0]
+        planned = max(first.time_from_start_s - before.time_from_start_s, 0.0)
+        span = float(np.max(np.abs(first.positions - before.positions)))
+        left = float(np.max(np.abs(first.positions - self.positions)))
+        need = planned * (left / span) if span > 1e-12 else 0.0
+        shift = need - (first.time_from_start_s - elapsed_s)
+        if shift <= 0:
+            return ahead
+        return [TrajectoryPoint(p.time_from_start_s + shift, p.positions) for p in ahead]
 
     def setpoint(self, t: float) -> np.ndarray:
         prev_t, prev_q = self._start_s, self._start_positions

@@ -3,7 +3,7 @@ import pytest
 
 from harvest_view_planning.errors import TrajectoryError
 from harvest_view_planning.robot import ARM_JOINTS, default_robot
-from harvest_view_planning.trajectory import TrajectoryFollower, validate_trajectory
+from harvest_view_planning.trajectory import TrajectoryPoint, TrajectoryFollower, validate_trajectory
 
 LOWER, UPPER = default_robot().limits()
 Q0 = np.array([-0.6, -1.9, 2.3, -0.3, 0.9, -1.6])
@@ -78,3 +78,35 @@ def test_a_trajectory_entirely_in_the_past_goes_to_its_last_point():
     for _ in range(5):
         f.step(0.01)
     np.testing.assert_allclose(f.positions, goal)
+
+
+def test_a_late_trajectory_runs_late_never_faster_than_planned():
+    """ik_node's start from rest: hold until 0.05 s, then 0.02 rad by 0.075 s. Arriving 0.07 s
+    after its stamp, the first point is past: catching up on the schedule would cover the
+    segment in 0.005 s (5x). It is shifted instead: the segment still takes its 0.025 s."""
+    q1 = Q0 + 0.02
+    pts = [TrajectoryPoint(0.05, Q0.copy()), TrajectoryPoint(0.075, q1)]
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(pts, elapsed_s=0.07)
+    dt, log = 0.001, [Q0.copy()]
+    for _ in range(60):
+        log.append(f.step(dt).copy())
+    speed = np.max(np.abs(np.diff(log, axis=0))) / dt
+    assert speed <= 0.02 / 0.025 + 1e-9  # the planned joint speed, 0.8 rad/s
+    np.testing.assert_allclose(f.positions, q1, atol=1e-12)
+
+
+def test_a_late_trajectory_the_arm_kept_up_with_is_not_delayed():
+    """Re-sent mid-motion with the arm on schedule (the queue's usual case): nothing shifts."""
+    q1, q2 = Q0 + 0.02, Q0 + 0.04
+    pts = [TrajectoryPoint(0.1, q1), TrajectoryPoint(0.2, q2)]
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(pts)
+    for _ in range(150):
+        f.step(0.001)
+    on_schedule = f.positions.copy()  # 3/4 of the way to q1... past it: 0.15 s in
+    f.set_trajectory(pts, elapsed_s=0.15)
+    for _ in range(50):
+        f.step(0.001)
+    np.testing.assert_allclose(f.positions, q2, atol=1e-12)  # at 0.2 s, as planned
+    assert np.all(on_schedule > q1 - 1e-9)

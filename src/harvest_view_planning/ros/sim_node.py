@@ -19,7 +19,9 @@ viewpoint below -1 (the home pose) is refused too.
 
 Trajectories follow ros_control's joint_trajectory_controller: time_from_start counts from
 header.stamp (zero = on arrival; a stamp in the future is taken as now), a new trajectory
-replaces the current one, and an empty one (no points) stops the arm at once. A trajectory that
+replaces the current one, and an empty one (no points) stops the arm at once. One difference,
+for a camera among plants: a trajectory that arrives late, its first points already past, is
+shifted later rather than caught up (the arm never runs a segment faster than planned). A trajectory that
 is refused (NaN, unknown or missing joints, outside the joint limits, times not increasing)
 stops the arm too, the safer choice for a camera among plants, and says so in the log, once per
 reason and then a count.
