@@ -397,8 +397,8 @@ class ActPlanner:
             policy.ensembler = TemporalEnsembler(c.chunk_size, c.ensemble_decay, c.temporal_ensemble)
         self.config = policy.config
         self.stop = bool(stop)
-        #: what the stop rule saw at the last act(): P(ideal view) (None without a done head), the
-        #: policy's own twist norm (before any refusal back-off), whether the last action was executed
+        #: what the stop rule saw at the last act(): P(ideal view) (None without a done head) and
+        #: the policy's own twist norm (before any refusal back-off)
         self.last_step: dict = {}
         self._below = 0
         self._done = False
@@ -427,13 +427,13 @@ class ActPlanner:
         with _torch_threads(self.num_threads):
             twist = self.policy.select_action(obs.rgb, obs.depth, obs.delta_pose)  # (6,)
         p_done = self.policy.last_done_probability
-        self.last_step = {"p_done": p_done, "twist_norm": float(np.linalg.norm(twist)),
-                          "last_action_ok": bool(getattr(obs, "last_action_ok", True))}
+        norm = float(np.linalg.norm(twist))
+        self.last_step = {"p_done": p_done, "twist_norm": norm}
         if p_done is not None:
             below = p_done > self.config.done_threshold and (
-                self.config.done_max_twist <= 0 or float(np.linalg.norm(twist)) < self.config.done_max_twist)
+                self.config.done_max_twist <= 0 or norm < self.config.done_max_twist)
         else:
-            below = float(np.linalg.norm(twist)) < self.config.stop_threshold
+            below = norm < self.config.stop_threshold
         self._below = self._below + 1 if below else 0
         self._refusals = 0 if getattr(obs, "last_action_ok", True) else self._refusals + 1
         if self._refusals:

@@ -78,8 +78,8 @@ class IkNodeConfig:
         ik = from_dict(IkConfig, {"base_frame": base, "tip_frame": camera, **(params.get("ik") or {})})
         limits = from_dict(MotionLimits, {"camera_frame": camera, **(params.get("limits") or {})})
         return cls(base_frame=base, camera_frame=camera, limits=limits, queue=section(params, "queue", QueueConfig),
-                   ik=ik, log_period_s=float(params.get("log_period_s", 10.0)),
-                   await_clock_s=float(params.get("await_clock_s", 0.2)))
+                   ik=ik, log_period_s=float(params.get("log_period_s", cls.log_period_s)),
+                   await_clock_s=float(params.get("await_clock_s", cls.await_clock_s)))
 
 
 def command_from_msg(msg: ViewAction) -> ViewCommand:
