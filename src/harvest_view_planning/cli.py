@@ -222,6 +222,21 @@ def cmd_collect(args) -> int:
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
                        goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
                        disturbance=args.disturbance)
+    if args.recovery and args.dagger:
+        raise HvpError("choose one of --recovery and --dagger")
+    if args.dagger:
+        if args.ros or args.bags:
+            raise HvpError("--dagger runs in-process and writes HDF5 only (no --ros, no --bags)")
+        from .dagger import collect_dagger
+        summary = collect_dagger(spec, args.dagger)
+        if args.json:
+            _print_json(summary)
+        else:
+            _info(f"{summary['written']} DAgger episodes ({summary['states']} states labelled by the expert, "
+                  f"{summary['expert_searches']} searches; the policy reached the ideal view in "
+                  f"{summary['policy_reached']} of {summary['episodes']}); wrote {summary['out']} in "
+                  f"{summary['wall_time_s']} s")
+        return 0
     if args.recovery:
         if args.ros or args.bags:
             raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
@@ -600,6 +615,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="DAgger-style recovery demonstrations: this ACT checkpoint drives until the expert takes over "
                         "(at a seeded step 3..--takeover-max-step or the first refused action); only the expert's part "
                         "is written, labelled with the expert's commands")
+    c.add_argument("--dagger", metavar="CHECKPOINT", default=None,
+                   help="true DAgger: this ACT checkpoint drives every episode and the expert labels every state it "
+                        "visits (with --noise, the policy's commands are perturbed; labels never are)")
     c.add_argument("--noise", type=float, default=0.0,
                    help="DART: seeded, correlated noise on the expert's commands (1 = 0.025 m/s, 0.125 rad/s std, "
                         "each episode draws its scale in [0, NOISE]); labels are the expert's clean commands")

@@ -281,12 +281,14 @@ def check_one_resolution(where: str, episodes: list[EpisodeData]) -> None:
 
 
 def load_dataset(folder: str | Path, include_failed: bool = False, strict: bool = True) -> list[EpisodeData]:
-    """All episodes of a folder (successful ones only, by default). Refuses a folder whose
+    """All episodes of a folder (successful ones only, by default, and DAgger episodes, whose
+    every step is labelled by the expert whatever the policy then did). Refuses a folder whose
     episodes have different image sizes, naming them, and (``strict``, the default here) one
     with a bad file; ``strict=False`` skips bad files (:func:`load_episodes` says which)."""
     episodes, _ = load_episodes(folder, strict)
     check_one_resolution(str(folder), episodes)
-    return [e for e in episodes if include_failed or bool(e.metadata.get("success"))]
+    return [e for e in episodes if include_failed or bool(e.metadata.get("success"))
+            or bool(e.metadata.get("expert_labels_every_step"))]
 
 
 def dataset_info(folder: str | Path) -> dict:

@@ -11,7 +11,7 @@ path that ends without an ideal view, triggers a new search from where the camer
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -153,6 +153,17 @@ class ScriptedExpert:
             return True
         return self.plan is not None and self.sim is not None and self.sim.visibility().ideal_view and \
             self._at_end()
+
+    def plan_from_here(self, step: int, ramp_up: bool) -> ExpertPlan | None:
+        """A fresh search from the camera's current pose (DAgger labelling): the plan, or None
+        when no candidate qualifies. Does not count as a replan and never marks the expert as
+        failed."""
+        saved, failed = self.config, self.failed
+        self.config = replace(saved, ramp_up=ramp_up)
+        try:
+            return self._search(step)
+        finally:
+            self.config, self.failed = saved, failed
 
     # ------------------------------------------------------------------ internals
     def _at_end(self) -> bool:

@@ -119,4 +119,13 @@ MUTATIONS = [
              (("src/harvest_view_planning/act/ensembler.py", "(w[:, None] * preds).sum(axis=0) / w.sum()",
                "(w[:, None] * preds).sum(axis=0)"),),
              ("test/unit/test_act.py::test_ensemble_equals_the_papers_weighted_sum",)),
+    # ----------------------------------------------------------------- DAgger labels
+    Mutation("dagger_ideal_not_held", "an ideal view off the expert's path gets a fresh search, not \"hold still\"",
+             (("src/harvest_view_planning/dagger.py", "            if self.sim.visibility().ideal_view:\n                return np.zeros(6)  # off",
+               "            if False:\n                return np.zeros(6)  # off"),),
+             ("test/unit/test_dagger.py::test_an_ideal_view_off_the_experts_path_is_labelled_hold_still_without_a_new_search",)),
+    Mutation("dagger_no_replan", "the labeller never searches again when the policy drives off the path",
+             (("src/harvest_view_planning/dagger.py", "if dist > self.replan_m or turn > self.replan_rad or j == len(self.path) - 1:",
+               "if j == len(self.path) - 1:"),),
+             ("test/unit/test_dagger.py::test_labels_from_states_the_policy_drove_off_to_still_lead_to_the_ideal_view",)),
 ]

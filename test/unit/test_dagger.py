@@ -1,0 +1,86 @@
+"""True DAgger: the policy drives, the expert labels every state it visits."""
+import numpy as np
+from harvest_view_planning.config import SceneConfig
+from harvest_view_planning.dagger import DaggerLabeller
+from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.expert import ExpertConfig, ScriptedExpert
+from harvest_view_planning.motion import MotionExecutor
+
+SCENE = SceneConfig(crop="pepper", occlusion="medium")
+
+
+class _DriftThenFollow:
+    """Sends ``drift`` for the first ``n`` steps (a policy wandering off), then whatever the
+    labeller's expert said for the current state: executing the labels must finish the job."""
+
+    name = "drift-then-follow"
+
+    def __init__(self, labeller_ref, n, drift):
+        self.ref, self.n, self.drift = labeller_ref, n, np.asarray(drift, float)
+
+    def reset(self, sim, reset):
+        pass
+
+    def act(self, obs):
+        return self.drift.copy() if obs.step < self.n else self.ref[0].labels[-1].copy()
+
+    def done(self):
+        return False
+
+
+def _run(sim, n, drift, max_steps=60):
+    ref = []
+    labeller = DaggerLabeller(_DriftThenFollow(ref, n, drift), ScriptedExpert(ExpertConfig(goal_depth=0.3)))
+    ref.append(labeller)
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=max_steps, stop_on_success=False))
+    return labeller, runner.run(labeller, 7, SCENE, 0)
+
+
+def test_following_the_labels_from_the_start_reaches_an_ideal_view_and_holds_there(sim):
+    labeller, ep = _run(sim, 0, np.zeros(6))
+    assert ep.success and ep.metadata["stopped_at_ideal"]  # the labeller ends on its hold labels
+    labels = labeller.episode_labels(ep.length)
+    assert not np.any(labels[-labeller.hold_steps:])  # "hold still" where it ended
+    moving = np.linalg.norm(labels[:, :3], axis=1) > 1e-4
+    assert moving[:ep.metadata["success_step"]].all()  # never "hold" before the view is ideal
+    assert labeller.searches == 1  # on its own path: one search, no replanning
+
+
+def test_labels_from_states_the_policy_drove_off_to_still_lead_to_the_ideal_view(sim):
+    drift = np.array([0.0, 0.06, 0.0, 0.0, 0.0, 0.0])  # 6 cm/s downwards in the image for 1 s
+    labeller, ep = _run(sim, 10, drift, max_steps=80)
+    assert ep.success and ep.metadata["stopped_at_ideal"]
+    assert labeller.searches > 1  # it searched again from where the drift took the camera
+    labels = labeller.episode_labels(ep.length)
+    # while drifting, the executed commands were the drift and the labels were not
+    np.testing.assert_allclose(ep.command[:10], np.tile(drift, (10, 1)), atol=1e-9)
+    assert np.all(np.linalg.norm(labels[:10] - drift, axis=1) > 0.02)
+
+
+def test_an_ideal_view_off_the_experts_path_is_labelled_hold_still_without_a_new_search(sim):
+    labeller, ep = _run(sim, 0, np.zeros(6))
+    assert sim.visibility().ideal_view  # the camera is still where the episode ended
+    far = labeller.path[-1].copy()
+    far[:3, 3] += [0.0, 0.0, 0.1]
+    labeller.path = [far, far]  # a path 10 cm from here: off it
+    searches = labeller.searches
+    assert not np.any(labeller.label(ep.length))
+    assert labeller.searches == searches
+
+
+def test_hvp_collect_dagger_writes_the_policys_states_with_the_experts_labels(tmp_path):
+    from harvest_view_planning.act.shipped import shipped_checkpoint
+    from harvest_view_planning.collect import CollectSpec
+    from harvest_view_planning.dagger import collect_dagger
+    from harvest_view_planning.dataset import load_dataset
+    summary = collect_dagger(CollectSpec(episodes=1, seed=400, goal_depth=0.3, out=tmp_path),
+                             str(shipped_checkpoint()), progress=False)
+    assert summary["written"] == 1 and summary["expert_searches"] >= 1
+    (ep,) = load_dataset(tmp_path)  # kept for training whatever the policy did
+    assert ep.metadata["expert_labels_every_step"] and ep.metadata["demonstrator"] == "act-dagger"
+    import h5py
+    with h5py.File(next(tmp_path.glob("*.hdf5"))) as f:
+        executed = f["command"][()]
+    # the labels are the expert's, not the policy's executed commands
+    assert np.max(np.abs(ep.action[:-1] - executed[:-1])) > 0.01
+    assert ep.ideal_view is not None and len(ep.ideal_view) == len(ep.action)
