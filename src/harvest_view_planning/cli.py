@@ -456,7 +456,8 @@ def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
     from tqdm import tqdm
 
     from .collect import CollectSpec
-    from .evaluate import episode_row, make_planner
+    from .evaluate import episode_row
+    from .planners import make_planner
     from .episode import EpisodeRunner, RunnerConfig
     from .images import hstack, label, write_png
     from .motion import MotionExecutor

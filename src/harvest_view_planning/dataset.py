@@ -280,6 +280,12 @@ def check_one_resolution(where: str, episodes: list[EpisodeData]) -> None:
         raise DatasetError(f"{where} mixes image resolutions ({detail}); convert them to one size first")
 
 
+def trainable(episode: EpisodeData) -> bool:
+    """Whether training learns from ``episode``: a successful demonstration, or a DAgger
+    episode (every step labelled by the expert, whatever the policy then did)."""
+    return bool(episode.metadata.get("success")) or bool(episode.metadata.get("expert_labels_every_step"))
+
+
 def load_dataset(folder: str | Path, include_failed: bool = False, strict: bool = True) -> list[EpisodeData]:
     """All episodes of a folder (successful ones only, by default, and DAgger episodes, whose
     every step is labelled by the expert whatever the policy then did). Refuses a folder whose
@@ -287,8 +293,7 @@ def load_dataset(folder: str | Path, include_failed: bool = False, strict: bool 
     with a bad file; ``strict=False`` skips bad files (:func:`load_episodes` says which)."""
     episodes, _ = load_episodes(folder, strict)
     check_one_resolution(str(folder), episodes)
-    return [e for e in episodes if include_failed or bool(e.metadata.get("success"))
-            or bool(e.metadata.get("expert_labels_every_step"))]
+    return [e for e in episodes if include_failed or trainable(e)]
 
 
 def dataset_info(folder: str | Path) -> dict:

@@ -47,6 +47,10 @@ class Observation:
 
 class Planner(Protocol):
     name: str
+    # Optional capability (planners.needs_arm_model reads it, False when absent): True for a
+    # planner that plans on the arm's kinematics and the camera model and must be given them by
+    # begin(kinematics, camera, crop, seed) outside the simulator (the RVP-style baseline).
+    needs_arm_model: bool
 
     def reset(self, sim: Simulator, reset: ResetResult) -> None:
         """Start an episode. Privileged planners (the expert) may keep ``sim``; learned ones must not."""

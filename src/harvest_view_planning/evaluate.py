@@ -28,6 +28,7 @@ import numpy as np
 from .collect import CollectSpec
 from .errors import HvpError
 from .jsonio import dumps
+from .planners import make_planner
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -134,32 +135,6 @@ def training_seeds(planner: str, checkpoint: str | None) -> tuple[set, str | Non
     return set(int(s) for s in meta.get("train_seeds", [])), ckpt
 
 
-def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_views: int = 50,
-                 temporal_ensemble: bool | None = None, stop_overrides: dict | None = None):
-    if name == "expert":
-        from .expert import ScriptedExpert
-        return ScriptedExpert()
-    if name == "random":
-        from .baselines import RandomPlanner
-        return RandomPlanner(seed=seed)
-    if name == "rvp":
-        from .rvp import RvpConfig, RvpPlanner
-        return RvpPlanner(RvpConfig(seed=seed, max_views=max_views))
-    if name == "act":
-        import torch
-
-        from .act.policy import ActPlanner, load_checkpoint
-        from .act.shipped import shipped_checkpoint
-        # One thread: the policy step is ~4 ms that way; two threads contending with the
-        # renderer on a 2-core machine made its p99 exceed a second.
-        torch.set_num_threads(1)
-        policy = load_checkpoint(checkpoint or shipped_checkpoint())
-        if stop_overrides:  # the stop rule's settings, tuned on the val split (hvp evaluate --done-threshold ...)
-            policy.replace_config(**stop_overrides)
-        return ActPlanner(policy, temporal_ensemble=temporal_ensemble)
-    raise HvpError(f"unknown planner {name!r}; choose act, rvp, random or expert")
-
-
 @dataclass
 class EvalSpec:
     planner: str = "act"
@@ -198,9 +173,12 @@ RVP_MAX_CONTROL_STEPS = 1200
 STOP_RULE_KEYS = ("done_threshold", "done_patience", "done_max_twist", "stop_threshold", "stop_patience", "refusal_backoff")
 
 
-def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
+def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=None) -> dict:
     """Run ``spec``'s episodes; ``on_episode(episode, sim)``, if given, is called after each one
-    while its scene is still built (``hvp detect confidence`` renders its first and last view)."""
+    while its scene is still built (``hvp detect confidence`` renders its first and last view).
+    ``planner``: an already built planner standing for ``spec.planner`` (``hvp tune-stop`` passes
+    the policy with its stop off and a recorder around it); by default
+    :func:`~harvest_view_planning.planners.make_planner` builds it from the spec."""
     from tqdm import tqdm
 
     from .episode import EpisodeRunner, RunnerConfig
@@ -210,8 +188,9 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None) -> dict:
                        split=spec.split, disturbance=spec.disturbance)
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
-    planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
-                           temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides)
+    if planner is None:
+        planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
+                               temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides)
     acting = planner
     if spec.ablation:
         from .ablation import AblatedPlanner

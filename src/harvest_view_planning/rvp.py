@@ -245,6 +245,8 @@ class RvpPlanner:
     """The Planner protocol (reset / act / done) around the map and the viewpoint search."""
 
     name = "rvp"
+    #: planner_node calls begin(kinematics, camera, crop, seed) before its first step
+    needs_arm_model = True
 
     def __init__(self, config: RvpConfig | None = None, limits: MotionLimits | None = None,
                  control_rate_hz: float = 10.0):

@@ -16,7 +16,6 @@ tuning figure.
 from __future__ import annotations
 
 import itertools
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -101,25 +100,19 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
     if split != "val":
         raise HvpError(f"hvp tune-stop tunes on the val split only, not {split!r}: a rule chosen on the test "
                        "scenes would turn the test figure into a tuning figure")
-    from tqdm import tqdm
-
-    from .act.policy import ActPlanner, load_checkpoint
-    from .act.shipped import shipped_checkpoint
-    from .collect import CollectSpec
-    from .episode import EpisodeRunner, RunnerConfig
-    from .motion import MotionExecutor
-    from .sim import Simulator
-    import torch
-    torch.set_num_threads(1)
-    policy = load_checkpoint(checkpoint or shipped_checkpoint())
-    if not policy.config.done_head:
+    from .evaluate import EvalSpec, evaluate
+    from .planners import make_planner
+    planner = make_planner("act", checkpoint, stop=False)
+    if not planner.config.done_head:
         raise HvpError("this checkpoint has no done head: its stop rule is the twist norm "
                        "(stop_threshold, stop_patience), which hvp tune-stop does not tune")
-    planner = ActPlanner(policy, stop=False)
     steps: list[dict] = []
 
     class Recording:
+        """The policy, its stop off, keeping what its stop rule saw at every step."""
+
         name = "act"
+        config = planner.config
 
         def reset(self, sim, reset):
             steps.clear()
@@ -133,24 +126,17 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
         def done(self):
             return False
 
-    plan = CollectSpec(episodes=scenes, seed=seed, crop=crop, split=split)
-    sim = Simulator()
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
-                           RunnerConfig(max_steps=max_steps, record_images=False, stop_on_success=False))
     out = []
-    try:
-        bar = tqdm(range(scenes), desc="tune-stop: no-stop rollouts", unit="ep", file=sys.stderr, disable=not progress)
-        rec = Recording()
-        for i in bar:
-            scene_seed, cfg, vp = plan.episode_plan(i)
-            ep = runner.run(rec, scene_seed, cfg, vp, sim.config.viewpoints.test_density, wrap_viewpoint=True)
-            n = len(steps)
-            out.append(Rollout(seed=int(scene_seed), p_done=np.array([s["p_done"] for s in steps], float),
-                               twist_norm=np.array([s["twist_norm"] for s in steps], float),
-                               ideal=np.asarray(ep.ideal_view[:n], bool), dt=1.0 / runner.config.control_rate_hz))
-            bar.set_postfix(reached=sum(bool(r.ideal.any()) for r in out))
-    finally:
-        sim.close()
+
+    def keep(ep, sim):
+        n = len(steps)
+        out.append(Rollout(seed=int(ep.metadata["seed"]), p_done=np.array([s["p_done"] for s in steps], float),
+                           twist_norm=np.array([s["twist_norm"] for s in steps], float),
+                           ideal=np.asarray(ep.ideal_view[:n], bool), dt=1.0 / float(ep.metadata["control_rate_hz"])))
+
+    # hvp evaluate's own loop (scenes, runner, progress bar): the rollouts are its episodes
+    evaluate(EvalSpec(planner="act", checkpoint=checkpoint, scenes=scenes, seed=seed, crop=crop, split=split,
+                      max_steps=max_steps, run_on=True), progress=progress, on_episode=keep, planner=Recording())
     return out
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from ..config import load_config
-from ..dataset import DatasetError, EpisodeData, check_one_resolution, load_episodes
+from ..dataset import DatasetError, EpisodeData, check_one_resolution, load_episodes, trainable
 from ..errors import ConfigError
 from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
@@ -315,7 +315,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         if max_episodes > len(loaded):
             raise DatasetError(f"{data_dir} holds {len(loaded)} episodes, fewer than the {max_episodes} asked for")
         loaded = loaded[:max_episodes]
-    episodes = [e for e in loaded if bool(e.metadata.get("success"))]  # as load_dataset's default
+    episodes = [e for e in loaded if trainable(e)]  # as load_dataset's default
     if not episodes:
         raise DatasetError(f"{data_dir}: none of the {len(loaded)} episodes succeeded; nothing to learn from")
     rng = np.random.default_rng(config.seed)

@@ -50,6 +50,7 @@ from ..images import rgbd_problem
 from ..liveness import AnswerWatch
 from ..lograte import ReasonLog, reason_key
 from ..motion import delta_pose
+from ..planners import make_planner, needs_arm_model
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as cv
 
@@ -127,7 +128,7 @@ class PlannerNode:
         self._sync.registerCallback(self._on_images)
         # Every planner: ik_node's answers tell that it is alive (and rvp which steps it refused).
         self.sub_ik = rospy.Subscriber("view_planner/ik_status", IkStatus, self._on_ik, queue_size=100)
-        if hasattr(planner, "begin"):  # rvp: the planner needs the arm and the camera model
+        if needs_arm_model(planner):  # rvp: the planner needs the arm and the camera model
             rospy.Subscriber("camera/color/camera_info", CameraInfo, self._on_info, queue_size=2)
             rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
         self.srv_start = rospy.Service("planner/start", Trigger, self._on_start)
@@ -232,7 +233,7 @@ class PlannerNode:
 
     def _begin(self) -> None:
         self.planner.reset(None, None)
-        self._needs_begin = hasattr(self.planner, "begin")
+        self._needs_begin = needs_arm_model(self.planner)
         self._last_ok = True
         self.watch.start()
         self.step = 0
@@ -347,38 +348,10 @@ class PlannerNode:
 
 
 def build_planner(config: PlannerNodeConfig):
-    """The planner named in the config; raises HvpError with a hint when it cannot be built."""
-    if config.planner == "act":
-        import torch
-
-        from ..act.policy import ActPlanner, load_checkpoint
-        from ..act.shipped import shipped_checkpoint
-        from ..act.policy import CheckpointError, ObservationError, preprocess_rgbd
-        from ..act.shipped import GET_ONE
-        torch.set_num_threads(1)  # the policy step is fastest and steadiest on one thread
-        path = config.checkpoint or shipped_checkpoint()
-        try:
-            policy = load_checkpoint(path)
-        except CheckpointError as err:
-            raise CheckpointError(f"{err}; {GET_ONE}") from err
-        w, h = config.image_width, config.image_height
-        if w > 0 and h > 0:  # fail now, not at the first image, when the camera cannot feed this policy
-            try:
-                preprocess_rgbd(np.zeros((h, w, 3), np.uint8), np.zeros((h, w), np.float32), policy.config)
-            except ObservationError as err:
-                cw, ch = policy.config.image_width, policy.config.image_height
-                raise ObservationError(
-                    f"{path} cannot drive a {w}x{h} camera: {err}. Publish images of the policy's aspect ratio "
-                    f"(e.g. {cw * 5}x{ch * 5}: demo.launch width:={cw * 5} height:={ch * 5}), or train a policy on "
-                    f"images like yours (hvp collect, then hvp train; see the README)") from err
-        return ActPlanner(policy)
-    if config.planner == "random":
-        from ..baselines import RandomPlanner
-        return RandomPlanner(seed=config.seed)
-    if config.planner == "rvp":
-        from ..rvp import RvpConfig, RvpPlanner
-        return RvpPlanner(RvpConfig(seed=config.seed, max_views=config.max_views))
-    raise ConfigError(f"unknown planner {config.planner!r}; choose act, rvp or random")
+    """The planner named in the config (the core's one factory; the expert, which reads the
+    simulator's ground truth, is expert_node's); raises HvpError with a hint when it cannot be built."""
+    return make_planner(config.planner, config.checkpoint, seed=config.seed, max_views=config.max_views,
+                        camera_size=(config.image_width, config.image_height), allowed=("act", "rvp", "random"))
 
 
 def main() -> None:
@@ -389,7 +362,7 @@ def main() -> None:
     try:
         config = PlannerNodeConfig(**{k: v for k, v in params.items() if k in PlannerNodeConfig.__dataclass_fields__})
         planner = build_planner(config)
-        if hasattr(planner, "begin"):  # rvp: IK for its reachability checks, on the arm tf describes
+        if needs_arm_model(planner):  # rvp: IK for its reachability checks, on the arm tf describes
             _, kinematics, source = kinematics_from_param(config.base_frame, config.camera_frame)
             rospy.loginfo("planner_node: kinematics %s -> %s from %s", config.base_frame, config.camera_frame, source)
     except HvpError as err:
