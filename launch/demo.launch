@@ -39,7 +39,7 @@
   <arg name="episode_timeout" default="180" doc="wall-clock seconds after which an episode is ended as failed"/>
   <arg name="end_on_ideal" default="false" doc="end each episode at the first ideal view (judges only 'reached'); default: run on until the planner stops or max_steps, judging both 'reached' and 'stopped at ideal' (rvp always ends at the first ideal view)"/>
   <arg name="ik_timeout" default="1.0" doc="wall seconds a command may wait for ik_node's IkStatus before planner_node and demo_node end the episode as a fault; 0 = do not watch"/>
-  <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph stays up, e.g. for a rostest)"/>
+  <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph, demo_node included, stays up until Ctrl-C, e.g. for a rostest)"/>
 
   <include file="$(find harvest_view_planning)/launch/sim.launch">
     <arg name="seed" value="$(eval 1000000 + int(arg('seed')) + int(arg('first_episode')))"/>

@@ -446,7 +446,12 @@ def main() -> None:
             return
         rospy.logfatal("demo_node: %s", err)
         raise SystemExit(1)
-    if config.end_when_done:
-        rospy.loginfo("demo: finished; roslaunch now stops the other nodes (its red 'REQUIRED process [demo_node] "
-                      "has died ... finished cleanly' below is the normal end)")
+    if not config.end_when_done:
+        # The graph stays up, and so does this node: leaving at once could drop the closing
+        # summary line still queued for /rosout (rqt_console, a rostest reading the log).
+        rospy.loginfo("demo: finished; the graph stays up (end_when_done false): Ctrl-C ends it")
+        rospy.spin()
+        return
+    rospy.loginfo("demo: finished; roslaunch now stops the other nodes (its red 'REQUIRED process [demo_node] "
+                  "has died ... finished cleanly' below is the normal end)")
     rospy.signal_shutdown("demo finished")
