@@ -12,6 +12,7 @@ import numpy as np
 from .crops import CROP_NAMES
 from .errors import HvpError
 from .jsonio import finite as _finite
+from .sceneplan import ScenePlan
 
 
 
@@ -414,14 +415,13 @@ def _evaluate_ros(args, training: set) -> int:
     episode by the simulator's ground truth). ACT and random run at full speed; RVP runs paced to
     the wall clock, so that its planning time passes in simulated time as the in-process runner
     counts it (the arm waits while it plans)."""
-    from .collect import CollectSpec
     from .evaluate import RVP_MAX_CONTROL_STEPS, markdown_table
     from .ros.demo_ros import run_demo_launch
     if args.planner not in ("act", "rvp", "random"):
         raise HvpError(f"--ros runs the planners planner_node hosts (act, rvp, random), not {args.planner!r}: the "
                        "expert needs the simulator's ground truth; run it in-process (without --ros)")
-    plan = CollectSpec(episodes=args.scenes, seed=args.seed, crop=args.crop, occlusion=args.occlusion, split="test")
-    seen = sorted({plan.episode_plan(i)[0] for i in range(args.scenes)} & training)
+    plan = ScenePlan(args.scenes, args.seed, args.crop, args.occlusion, split="test")
+    seen = sorted(set(plan.seeds()) & training)
     if seen:
         raise HvpError(f"scene {seen[0]} is in the checkpoint's training data; evaluation refuses it")
     out = Path(args.out or "out/evaluate_ros")
@@ -455,7 +455,6 @@ def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
     import cv2
     from tqdm import tqdm
 
-    from .collect import CollectSpec
     from .evaluate import episode_row
     from .planners import make_planner
     from .episode import EpisodeRunner, RunnerConfig
@@ -464,13 +463,13 @@ def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
     from .sim import Simulator
     planner = make_planner("act")
     sim = Simulator()
-    plan = CollectSpec(episodes=n, seed=0, crop="pepper", occlusion="mixed", split="test")
+    plan = ScenePlan(n, 0, "pepper", "mixed", split="test")
     # As demo.launch and hvp evaluate: the episode runs on to the policy's own stop
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=50, stop_on_success=False))
     rows = []
     try:
         for i in tqdm(range(n), desc="ACT episodes", unit="ep", file=sys.stderr):
-            seed, cfg, vp = plan.episode_plan(i)
+            seed, cfg, vp = plan.episode(i)
             ep = runner.run(planner, seed, cfg, vp, sim.config.viewpoints.test_density, wrap_viewpoint=True)
             row = episode_row(ep)
             big = [cv2.resize(im, (384, 288), interpolation=cv2.INTER_NEAREST) for im in (ep.rgb[0], ep.rgb[-1])]

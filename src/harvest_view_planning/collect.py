@@ -3,7 +3,7 @@ dataset (one HDF5 per episode) and, with ``--bags``, one rosbag per episode too.
 
 Episode i uses train scene ``seed + i``, the crop given (or the nine in turn with ``all``),
 the occlusion level given (or light/medium/heavy in turn with ``mixed``) and initial viewpoint
-``i`` modulo the scene's count at the given density. Failed episodes are kept with
+``i`` modulo the scene's count at the given density (a :class:`~.sceneplan.ScenePlan`). Failed episodes are kept with
 success = false; training skips them by default.
 
 ``--noise SCALE`` injects seeded, temporally correlated noise into the expert's commands while it
@@ -21,11 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import OCCLUSION_LEVELS, SceneConfig
-from .crops import CROP_NAMES
+from .config import SceneConfig
 from .dataset import write_episode
 from .errors import HvpError, SceneError
-from .viewpoints import scene_seed
+from .sceneplan import ScenePlan
 
 
 @dataclass
@@ -49,15 +48,9 @@ class CollectSpec:
     def __post_init__(self):
         if self.episodes < 1:
             raise SceneError(f"--episodes must be >= 1, got {self.episodes}")
-        if self.crop != "all" and self.crop not in CROP_NAMES:
-            raise SceneError(f"unknown crop {self.crop!r}; choose all or one of {', '.join(CROP_NAMES)}")
-        if self.occlusion != "mixed" and self.occlusion not in OCCLUSION_LEVELS:
-            raise SceneError(f"unknown occlusion {self.occlusion!r}; choose mixed or one of {', '.join(OCCLUSION_LEVELS)}")
+        self.scenes = ScenePlan(self.episodes, self.seed, self.crop, self.occlusion, self.split, self.disturbance)
         if not 0 <= self.noise <= 3:
             raise SceneError(f"--noise must be in [0, 3], got {self.noise}")
-        from .disturbance import DISTURBANCES
-        if self.disturbance not in DISTURBANCES:
-            raise SceneError(f"unknown disturbance {self.disturbance!r}; choose one of {', '.join(DISTURBANCES)}")
         if not 3 <= self.takeover_max_step <= 500:
             raise SceneError(f"--takeover-max-step must be in 3..500, got {self.takeover_max_step}")
         if not 0 <= self.goal_depth <= 1:
@@ -65,10 +58,7 @@ class CollectSpec:
         self.out = Path(self.out)
 
     def episode_plan(self, i: int) -> tuple[int, SceneConfig, int]:
-        crop = CROP_NAMES[i % len(CROP_NAMES)] if self.crop == "all" else self.crop
-        occ = OCCLUSION_LEVELS[i % 3] if self.occlusion == "mixed" else self.occlusion
-        return scene_seed(self.split, self.seed + i), SceneConfig(crop=crop, occlusion=occ,
-                                                                  disturbance=self.disturbance), i
+        return self.scenes.episode(i)
 
 
 class NoisyExpert:

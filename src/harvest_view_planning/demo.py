@@ -13,7 +13,7 @@ and read back by :func:`evaluate.write_results` / :func:`evaluate.read_results`,
 ``hvp evaluate``.
 
 Episode plan: episode ``i`` is episode ``first_episode + i`` of
-``CollectSpec(episodes, seed, crop, occlusion, split="test")``, at the test viewpoint density
+``ScenePlan(episodes, seed, crop, occlusion, split="test")``, at the test viewpoint density
 with the viewpoint index wrapped modulo the scene's count, as :func:`evaluate.evaluate` does.
 """
 from __future__ import annotations
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .collect import CollectSpec
 from .config import SceneConfig
+from .sceneplan import ScenePlan
 from .episode import Episode
 from .errors import ConfigError
 
@@ -50,12 +50,12 @@ class DemoSpec:
             raise ConfigError(f"max_steps must be in 1..10000, got {self.max_steps}")
         if self.density < 0:
             raise ConfigError(f"density must be >= 0 (0 = the test density), got {self.density}")
-        self._plan = CollectSpec(episodes=self.first_episode + self.episodes, seed=self.seed, crop=self.crop,
-                                 occlusion=self.occlusion, split="test")  # validates crop and occlusion
+        self._plan = ScenePlan(self.first_episode + self.episodes, self.seed, self.crop, self.occlusion,
+                               split="test")  # validates crop and occlusion
 
     def episode_plan(self, i: int) -> tuple[int, SceneConfig, int]:
         """(scene seed, scene config, viewpoint index before wrapping) of the demo's episode ``i``."""
-        return self._plan.episode_plan(self.first_episode + i)
+        return self._plan.episode(self.first_episode + i)
 
 
 @dataclass

@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .collect import CollectSpec
 from .errors import HvpError
 from .jsonio import dumps
 from .planners import make_planner
+from .sceneplan import ScenePlan
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -161,6 +161,10 @@ class EvalSpec:
             self.run_on = self.planner != "rvp"
 
     @property
+    def scene_plan(self) -> ScenePlan:
+        return ScenePlan(self.scenes, self.seed, self.crop, self.occlusion, self.split, self.disturbance)
+
+    @property
     def runner_max_steps(self) -> int:
         """Control steps of the runner. For RVP ``max_steps`` counts planning iterations (views,
         as the paper's RVP plans one view per step), each followed by an open-loop move; its
@@ -184,8 +188,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
     from .episode import EpisodeRunner, RunnerConfig
     from .motion import MotionExecutor
     from .sim import Simulator
-    plan = CollectSpec(episodes=spec.scenes, seed=spec.seed, crop=spec.crop, occlusion=spec.occlusion,
-                       split=spec.split, disturbance=spec.disturbance)
+    plan = spec.scene_plan
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
     if planner is None:
@@ -205,7 +208,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
     bar = tqdm(range(spec.scenes), desc=f"evaluate {spec.planner}", unit="ep", file=sys.stderr, disable=not progress)
     try:
         for i in bar:
-            seed, scene_cfg, vp = plan.episode_plan(i)
+            seed, scene_cfg, vp = plan.episode(i)
             if seed in spec.training_seeds:
                 raise HvpError(f"scene {seed} is in the checkpoint's training data; evaluation refuses it")
             ep = runner.run(acting, seed, scene_cfg, vp, density, wrap_viewpoint=True)
@@ -222,7 +225,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
     summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density,
                "split": spec.split, "ablation": spec.ablation, "run_on": spec.run_on,
                "disturbance": spec.disturbance,
-               "scenes": {"first_seed": plan.episode_plan(0)[0], "count": spec.scenes, "crop": spec.crop,
+               "scenes": {"first_seed": plan.episode(0)[0], "count": spec.scenes, "crop": spec.crop,
                           "occlusion": spec.occlusion, "split": spec.split, "disturbance": spec.disturbance},
                "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps,
                **({"temporal_ensemble": planner.config.temporal_ensemble} if spec.planner == "act" else {}),

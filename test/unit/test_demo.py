@@ -3,7 +3,7 @@ pictures. No ROS."""
 import numpy as np
 import pytest
 
-from harvest_view_planning.collect import CollectSpec
+from harvest_view_planning.evaluate import EvalSpec
 from harvest_view_planning.config import SceneConfig
 from harvest_view_planning.demo import DemoSpec, EpisodeTrace, before_after_picture, trajectory_plot
 from harvest_view_planning.evaluate import read_results, write_results
@@ -14,10 +14,10 @@ from harvest_view_planning.motion import MotionExecutor
 
 
 def test_the_plan_is_hvp_evaluates():
-    evaluate_plan = CollectSpec(episodes=10, seed=0, crop="pepper", occlusion="mixed", split="test")
+    evaluate_plan = EvalSpec(scenes=10, seed=0, crop="pepper", occlusion="mixed").scene_plan
     demo = DemoSpec(episodes=2, seed=0, first_episode=3)
-    assert demo.episode_plan(0) == evaluate_plan.episode_plan(3)
-    assert demo.episode_plan(1) == evaluate_plan.episode_plan(4)
+    assert demo.episode_plan(0) == evaluate_plan.episode(3)
+    assert demo.episode_plan(1) == evaluate_plan.episode(4)
     seed, cfg, vp = DemoSpec().episode_plan(0)
     assert (seed, cfg.occlusion, vp) == (1000000, "light", 0)
 

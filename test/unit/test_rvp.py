@@ -107,10 +107,10 @@ class _OnARealArm:
 def test_rvp_through_the_runner_finds_the_ideal_view_with_only_what_a_real_arm_has(sim):
     """Test scene 1000006 (pepper, its viewpoint 6): a few planned views, the planner kept from
     the simulator's ground truth (the ACT planner's test does the same)."""
-    from harvest_view_planning.collect import CollectSpec
+    from harvest_view_planning.sceneplan import ScenePlan
     from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
     from harvest_view_planning.motion import MotionExecutor
-    seed, cfg, vp = CollectSpec(episodes=7, seed=0, crop="pepper", split="test").episode_plan(6)
+    seed, cfg, vp = ScenePlan(7, 0, "pepper", split="test").episode(6)
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=300, record_images=False))
     planner = RvpPlanner()
     ep = runner.run(_OnARealArm(planner), seed, cfg, vp, 72, wrap_viewpoint=True)
@@ -135,9 +135,9 @@ def test_rvp_started_for_a_full_size_camera_finds_the_same_fruit(sim):
     """As planner_node starts it on a 640x480 camera (camera_info): the first view's ROI estimate
     matches the one from the 128x96 render, and images of another size are refused by name."""
     from harvest_view_planning.camera import camera_config_intrinsics
-    from harvest_view_planning.collect import CollectSpec
+    from harvest_view_planning.sceneplan import ScenePlan
     from harvest_view_planning.episode import Observation
-    seed, cfg, vp = CollectSpec(episodes=7, seed=0, crop="pepper", split="test").episode_plan(6)
+    seed, cfg, vp = ScenePlan(7, 0, "pepper", split="test").episode(6)
     reset = sim.reset(seed, cfg, vp, 72, wrap_viewpoint=True)
     pose = sim.kinematics.fk(sim.joints)  # base_link, as the runner and tf give it
     estimates = []
