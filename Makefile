@@ -26,7 +26,7 @@ APT_PACKAGES := python3-rospy python3-rosbag python3-rostest python3-roslaunch p
 
 CATKIN_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg srv/*.srv)
 
-.PHONY: setup apt demo test bench mutation model clean
+.PHONY: setup apt demo test yolo bench mutation model clean
 setup: apt $(STAMP)/venv $(STAMP)/catkin
 
 # Checks with dpkg-query (well under a second); installs only what is missing.
@@ -57,8 +57,15 @@ $(STAMP)/catkin: $(STAMP)/venv $(CATKIN_INPUTS)
 demo: setup
 	./env.sh hvp demo --out out/demo
 
-test: setup
+test: setup yolo
 	./env.sh python -m pytest test
+
+# The optional Ultralytics extra (AGPL-3.0; see requirements-yolo.txt): detector_node ~yolo and
+# hvp detect confidence --yolo run a YOLO weights file of your own. make test installs it too.
+yolo: $(STAMP)/yolo
+$(STAMP)/yolo: $(STAMP)/venv requirements-yolo.txt
+	$(VENV)/bin/pip install --disable-pip-version-check -q -r requirements-yolo.txt
+	@touch $@
 
 bench: setup
 	./env.sh hvp bench --write docs/BENCHMARKS.md

@@ -33,6 +33,8 @@ class ConfidenceSpec:
     planner: str = "expert"
     checkpoint: str | None = None
     model: str | None = None  # detector file; None = the shipped one
+    yolo: bool = False  # model is an Ultralytics YOLO weights file (the optional extra)
+    yolo_imgsz: int = 320
     scenes: int = 27
     seed: int = 0
     crop: str = "all"
@@ -73,10 +75,9 @@ def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
     import torch
 
     from ..evaluate import EvalSpec, episode_row, evaluate, training_seeds
-    from .model import load_detector
-    from .shipped import shipped_detector
+    from .shipped import open_detector
     torch.set_num_threads(1)
-    detector = load_detector(spec.model or shipped_detector())
+    detector = open_detector(spec.model, spec.yolo, spec.yolo_imgsz)
     seeds, checkpoint = training_seeds(spec.planner, spec.checkpoint)
     rows, shots = [], []
 

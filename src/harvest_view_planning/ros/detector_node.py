@@ -7,7 +7,10 @@ the image's header copied, boxes in its pixels, best score first) and, while som
 
 Parameters: ``~model`` (detector file; '' = the shipped models/detector.pt), ``~min_score``
 (report detections at least this confident), ``~max_detections``, ``~max_rate_hz`` (detect on
-at most this many images per second of ROS time, dropping the rest; 0 = every image).
+at most this many images per second of ROS time, dropping the rest; 0 = every image);
+``~yolo`` (true: ``~model`` is an Ultralytics YOLO weights file of your own; needs the optional
+extra, ``make yolo``), ``~yolo_imgsz`` (its input size, 320) and ``~yolo_classes`` (a list of
+the class names that are fruit; empty = every class).
 
 Bad input never crashes the node: an image of another encoding, an empty or truncated image is
 logged once with the reason and skipped; a model that is missing or not a detector stops
@@ -35,8 +38,16 @@ class DetectorNodeConfig:
     min_score: float = 0.25
     max_detections: int = 20
     max_rate_hz: float = 10.0  # 0 = detect on every image
+    yolo: bool = False  # model is an Ultralytics YOLO weights file (the optional extra)
+    yolo_imgsz: int = 320
+    yolo_classes: tuple = ()  # class names that count as fruit; empty = all
 
     def __post_init__(self):
+        if not 32 <= self.yolo_imgsz <= 4096:
+            raise ConfigError(f"yolo_imgsz must be in 32..4096, got {self.yolo_imgsz}")
+        if isinstance(self.yolo_classes, str):
+            self.yolo_classes = tuple(c for c in self.yolo_classes.replace(",", " ").split() if c)
+        self.yolo_classes = tuple(str(c) for c in self.yolo_classes)
         if not 0.0 <= self.min_score <= 1.0:
             raise ConfigError(f"min_score must be in [0, 1], got {self.min_score}")
         if not 1 <= self.max_detections <= 1000:
@@ -112,10 +123,9 @@ def build_detector(config: DetectorNodeConfig):
     """The detector named in the config; raises DetectorError (an HvpError) saying how to train one."""
     import torch
 
-    from ..detector.model import load_detector
-    from ..detector.shipped import shipped_detector
+    from ..detector.shipped import open_detector
     torch.set_num_threads(1)
-    return load_detector(config.model or shipped_detector())
+    return open_detector(config.model, config.yolo, config.yolo_imgsz, config.yolo_classes or None)
 
 
 def main() -> None:
