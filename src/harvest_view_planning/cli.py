@@ -3,7 +3,6 @@ stderr and, with ``--json``, exactly one JSON object on stdout."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -11,57 +10,13 @@ import numpy as np
 
 from .crops import CROP_NAMES
 from .errors import HvpError
-from .jsonio import finite as _finite
-from .sceneplan import ScenePlan
-
-
-
-
-def _print_json(obj) -> None:
-    obj = json.loads(json.dumps(obj, default=_json_default))
-    sys.stdout.write(json.dumps(_finite(obj), allow_nan=False) + "\n")
-    sys.stdout.flush()
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _info(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+from .jsonio import info, print_json
 
 
 # --------------------------------------------------------------------------- hvp scene
-def scene_images(sim, out: Path, prefix: str = "") -> dict:
-    """Render the current camera view and write RGB, depth and segmentation PNGs plus a
-    labelled panel; returns the visibility and file names."""
-    from .images import colourize_depth, colourize_segmentation, hstack, label, write_png
-    world = sim.world
-    frame = sim.render(segmentation=True)
-    vis = sim.visibility()
-    kinds = {bid: b.kind for bid, b in zip(world.body_ids, world.scene.bodies)}
-    depth_rgb = colourize_depth(frame.depth)
-    seg_rgb = colourize_segmentation(frame.segmentation, kinds)
-    files = {
-        "rgb": write_png(out / f"{prefix}rgb.png", frame.rgb),
-        "depth": write_png(out / f"{prefix}depth.png", depth_rgb),
-        "segmentation": write_png(out / f"{prefix}segmentation.png", seg_rgb),
-    }
-    scene = world.scene
-    title = (f"{scene.crop.name} seed {scene.seed} {scene.config.occlusion}: visible {vis.visible_fraction:.2f}, "
-             f"in frame {vis.in_frame}, ideal {vis.ideal_view}, {vis.distance_m:.2f} m")
-    panel = hstack([label(frame.rgb, title), label(depth_rgb, "depth (near red, far blue, black = no return)"),
-                    label(seg_rgb, "segmentation: target red, fruit orange, occluders light green")])
-    files["panel"] = write_png(out / f"{prefix}panel.png", panel)
-    return {"visibility": vis, "files": {k: str(v) for k, v in files.items()}, "rgb": frame.rgb}
-
-
 def cmd_scene(args) -> int:
     from .config import SceneConfig
+    from .demo import scene_images
     from .sim import Simulator
     sim = Simulator()
     try:
@@ -75,12 +30,12 @@ def cmd_scene(args) -> int:
     result = {**vis.to_dict(), "scene": res.summary(), "camera_position": sim.camera_pose()[:3, 3],
               "joints": res.joints, "files": shot["files"]}
     if args.json:
-        _print_json(result)
+        print_json(result)
     else:
-        _info(f"scene {args.seed} ({args.crop}, {args.occlusion}), viewpoint {args.viewpoint} of {res.n_viewpoints}: "
-              f"visible_fraction {vis.visible_fraction:.3f}, in_frame {vis.in_frame}, ideal_view {vis.ideal_view}, "
-              f"distance {vis.distance_m:.3f} m")
-        _info(f"wrote {', '.join(shot['files'].values())}")
+        info(f"scene {args.seed} ({args.crop}, {args.occlusion}), viewpoint {args.viewpoint} of {res.n_viewpoints}: "
+             f"visible_fraction {vis.visible_fraction:.3f}, in_frame {vis.in_frame}, ideal_view {vis.ideal_view}, "
+             f"distance {vis.distance_m:.3f} m")
+        info(f"wrote {', '.join(shot['files'].values())}")
     return 0
 
 
@@ -92,10 +47,7 @@ def cmd_fk(args) -> int:
     if not np.all(np.isfinite(q)):
         raise HvpError(f"joint values must be finite, got {args.joints}")
     robot = default_robot()
-    lower, upper = robot.limits()
-    bad = [i for i in range(6) if not lower[i] <= q[i] <= upper[i]]
-    if bad:
-        raise HvpError(f"joint {bad[0] + 1} = {q[bad[0]]} rad is outside its limits [{lower[bad[0]]:.4f}, {upper[bad[0]]:.4f}]")
+    robot.check_within_limits(q)
     out = {}
     for key, frame in (("tool0", TOOL_FRAME), ("camera", CAMERA_FRAME)):
         p, quat = transform_to_pose(robot.fk(q, frame, base=BASE_FRAME))
@@ -103,7 +55,7 @@ def cmd_fk(args) -> int:
                     "orientation_xyzw": [round(float(v), 6) for v in quat]}
     out["base_frame"] = BASE_FRAME
     if args.json:
-        _print_json(out)
+        print_json(out)
     else:
         for key in ("tool0", "camera"):
             print(f"{out[key]['frame']:<28s} in {BASE_FRAME}: position {out[key]['position']} m, "
@@ -128,7 +80,7 @@ def cmd_ik(args) -> int:
            "position_error_m": res.position_error_m, "orientation_error_rad": res.orientation_error_rad,
            "solve_time_s": res.solve_time_s, "reason": res.reason, "frame": CAMERA_FRAME, "base_frame": BASE_FRAME}
     if args.json:
-        _print_json(out)
+        print_json(out)
     elif res.success:
         print(f"joints (rad): {' '.join(f'{v:.6f}' for v in res.joints)}")
         print(f"residual: {res.position_error_m * 1000:.4f} mm, {np.degrees(res.orientation_error_rad):.5f} deg; "
@@ -152,67 +104,41 @@ def cmd_demo(args) -> int:
         launch_args["checkpoint"] = str(Path(args.checkpoint).expanduser().resolve())
     if args.width:
         launch_args["width"], launch_args["height"] = args.width, args.height or args.width * 3 // 4
-    _info(f"hvp demo: roslaunch harvest_view_planning demo.launch -> {Path(args.out).resolve()}")
+    info(f"hvp demo: roslaunch harvest_view_planning demo.launch -> {Path(args.out).resolve()}")
     result = run_demo_launch(args.out, launch_args, private_master=args.private_master, echo=not args.quiet)
     s = result["summary"]
     if args.json:
-        _print_json(result)
+        print_json(result)
         return 0
-    _info("")
+    info("")
     for r in result["rows"]:
         verdict = f"ideal view after {r['time_s']:.1f} s" if r["success"] else "no ideal view"
-        _info(f"  scene {r['seed']} ({r['crop']}, {r['occlusion']}) viewpoint {r['viewpoint']}: {verdict}, "
-              f"{r['steps']} steps, visible {r['initial_visible_fraction']:.2f} -> {r['final_visible_fraction']:.2f}")
+        info(f"  scene {r['seed']} ({r['crop']}, {r['occlusion']}) viewpoint {r['viewpoint']}: {verdict}, "
+             f"{r['steps']} steps, visible {r['initial_visible_fraction']:.2f} -> {r['final_visible_fraction']:.2f}")
     lo, hi = s["success_rate_ci95"]
     mean_t = f"{s['mean_time_s']:.2f} s" if s.get("mean_time_s") is not None else "-"
-    _info(f"{s['planner']} through ROS: {s['successes']}/{s['episodes']} episodes reached the ideal view "
-          f"(95 % CI {lo:.0%}-{hi:.0%}), mean time {mean_t} sim, {s['mean_steps']:.1f} steps, "
-          f"path {s['mean_path_length_m']:.3f} m, IK failures {s['ik_failures']}; {result['wall_time_s']} s wall")
-    _info(f"wrote {result['out']}: episode_NN_scene_S.png (before/after), trajectories.png, episodes.csv, "
-          f"summary.json, roslaunch.log" + (", bags/" if args.record else ""))
+    info(f"{s['planner']} through ROS: {s['successes']}/{s['episodes']} episodes reached the ideal view "
+         f"(95 % CI {lo:.0%}-{hi:.0%}), mean time {mean_t} sim, {s['mean_steps']:.1f} steps, "
+         f"path {s['mean_path_length_m']:.3f} m, IK failures {s['ik_failures']}; {result['wall_time_s']} s wall")
+    info(f"wrote {result['out']}: episode_NN_scene_S.png (before/after), trajectories.png, episodes.csv, "
+         f"summary.json, roslaunch.log" + (", bags/" if args.record else ""))
     return 0
 
 
 def cmd_demo_in_process(args) -> int:
     """Headless and in-process: every crop's initial scene, then the shipped ACT policy on a few
     pepper test scenes (before/after pictures)."""
-    from tqdm import tqdm
-
-    from .viewpoints import scene_seed
-
-    from .config import SceneConfig
-    from .crops import CROP_NAMES
-    from .images import hstack, label, vstack, write_png
-    from .sim import Simulator
-    out = Path(args.out)
-    occlusion = "medium" if args.occlusion == "mixed" else args.occlusion
-    sim = Simulator()
-    rows, results = [], []
-    try:
-        for crop in tqdm(CROP_NAMES, desc="scenes", unit="crop", file=sys.stderr):
-            res = sim.reset(scene_seed("test", args.seed), SceneConfig(crop=crop, occlusion=occlusion), 0)
-            shot = scene_images(sim, out / crop)
-            vis = shot["visibility"]
-            results.append({"crop": crop, **vis.to_dict(), "files": shot["files"], "n_viewpoints": res.n_viewpoints})
-            rows.append(label(shot["rgb"], f"{crop}: visible {vis.visible_fraction:.2f}", scale=0.8))
-    finally:
-        sim.close()
-    sheet = vstack([hstack(rows[i:i + 3]) for i in range(0, len(rows), 3)])
-    import cv2
-    sheet = cv2.resize(sheet, (sheet.shape[1] // 2, sheet.shape[0] // 2), interpolation=cv2.INTER_AREA)
-    sheet_path = write_png(out / "crops.png", sheet)
-    episodes = _demo_planner_episodes(out, args.episodes) if args.episodes > 0 else []
-    summary = {"out": str(out), "contact_sheet": str(sheet_path), "scenes": results, "act_episodes": episodes}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    from .demo import run_in_process
+    summary = run_in_process(args.out, args.seed, args.occlusion, args.episodes)
     if args.json:
-        _print_json(summary)
+        print_json(summary)
     else:
-        for r in results:
-            _info(f"{r['crop']:<11s} visible_fraction {r['visible_fraction']:.3f}  ideal {r['ideal_view']}  -> {r['files']['panel']}")
-        _info(f"contact sheet of every crop's initial view: {sheet_path}")
-        for r in episodes:
-            _info(f"ACT on scene {r['seed']}: {'ideal view after %.1f s' % r['time_s'] if r['success'] else 'no ideal view'}"
-                  f" ({r['steps']} steps) -> {r['picture']}")
+        for r in summary["scenes"]:
+            info(f"{r['crop']:<11s} visible_fraction {r['visible_fraction']:.3f}  ideal {r['ideal_view']}  -> {r['files']['panel']}")
+        info(f"contact sheet of every crop's initial view: {summary['contact_sheet']}")
+        for r in summary["act_episodes"]:
+            info(f"ACT on scene {r['seed']}: {'ideal view after %.1f s' % r['time_s'] if r['success'] else 'no ideal view'}"
+                 f" ({r['steps']} steps) -> {r['picture']}")
     return 0
 
 
@@ -231,12 +157,12 @@ def cmd_collect(args) -> int:
         from .dagger import collect_dagger
         summary = collect_dagger(spec, args.dagger)
         if args.json:
-            _print_json(summary)
+            print_json(summary)
         else:
-            _info(f"{summary['written']} DAgger episodes ({summary['states']} states labelled by the expert, "
-                  f"{summary['expert_searches']} searches; the policy reached the ideal view in "
-                  f"{summary['policy_reached']} of {summary['episodes']}); wrote {summary['out']} in "
-                  f"{summary['wall_time_s']} s")
+            info(f"{summary['written']} DAgger episodes ({summary['states']} states labelled by the expert, "
+                 f"{summary['expert_searches']} searches; the policy reached the ideal view in "
+                 f"{summary['policy_reached']} of {summary['episodes']}); wrote {summary['out']} in "
+                 f"{summary['wall_time_s']} s")
         return 0
     if args.recovery:
         if args.ros or args.bags:
@@ -244,11 +170,11 @@ def cmd_collect(args) -> int:
         from .recovery import collect_recovery
         summary = collect_recovery(spec, args.recovery)
         if args.json:
-            _print_json(summary)
+            print_json(summary)
         else:
-            _info(f"{summary['written']} recovery demonstrations of {summary['episodes']} episodes "
-                  f"({summary['policy_solved_before_takeover']} solved by the policy before the takeover); "
-                  f"wrote {summary['out']} in {summary['wall_time_s']} s")
+            info(f"{summary['written']} recovery demonstrations of {summary['episodes']} episodes "
+                 f"({summary['policy_solved_before_takeover']} solved by the policy before the takeover); "
+                 f"wrote {summary['out']} in {summary['wall_time_s']} s")
         return 0
     if args.ros:
         if args.disturbance != "none" or args.noise or args.goal_depth:
@@ -261,68 +187,42 @@ def cmd_collect(args) -> int:
             from .ros.bags import write_episode_bag as write_bag  # the ROS edge, handed to the core
         summary = collect(spec, write_bag=write_bag)
     if args.json:
-        _print_json(summary)
+        print_json(summary)
     else:
-        _info(f"{summary['episodes']} episodes, expert success {summary['success_rate']:.1%}, "
-              f"mean {summary['mean_steps']:.1f} steps, {summary['mean_time_to_ideal_s']:.2f} s to the ideal view; "
-              f"wrote {summary['out']} in {summary['wall_time_s']} s")
+        info(f"{summary['episodes']} episodes, expert success {summary['success_rate']:.1%}, "
+             f"mean {summary['mean_steps']:.1f} steps, {summary['mean_time_to_ideal_s']:.2f} s to the ideal view; "
+             f"wrote {summary['out']} in {summary['wall_time_s']} s")
     return 0
 
 
 def cmd_dataset_info(args) -> int:
     from .dataset import dataset_info
-    info = dataset_info(args.dir)
+    ds = dataset_info(args.dir)
     if args.json:
-        _print_json(info)
+        print_json(ds)
     else:
-        _info(f"{info['folder']}: {info['episodes']} episodes ({info['successful']} successful, "
-              f"{info['success_rate']:.1%}), {info['steps']} steps "
-              f"({info['steps_per_episode']['min']}-{info['steps_per_episode']['max']} per episode), "
-              f"images {', '.join(info['image_sizes'])}, crops {', '.join(info['crops'])}")
-        _info(f"action mean {info['action_mean']}\naction std  {info['action_std']}\naction |max| {info['action_abs_max']}")
-    for why in info["skipped"]:
-        _info(f"skipped: {why}")
+        info(f"{ds['folder']}: {ds['episodes']} episodes ({ds['successful']} successful, "
+             f"{ds['success_rate']:.1%}), {ds['steps']} steps "
+             f"({ds['steps_per_episode']['min']}-{ds['steps_per_episode']['max']} per episode), "
+             f"images {', '.join(ds['image_sizes'])}, crops {', '.join(ds['crops'])}")
+        info(f"action mean {ds['action_mean']}\naction std  {ds['action_std']}\naction |max| {ds['action_abs_max']}")
+    for why in ds["skipped"]:
+        info(f"skipped: {why}")
     return 0
 
 
 def cmd_dataset_convert(args) -> int:
-    """Bags -> HDF5 episodes; a bad bag is reported by name and the others still converted. A
-    killed recorder's ``NAME.bag.active`` is converted from a reindexed copy (the original is
-    never modified), marked interrupted."""
-    import tempfile
-
-    from .dataset import DatasetError, write_episode
-    from .ros.bags import read_episode_bag, recover_active_bag
+    """Bags -> HDF5 episodes (ros/bags.convert_bags): a bad bag is reported by name and the
+    others still converted; exit status 2 when none could be."""
+    from .ros.bags import convert_bags
     from .sim import SimConfig
     cam = SimConfig().camera
-    folder = Path(args.bags)
-    # NAME.bag.active beside NAME.bag: the recorder was renaming it; the .bag is the episode
-    bags = sorted([*folder.glob("*.bag"), *(p for p in folder.glob("*.bag.active") if not p.with_suffix("").exists())])
-    if not bags:
-        raise HvpError(f"no .bag (or .bag.active) files in {args.bags}")
-    out = Path(args.out)
-    done, errors, recovered = [], [], []
-    for i, bag in enumerate(bags):
-        try:
-            if bag.suffix == ".active":
-                with tempfile.TemporaryDirectory(prefix="hvp_reindex_") as work:
-                    ep = recover_active_bag(bag, work)
-                recovered.append(str(bag))
-                _info(f"recovered {bag}: converted from a reindexed copy (the file is unchanged)"
-                      + (", marked interrupted" if ep.metadata.get("interrupted") else ""))
-            else:
-                ep = read_episode_bag(bag)
-            done.append(str(write_episode(out / f"episode_{i:04d}.hdf5", ep, cam.policy_width, cam.policy_height)))
-        except DatasetError as err:
-            errors.append(str(err))
-            _info(f"skipped: {err}")
-    summary = {"converted": len(done), "failed": len(errors), "errors": errors, "recovered": recovered,
-               "out": str(out)}
+    summary = convert_bags(args.bags, args.out, cam.policy_width, cam.policy_height)
     if args.json:
-        _print_json(summary)
+        print_json(summary)
     else:
-        _info(f"converted {len(done)} of {len(bags)} bags into {out}")
-    return 0 if done else 2
+        info(f"converted {summary['converted']} of {summary['converted'] + summary['failed']} bags into {summary['out']}")
+    return 0 if summary["converted"] else 2
 
 
 # --------------------------------------------------------------------------- hvp train / evaluate
@@ -332,7 +232,7 @@ def cmd_train(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from .evaluate import EvalSpec, evaluate, training_seeds
+    from .evaluate import EvalSpec, evaluate, markdown_table, training_seeds
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros:
         if (args.ablate or args.split != "test" or args.disturbance != "none" or args.done_threshold is not None
@@ -342,7 +242,6 @@ def cmd_evaluate(args) -> int:
                            "(hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
             raise HvpError("--temporal-ensemble is in-process only: planner_node runs the checkpoint's own setting")
-        return _evaluate_ros(args, training)
     ensemble = {"on": True, "off": False}.get(args.temporal_ensemble)
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
@@ -352,24 +251,34 @@ def cmd_evaluate(args) -> int:
                                                       ("done_patience", args.done_patience),
                                                       ("done_max_twist", args.done_max_twist),
                                                       ("refusal_backoff", args.refusal_backoff)) if v is not None})
+    if args.ros:
+        from .ros.demo_ros import evaluate_ros
+        summary, out = evaluate_ros(spec, args.width, args.height)
+        if args.json:
+            print_json(summary)
+        else:
+            lo, hi = summary["success_rate_ci95"]
+            info(f"{args.planner} (ROS graph): success {summary['successes']}/{summary['episodes']} = "
+                 f"{summary['success_rate']:.1%} (95 % CI {lo:.1%}-{hi:.1%}); wrote {out}")
+            print(markdown_table(summary), end="")
+        return 0
     summary = evaluate(spec)
     if args.json:
-        _print_json(summary)
+        print_json(summary)
     else:
         lo, hi = summary["success_rate_ci95"]
-        _info(f"{args.planner}: success {summary['successes']}/{summary['episodes']} = {summary['success_rate']:.1%} "
-              f"(95 % CI {lo:.1%}-{hi:.1%}), mean time {summary['mean_time_s']:.2f} s (median "
-              f"{summary['median_time_s']:.2f} s), {summary['mean_steps']:.1f} steps, path "
-              f"{summary['mean_path_length_m']:.3f} m, joint travel {summary['mean_joint_travel_rad']:.2f} rad, "
-              f"IK failures {summary['ik_failures']}")
+        info(f"{args.planner}: success {summary['successes']}/{summary['episodes']} = {summary['success_rate']:.1%} "
+             f"(95 % CI {lo:.1%}-{hi:.1%}), mean time {summary['mean_time_s']:.2f} s (median "
+             f"{summary['median_time_s']:.2f} s), {summary['mean_steps']:.1f} steps, path "
+             f"{summary['mean_path_length_m']:.3f} m, joint travel {summary['mean_joint_travel_rad']:.2f} rad, "
+             f"IK failures {summary['ik_failures']}")
         if spec.run_on:
             slo, shi = summary["stopped_at_ideal_ci95"]
-            _info(f"  stopped at ideal {summary['stopped_at_ideal']}/{summary['episodes']} = "
-                  f"{summary['stopped_at_ideal_rate']:.1%} (95 % CI {slo:.1%}-{shi:.1%}), mean time to the stop "
-                  f"{summary['mean_time_to_stop_s']:.2f} s; {summary['stopped']} stopped on their own")
+            info(f"  stopped at ideal {summary['stopped_at_ideal']}/{summary['episodes']} = "
+                 f"{summary['stopped_at_ideal_rate']:.1%} (95 % CI {slo:.1%}-{shi:.1%}), mean time to the stop "
+                 f"{summary['mean_time_to_stop_s']:.2f} s; {summary['stopped']} stopped on their own")
         for crop, v in summary["per_crop"].items():
-            _info(f"  {crop:<11s} {v['success_rate']:.1%} of {v['episodes']}")
-        from .evaluate import markdown_table
+            info(f"  {crop:<11s} {v['success_rate']:.1%} of {v['episodes']}")
         print(markdown_table(summary), end="")
     return 0
 
@@ -377,112 +286,24 @@ def cmd_evaluate(args) -> int:
 def cmd_tune_stop(args) -> int:
     from . import stoptune
     out = Path(args.out)
-    if args.rollouts:
-        rollouts = stoptune.load(args.rollouts)
-    else:
-        rollouts = stoptune.record(args.checkpoint, args.scenes, args.seed, "val", args.crop, args.max_steps)
-        stoptune.save(out / "rollouts.npz", rollouts)
-    if not rollouts:
-        raise HvpError("no rollouts to replay the stop rules on")
-    results = stoptune.sweep(rollouts)
-    out.mkdir(parents=True, exist_ok=True)
-    from .jsonio import dumps
-    (out / "sweep.json").write_text(dumps({"checkpoint": args.checkpoint, "scenes": len(rollouts),
-                                           "first_seed": rollouts[0].seed, "rules": [r.as_dict() for r in results]}))
-    (out / "sweep.md").write_text(stoptune.markdown(results))
-    stoptune.plot(results, out / "sweep.png")
+    results, rollouts = stoptune.tune(out, args.checkpoint, args.scenes, args.seed, args.crop, args.max_steps,
+                                      rollouts_from=args.rollouts)
     best = results[0]
     if args.json:
-        _print_json(best.as_dict())
+        print_json(best.as_dict())
         return 0
     n = best.episodes
     print(stoptune.markdown(results), end="")
-    _info(f"no stop at all: {sum(bool(r.ideal.any()) for r in rollouts)}/{n} reach an ideal view within "
-          f"{args.max_steps} steps")
+    info(f"no stop at all: {sum(bool(r.ideal.any()) for r in rollouts)}/{n} reach an ideal view within "
+         f"{args.max_steps} steps")
     twist = f" while |twist| < {best.done_max_twist:g}" if best.done_max_twist > 0 else ""
-    _info(f"best rule: stop when P(ideal view) > {best.done_threshold:g} for {best.done_patience} step(s){twist}: "
-          f"{best.stopped_at_ideal}/{n} stop at an ideal view, {best.reached}/{n} "
-          f"reach one (replayed; wrote {out}/sweep.md, sweep.png)")
+    info(f"best rule: stop when P(ideal view) > {best.done_threshold:g} for {best.done_patience} step(s){twist}: "
+         f"{best.stopped_at_ideal}/{n} stop at an ideal view, {best.reached}/{n} "
+         f"reach one (replayed; wrote {out}/sweep.md, sweep.png)")
     ckpt = args.checkpoint or "CHECKPOINT"
-    _info(f"confirm with real episodes: hvp evaluate --split val --checkpoint {ckpt} --scenes {n} --done-threshold "
-          f"{best.done_threshold:g} --done-patience {best.done_patience} --done-max-twist {best.done_max_twist:g}")
+    info(f"confirm with real episodes: hvp evaluate --split val --checkpoint {ckpt} --scenes {n} --done-threshold "
+         f"{best.done_threshold:g} --done-patience {best.done_patience} --done-max-twist {best.done_max_twist:g}")
     return 0
-
-
-def _evaluate_ros(args, training: set) -> int:
-    """hvp evaluate --ros: the same episodes through the live graph (demo.launch on a private
-    master: sim_node, robot_state_publisher, ik_node, planner_node, demo_node judging each
-    episode by the simulator's ground truth). ACT and random run at full speed; RVP runs paced to
-    the wall clock, so that its planning time passes in simulated time as the in-process runner
-    counts it (the arm waits while it plans)."""
-    from .evaluate import RVP_MAX_CONTROL_STEPS, markdown_table
-    from .ros.demo_ros import run_demo_launch
-    if args.planner not in ("act", "rvp", "random"):
-        raise HvpError(f"--ros runs the planners planner_node hosts (act, rvp, random), not {args.planner!r}: the "
-                       "expert needs the simulator's ground truth; run it in-process (without --ros)")
-    plan = ScenePlan(args.scenes, args.seed, args.crop, args.occlusion, split="test")
-    seen = sorted(set(plan.seeds()) & training)
-    if seen:
-        raise HvpError(f"scene {seen[0]} is in the checkpoint's training data; evaluation refuses it")
-    out = Path(args.out or "out/evaluate_ros")
-    rvp = args.planner == "rvp"
-    launch_args = {"episodes": args.scenes, "seed": args.seed, "crop": args.crop, "occlusion": args.occlusion,
-                   "density": args.density or 0, "planner": args.planner,
-                   "max_steps": RVP_MAX_CONTROL_STEPS if rvp else args.max_steps, "max_views": args.max_steps,
-                   "checkpoint": str(Path(args.checkpoint).resolve()) if args.checkpoint else "",
-                   "real_time_factor": 1 if rvp else 0, "episode_timeout": 600 if rvp else 180,
-                   "width": args.width, "height": args.height}
-    result = run_demo_launch(out, launch_args, private_master=True, echo=False,
-                             timeout_s=600 + (660 if rvp else 120) * args.scenes)
-    summary = {**result["summary"], "ros": True, "wall_time_s": result["wall_time_s"]}
-    if rvp:  # as in-process: max_steps counts RVP's planning iterations
-        from .jsonio import dumps
-        summary.update(max_steps=args.max_steps, runner_max_steps=RVP_MAX_CONTROL_STEPS)
-        (Path(result["out"]) / "summary.json").write_text(dumps(summary, indent=2) + "\n")
-    if args.json:
-        _print_json(summary)
-    else:
-        lo, hi = summary["success_rate_ci95"]
-        _info(f"{args.planner} (ROS graph): success {summary['successes']}/{summary['episodes']} = "
-              f"{summary['success_rate']:.1%} (95 % CI {lo:.1%}-{hi:.1%}); wrote {result['out']}")
-        print(markdown_table(summary), end="")
-    return 0
-
-
-def _demo_planner_episodes(out: Path, n: int) -> list[dict]:
-    """The shipped ACT policy, in-process, on the first ``n`` pepper test scenes: before/after
-    images side by side per episode."""
-    import cv2
-    from tqdm import tqdm
-
-    from .evaluate import episode_row
-    from .planners import make_planner
-    from .episode import EpisodeRunner, RunnerConfig
-    from .images import hstack, label, write_png
-    from .motion import MotionExecutor
-    from .sim import Simulator
-    planner = make_planner("act")
-    sim = Simulator()
-    plan = ScenePlan(n, 0, "pepper", "mixed", split="test")
-    # As demo.launch and hvp evaluate: the episode runs on to the policy's own stop
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=50, stop_on_success=False))
-    rows = []
-    try:
-        for i in tqdm(range(n), desc="ACT episodes", unit="ep", file=sys.stderr):
-            seed, cfg, vp = plan.episode(i)
-            ep = runner.run(planner, seed, cfg, vp, sim.config.viewpoints.test_density, wrap_viewpoint=True)
-            row = episode_row(ep)
-            big = [cv2.resize(im, (384, 288), interpolation=cv2.INTER_NEAREST) for im in (ep.rgb[0], ep.rgb[-1])]
-            verdict = f"ideal {row['time_s']:.1f} s" if row["success"] else "not ideal"
-            verdict += (f", stop {row['time_to_stop_s']:.1f} s" if row["stopped_at_ideal"]
-                        else ", stopped short" if row["stopped"] else ", no stop")
-            pic = hstack([label(big[0], f"scene {seed} before: visible {ep.visible_fraction[0]:.2f}"),
-                          label(big[1], f"after: visible {ep.visible_fraction[-1]:.2f}, {verdict}")])
-            row["picture"] = str(write_png(out / "act" / f"episode_{i:02d}_scene_{seed}.png", pic))
-            rows.append(row)
-    finally:
-        sim.close()
-    return rows
 
 
 # --------------------------------------------------------------------------- hvp bench
@@ -493,9 +314,9 @@ def cmd_report(args) -> int:
     written = build_report(args.run, args.out, args.images, curve=args.curve or None, crops=args.crops or None,
                            command=cmd, ablations=args.ablation or None)
     if args.json:
-        _print_json(written)
+        print_json(written)
     else:
-        _info(f"wrote {written['markdown']} and {', '.join(written['images'])}")
+        info(f"wrote {written['markdown']} and {', '.join(written['images'])}")
     return 0
 
 
@@ -511,9 +332,9 @@ def cmd_study(args) -> int:
         crops = CROP_NAMES if args.crops == "all" else [c.strip() for c in args.crops.split(",") if c.strip()]
         result = study.run_crops(args.out, crops, args.demos, args.steps, args.scenes or 50, args.seed)
     if args.json:
-        _print_json(result)
+        print_json(result)
     else:
-        _info(f"wrote {result['out']}")
+        info(f"wrote {result['out']}")
     return 0
 
 
@@ -522,12 +343,12 @@ def cmd_bench(args) -> int:
     results = run_benchmarks(quick=args.quick)
     if args.write:
         write_benchmarks_md(Path(args.write), results)
-        _info(f"updated {args.write}")
+        info(f"updated {args.write}")
     if args.json:
-        _print_json(results)
+        print_json(results)
     else:
         for k, v in results.items():
-            _info(f"{k:<34s} {v}")
+            info(f"{k:<34s} {v}")
     return 0
 
 

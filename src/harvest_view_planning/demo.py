@@ -18,7 +18,9 @@ with the viewpoint index wrapped modulo the scene's count, as :func:`evaluate.ev
 """
 from __future__ import annotations
 
+import json
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -152,10 +154,94 @@ class EpisodeTrace:
                        time_s=np.array(self.time_s))
 
 
-# --------------------------------------------------------------------------- files
+# --------------------------------------------------------------------------- in-process (hvp demo --in-process)
+def run_in_process(out: str | Path, seed: int = 0, occlusion: str = "mixed", episodes: int = 3) -> dict:
+    """Headless, no ROS: every crop's initial scene (``hvp scene``'s panel per crop and a contact
+    sheet, crops.png), then the shipped ACT policy on the first ``episodes`` pepper test scenes
+    through :func:`evaluate.evaluate` (a before/after picture each, as the ROS demo draws).
+    Writes ``OUT/summary.json`` and returns it."""
+    import cv2
+    from tqdm import tqdm
+
+    from .crops import CROP_NAMES
+    from .images import hstack, label, vstack, write_png
+    from .jsonio import plain
+    from .sim import Simulator
+    from .viewpoints import scene_seed
+    out = Path(out)
+    occlusion = "medium" if occlusion == "mixed" else occlusion
+    sim = Simulator()
+    rows, results = [], []
+    try:
+        for crop in tqdm(CROP_NAMES, desc="scenes", unit="crop", file=sys.stderr):
+            res = sim.reset(scene_seed("test", seed), SceneConfig(crop=crop, occlusion=occlusion), 0)
+            shot = scene_images(sim, out / crop)
+            vis = shot["visibility"]
+            results.append({"crop": crop, **vis.to_dict(), "files": shot["files"], "n_viewpoints": res.n_viewpoints})
+            rows.append(label(shot["rgb"], f"{crop}: visible {vis.visible_fraction:.2f}", scale=0.8))
+    finally:
+        sim.close()
+    sheet = vstack([hstack(rows[i:i + 3]) for i in range(0, len(rows), 3)])
+    sheet = cv2.resize(sheet, (sheet.shape[1] // 2, sheet.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    sheet_path = write_png(out / "crops.png", sheet)
+    act = _act_episodes(out / "act", episodes) if episodes > 0 else []
+    summary = {"out": str(out), "contact_sheet": str(sheet_path), "scenes": results, "act_episodes": act}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=plain))
+    return summary
+
+
+def _act_episodes(out: Path, n: int) -> list[dict]:
+    """The shipped ACT policy on the first ``n`` pepper test scenes, run as ``hvp evaluate`` runs
+    them (on to the policy's own stop); each row of :func:`evaluate.episode_row` gets the path of
+    its before/after picture (``OUT/episode_NN_scene_S.png``), the target ringed."""
+    from .camera import intrinsics
+    from .evaluate import EvalSpec, episode_row, evaluate
+    from .images import write_png
+    rows = []
+
+    def picture(ep, sim) -> None:
+        row = episode_row(ep)
+        t_wb = sim.robot.fk(np.zeros(6), "base_link", base="world")  # camera poses are in base_link
+        target = np.append(sim.world.scene.target_position, 1.0)
+        radius = sim.world.scene.crop.radius_m
+
+        def circle(k: int):
+            img = ep.rgb[k]
+            kk = intrinsics(img.shape[1], img.shape[0], sim.config.camera.vfov_deg).k
+            return target_circle(kk, (np.linalg.inv(t_wb @ ep.camera_pose[k]) @ target)[:3], radius)
+        pic = before_after_picture(ep.rgb[0], ep.rgb[-1], row, target_before=circle(0), target_after=circle(-1))
+        row["picture"] = str(write_png(out / f"episode_{len(rows):02d}_scene_{row['seed']}.png", pic))
+        rows.append(row)
+    evaluate(EvalSpec(planner="act", scenes=n, crop="pepper", occlusion="mixed", max_steps=50, record_images=True),
+             on_episode=picture)
+    return rows
 
 
 # --------------------------------------------------------------------------- pictures
+def scene_images(sim, out: Path, prefix: str = "") -> dict:
+    """Render the current camera view and write RGB, depth and segmentation PNGs plus a
+    labelled panel (``hvp scene``); returns the visibility, the file names and the RGB image."""
+    from .images import colourize_depth, colourize_segmentation, hstack, label, write_png
+    world = sim.world
+    frame = sim.render(segmentation=True)
+    vis = sim.visibility()
+    kinds = {bid: b.kind for bid, b in zip(world.body_ids, world.scene.bodies)}
+    depth_rgb = colourize_depth(frame.depth)
+    seg_rgb = colourize_segmentation(frame.segmentation, kinds)
+    files = {
+        "rgb": write_png(out / f"{prefix}rgb.png", frame.rgb),
+        "depth": write_png(out / f"{prefix}depth.png", depth_rgb),
+        "segmentation": write_png(out / f"{prefix}segmentation.png", seg_rgb),
+    }
+    scene = world.scene
+    title = (f"{scene.crop.name} seed {scene.seed} {scene.config.occlusion}: visible {vis.visible_fraction:.2f}, "
+             f"in frame {vis.in_frame}, ideal {vis.ideal_view}, {vis.distance_m:.2f} m")
+    panel = hstack([label(frame.rgb, title), label(depth_rgb, "depth (near red, far blue, black = no return)"),
+                    label(seg_rgb, "segmentation: target red, fruit orange, occluders light green")])
+    files["panel"] = write_png(out / f"{prefix}panel.png", panel)
+    return {"visibility": vis, "files": {k: str(v) for k, v in files.items()}, "rgb": frame.rgb}
+
+
 def _caption(img: np.ndarray, lines: list[str], colour=(255, 255, 255), scale: float = 0.5) -> np.ndarray:
     """``img`` under a dark band holding ``lines`` of text."""
     import cv2

@@ -123,6 +123,14 @@ def markdown_table(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def refuse_training_scenes(plan: ScenePlan, training: set) -> None:
+    """Raise HvpError naming the first scene of ``plan`` that is among a checkpoint's ``training``
+    scenes: evaluating on them would measure memory, not generalisation."""
+    seen = sorted(set(plan.seeds()) & set(training))
+    if seen:
+        raise HvpError(f"scene {seen[0]} is in the checkpoint's training data; evaluation refuses it")
+
+
 def training_seeds(planner: str, checkpoint: str | None) -> tuple[set, str | None]:
     """Scenes an ACT checkpoint was trained on (evaluation refuses them) and the checkpoint path
     (the shipped one when none is given); other planners learned from no scenes."""
@@ -153,6 +161,7 @@ class EvalSpec:
     run_on: bool | None = None  # run on after the first ideal step (None: all but rvp)
     disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
     stop_overrides: dict = field(default_factory=dict)  # act: ACTConfig stop-rule fields to override
+    record_images: bool = False  # keep each episode's camera images (for on_episode: hvp demo --in-process)
 
     def __post_init__(self):
         if self.split not in ("val", "test"):
@@ -189,6 +198,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
     from .motion import MotionExecutor
     from .sim import Simulator
     plan = spec.scene_plan
+    refuse_training_scenes(plan, spec.training_seeds)
     sim = Simulator()
     density = spec.density or sim.config.viewpoints.test_density
     if planner is None:
@@ -199,7 +209,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
         from .ablation import AblatedPlanner
         acting = AblatedPlanner(planner, spec.ablation)
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
-                           RunnerConfig(max_steps=spec.runner_max_steps, record_images=False,
+                           RunnerConfig(max_steps=spec.runner_max_steps, record_images=spec.record_images,
                                         stop_on_success=not spec.run_on))
     rows = []
     trajectories = {}
@@ -209,8 +219,6 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
     try:
         for i in bar:
             seed, scene_cfg, vp = plan.episode(i)
-            if seed in spec.training_seeds:
-                raise HvpError(f"scene {seed} is in the checkpoint's training data; evaluation refuses it")
             ep = runner.run(acting, seed, scene_cfg, vp, density, wrap_viewpoint=True)
             rows.append(episode_row(ep))
             # For the report's pictures: the camera's path and (ground truth) the fruit, in base_link.

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from . import URDF_PATH
-from .errors import UrdfError
+from .errors import KinematicsError, UrdfError
 from .geometry import axis_angle_to_matrix, invert_transform, make_transform, rpy_to_matrix
 
 #: The six actuated joints of the UR5e, in controller order.
@@ -136,6 +136,14 @@ class RobotModel:
 
     def limits(self, names=ARM_JOINTS) -> tuple[np.ndarray, np.ndarray]:
         return (np.array([self.joints[n].lower for n in names]), np.array([self.joints[n].upper for n in names]))
+
+    def check_within_limits(self, q: np.ndarray, names=ARM_JOINTS) -> None:
+        """Raise KinematicsError naming the first joint of ``q`` (rad, in ``names`` order) outside
+        its limits; the limits themselves are allowed."""
+        lower, upper = self.limits(names)
+        for i, (v, lo, hi) in enumerate(zip(q, lower, upper)):
+            if not lo <= v <= hi:
+                raise KinematicsError(f"joint {i + 1} = {v} rad is outside its limits [{lo:.4f}, {hi:.4f}]")
 
     def velocity_limits(self, names=ARM_JOINTS) -> np.ndarray:
         return np.array([self.joints[n].velocity for n in names])

@@ -140,6 +140,29 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
     return out
 
 
+def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, crop: str = "pepper",
+         max_steps: int = 50, rollouts_from: str | Path | None = None) -> tuple[list[RuleResult], list[Rollout]]:
+    """``hvp tune-stop``: record no-stop rollouts on validation scenes (``OUT/rollouts.npz``), or
+    read ``rollouts_from``, replay every rule on them and write ``OUT/sweep.json``, ``sweep.md``
+    and ``sweep.png``; returns the rules best first and the rollouts."""
+    from .jsonio import dumps
+    out = Path(out)
+    if rollouts_from:
+        rollouts = load(rollouts_from)
+    else:
+        rollouts = record(checkpoint, scenes, seed, "val", crop, max_steps)
+        save(out / "rollouts.npz", rollouts)
+    if not rollouts:
+        raise HvpError("no rollouts to replay the stop rules on")
+    results = sweep(rollouts)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(dumps({"checkpoint": checkpoint, "scenes": len(rollouts),
+                                           "first_seed": rollouts[0].seed, "rules": [r.as_dict() for r in results]}))
+    (out / "sweep.md").write_text(markdown(results))
+    plot(results, out / "sweep.png")
+    return results, rollouts
+
+
 def save(path: str | Path, rollouts: list[Rollout]) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ from harvest_view_planning.act.model import ACT
 from harvest_view_planning.act.policy import (FORMAT_VERSION, ACTPolicy, ActPlanner, CheckpointError,
                                               ObservationError, act_loss, compute_stats, load_checkpoint,
                                               preprocess_rgbd, save_checkpoint)
-from harvest_view_planning.act.train import ChunkDataset, add_train_arguments, run_train_command, train
+from harvest_view_planning.act.train import ChunkDataset, run_train_command, train
 from harvest_view_planning.config import load_config
 from harvest_view_planning.dataset import load_dataset, write_episode
 from harvest_view_planning.episode import Episode, Observation
@@ -316,10 +316,11 @@ def test_training_is_deterministic_for_a_seed_and_splits_by_episode(data3, tmp_p
 
 
 def test_train_command_prints_one_json_object(data3, tmp_path, capsys):
-    parser = add_train_arguments(argparse.ArgumentParser())
+    from harvest_view_planning.cli import build_parser
+    parser = build_parser()  # hvp train's options, defined once
     cfg_file = tmp_path / "act.yaml"
     cfg_file.write_text("\n".join(f"{k}: {v}" for k, v in TINY.items()) + "\nval_fraction: 0.3\n")
-    args = parser.parse_args(["--data", str(data3), "--out", str(tmp_path / "run"), "--config", str(cfg_file),
+    args = parser.parse_args(["train", "--data", str(data3), "--out", str(tmp_path / "run"), "--config", str(cfg_file),
                               "--steps", "3", "--seed", "1", "--json"])
     assert run_train_command(args) == 0
     out = capsys.readouterr().out
@@ -328,7 +329,7 @@ def test_train_command_prints_one_json_object(data3, tmp_path, capsys):
     assert result["steps"] == 3 and result["seed"] == 1 and result["config"]["hidden_dim"] == 32
     assert result["checkpoint_mb"] > 0 and "history" not in result
     with pytest.raises(ConfigError, match="steps"):
-        run_train_command(parser.parse_args(["--data", str(data3), "--out", str(tmp_path / "x"), "--steps", "0"]))
+        run_train_command(parser.parse_args(["train", "--data", str(data3), "--out", str(tmp_path / "x"), "--steps", "0"]))
 
 
 def test_hvp_train_names_and_skips_bad_episode_files_or_refuses_with_strict(tmp_path, capsys, damaged_dataset):

@@ -1,5 +1,7 @@
 """The demo's bookkeeping (demo.py): the episode plan, traces as evaluate rows, result files and
 pictures. No ROS."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -107,3 +109,26 @@ def test_pictures(tmp_path):
     tr.target_position = np.array([0.65, 0.06, 0.22])
     path = trajectory_plot([tr, _trace(False)], tmp_path / "trajectories.png")
     assert path.stat().st_size > 10000
+
+
+def test_hvp_demo_in_process_runs_act_as_hvp_evaluate_does(tmp_path, capsys):
+    """``hvp demo --in-process``: every crop's initial view, then the shipped ACT policy through
+    evaluate()'s own loop (the same rows as ``hvp evaluate``), a before/after picture each."""
+    import json
+
+    from harvest_view_planning.cli import main
+    from harvest_view_planning.crops import CROP_NAMES
+    from harvest_view_planning.evaluate import evaluate
+    assert main(["demo", "--in-process", "--episodes", "1", "--out", str(tmp_path), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == json.loads((tmp_path / "summary.json").read_text())
+    assert [s["crop"] for s in printed["scenes"]] == list(CROP_NAMES)
+    assert (tmp_path / "crops.png").is_file() and all(Path(s["files"]["panel"]).is_file() for s in printed["scenes"])
+    (row,) = printed["act_episodes"]
+    assert Path(row.pop("picture")) == tmp_path / "act" / "episode_00_scene_1000000.png"
+    assert (tmp_path / "act" / "episode_00_scene_1000000.png").is_file()
+    evaluated = evaluate(EvalSpec(planner="act", scenes=1, max_steps=50, out=tmp_path / "eval"), progress=False)
+    rows, _ = read_results(tmp_path / "eval")
+    assert evaluated["episodes"] == 1
+    assert {k: v for k, v in row.items() if k != "wall_time_per_step_s"} == {
+        k: v for k, v in rows[0].items() if k != "wall_time_per_step_s"}

@@ -24,6 +24,7 @@ import torch
 from ..config import load_config
 from ..dataset import DatasetError, EpisodeData, check_one_resolution, load_episodes, trainable
 from ..errors import ConfigError
+from ..jsonio import info, print_json
 from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
 
@@ -439,47 +440,20 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
 
 
 # --------------------------------------------------------------------------- hvp train
-def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``hvp train``."""
-    parser.add_argument("--data", required=True, action="append",
-                        help="dataset folder of episode_*.hdf5 files (hvp collect); repeat to train on several")
-    parser.add_argument("--out", required=True, help="run folder for policy.pt, loss.png and metrics.json")
-    parser.add_argument("--config", default=None, help="ACT config YAML (default: the built-in defaults, "
-                                                      "as in config/act.yaml)")
-    parser.add_argument("--steps", type=int, default=None, help="training steps (overrides the config)")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the split, the sampling and the "
-                                                              "initialisation (overrides the config)")
-    parser.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
-    parser.add_argument("--max-episodes", type=int, default=None,
-                        help="train on the first N episodes of the folder only (default: all)")
-    parser.add_argument("--init", default=None, metavar="CHECKPOINT",
-                        help="start from this checkpoint's weights and statistics (a DAgger round's fine-tuning)")
-    parser.add_argument("--strict", action="store_true",
-                        help="refuse to train if any episode file is bad (default: name it, skip it, train on the "
-                             "rest)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object (the metrics) on stdout")
-    return parser
-
-
 def run_train_command(args: argparse.Namespace) -> int:
-    """``hvp train``: progress on stderr; with ``--json`` the metrics (less the loss history,
-    which is in metrics.json) as one JSON object on stdout."""
+    """``hvp train`` (its options: ``hvp``'s parser, cli.py): progress on stderr; with ``--json``
+    the metrics (less the loss history, which is in metrics.json) as one JSON object on stdout."""
     config = load_config(ACTConfig, args.config)
-    metrics = train(args.data, args.out, config, steps=args.steps, seed=args.seed,
-                    device=getattr(args, "device", None), progress=True,
-                    max_episodes=getattr(args, "max_episodes", None), init=getattr(args, "init", None),
-                    strict=getattr(args, "strict", False))
+    metrics = train(args.data, args.out, config, steps=args.steps, seed=args.seed, device=args.device, progress=True,
+                    max_episodes=args.max_episodes, init=args.init, strict=args.strict)
     if args.json:
-        summary = {k: v for k, v in metrics.items() if k != "history"}
-        sys.stdout.write(json.dumps(summary) + "\n")
-        sys.stdout.flush()
+        print_json({k: v for k, v in metrics.items() if k != "history"})
     else:
         best = metrics["best_val_loss"]
-        print(f"trained {metrics['steps']} steps on {metrics['episodes']['train']} episodes "
-              f"({metrics['samples']['train']} samples) in {metrics['wall_time_s']:.1f} s on {metrics['device']}; "
-              f"final train L1 {metrics['final_train']['l1']:.4f}, KL {metrics['final_train']['kl']:.4f}"
-              + (f"; best val loss {best:.4f} at step {metrics['best_step']}" if best is not None else ""),
-              file=sys.stderr)
-        print(f"wrote {metrics['checkpoint']} ({metrics['checkpoint_mb']:.1f} MB), {metrics['loss_plot']}, "
-              f"{Path(args.out) / METRICS_NAME}", file=sys.stderr)
+        info(f"trained {metrics['steps']} steps on {metrics['episodes']['train']} episodes "
+             f"({metrics['samples']['train']} samples) in {metrics['wall_time_s']:.1f} s on {metrics['device']}; "
+             f"final train L1 {metrics['final_train']['l1']:.4f}, KL {metrics['final_train']['kl']:.4f}"
+             + (f"; best val loss {best:.4f} at step {metrics['best_step']}" if best is not None else ""))
+        info(f"wrote {metrics['checkpoint']} ({metrics['checkpoint_mb']:.1f} MB), {metrics['loss_plot']}, "
+             f"{Path(args.out) / METRICS_NAME}")
     return 0

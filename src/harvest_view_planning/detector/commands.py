@@ -9,14 +9,15 @@ import shlex
 import sys
 from pathlib import Path
 
+from ..jsonio import info, print_json
+
 
 def _out(args, obj, text_lines) -> None:
-    from ..cli import _info, _print_json
     if args.json:
-        _print_json(obj)
+        print_json(obj)
     else:
         for line in text_lines:
-            _info(line)
+            info(line)
 
 
 def _command_line() -> str:

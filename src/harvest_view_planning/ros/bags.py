@@ -201,3 +201,43 @@ def recover_active_bag(active: str | Path, workdir: str | Path, robot: RobotMode
     except (rosbag.ROSBagException, OSError, ValueError, EOFError) as err:
         raise DatasetError(f"{active}: an interrupted recording that could not be reindexed ({err}); {by_hand}") from err
     return read_episode_bag(copy, robot, recovered_from=active)
+
+
+def convert_bags(folder: str | Path, out: str | Path, width: int, height: int) -> dict:
+    """``hvp dataset convert``: every episode bag of ``folder`` -> ``OUT/episode_NNNN.hdf5`` with
+    images at ``width`` x ``height``. A bad bag is reported by name (on stderr) and the others
+    still converted. A killed recorder's ``NAME.bag.active`` (without a ``NAME.bag`` beside it:
+    then the recorder was renaming it, and the .bag is the episode) is converted from a reindexed
+    copy (the original is never modified), marked interrupted. Returns what was converted,
+    failed (every bag is one or the other) and recovered.
+
+    Raises:
+        HvpError: there is no bag in ``folder``.
+    """
+    import tempfile
+
+    from ..dataset import write_episode
+    from ..errors import HvpError
+    from ..jsonio import info
+    given, folder = folder, Path(folder)
+    bags = sorted([*folder.glob("*.bag"), *(p for p in folder.glob("*.bag.active") if not p.with_suffix("").exists())])
+    if not bags:
+        raise HvpError(f"no .bag (or .bag.active) files in {given}")
+    out = Path(out)
+    done, errors, recovered = [], [], []
+    for i, bag in enumerate(bags):
+        try:
+            if bag.suffix == ".active":
+                with tempfile.TemporaryDirectory(prefix="hvp_reindex_") as work:
+                    ep = recover_active_bag(bag, work)
+                recovered.append(str(bag))
+                info(f"recovered {bag}: converted from a reindexed copy (the file is unchanged)"
+                     + (", marked interrupted" if ep.metadata.get("interrupted") else ""))
+            else:
+                ep = read_episode_bag(bag)
+            done.append(str(write_episode(out / f"episode_{i:04d}.hdf5", ep, width, height)))
+        except DatasetError as err:
+            errors.append(str(err))
+            info(f"skipped: {err}")
+    return {"converted": len(done), "failed": len(errors), "errors": errors, "recovered": recovered,
+            "out": str(out)}

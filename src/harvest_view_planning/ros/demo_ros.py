@@ -1,5 +1,5 @@
-"""Run launch/demo.launch from Python (``hvp demo``, ``make demo``, and ``hvp evaluate --ros``) and
-read back what it wrote.
+"""Run launch/demo.launch from Python (``hvp demo``, ``make demo``, and ``hvp evaluate --ros``:
+:func:`evaluate_ros`) and read back what it wrote.
 
 roslaunch uses the ROS master at ``ROS_MASTER_URI`` when one is running and otherwise starts
 its own there; ``private_master=True`` picks a free port instead, so that nothing else on the
@@ -16,8 +16,9 @@ import threading
 import time
 from pathlib import Path
 
-from ..evaluate import read_results
+from ..evaluate import RVP_MAX_CONTROL_STEPS, EvalSpec, read_results, refuse_training_scenes
 from ..errors import HvpError
+from ..jsonio import dumps
 
 #: Lines of roslaunch's output worth repeating when the launch fails.
 _PROBLEMS = ("cannot start", "[FATAL]", "[ERROR]", "Traceback", "Error")
@@ -89,3 +90,31 @@ def run_demo_launch(out: str | Path, launch_args: dict | None = None, private_ma
         raise HvpError(f"demo.launch ended without results (full output: {log_path}):\n  {detail}")
     rows, summary = read_results(out)
     return {"summary": summary, "rows": rows, "out": str(out), "wall_time_s": round(time.perf_counter() - t0, 1)}
+
+
+def evaluate_ros(spec: EvalSpec, width: int = 128, height: int = 96) -> tuple[dict, str]:
+    """``hvp evaluate --ros``: ``spec``'s episodes through the live graph (demo.launch on a private
+    master: sim_node, robot_state_publisher, ik_node, planner_node, demo_node judging each
+    episode by the simulator's ground truth), the published images ``width`` x ``height``.
+    ACT and random run at full speed; RVP runs paced to the wall clock, so that its planning
+    time passes in simulated time as the in-process runner counts it (the arm waits while it
+    plans). Returns the summary and the run folder (default out/evaluate_ros)."""
+    if spec.planner not in ("act", "rvp", "random"):
+        raise HvpError(f"--ros runs the planners planner_node hosts (act, rvp, random), not {spec.planner!r}: the "
+                       "expert needs the simulator's ground truth; run it in-process (without --ros)")
+    refuse_training_scenes(spec.scene_plan, spec.training_seeds)
+    out = Path(spec.out or "out/evaluate_ros")
+    rvp = spec.planner == "rvp"
+    launch_args = {"episodes": spec.scenes, "seed": spec.seed, "crop": spec.crop, "occlusion": spec.occlusion,
+                   "density": spec.density or 0, "planner": spec.planner,
+                   "max_steps": RVP_MAX_CONTROL_STEPS if rvp else spec.max_steps, "max_views": spec.max_steps,
+                   "checkpoint": str(Path(spec.checkpoint).resolve()) if spec.checkpoint else "",
+                   "real_time_factor": 1 if rvp else 0, "episode_timeout": 600 if rvp else 180,
+                   "width": width, "height": height}
+    result = run_demo_launch(out, launch_args, private_master=True, echo=False,
+                             timeout_s=600 + (660 if rvp else 120) * spec.scenes)
+    summary = {**result["summary"], "ros": True, "wall_time_s": result["wall_time_s"]}
+    if rvp:  # as in-process: max_steps counts RVP's planning iterations
+        summary.update(max_steps=spec.max_steps, runner_max_steps=RVP_MAX_CONTROL_STEPS)
+        (Path(result["out"]) / "summary.json").write_text(dumps(summary, indent=2) + "\n")
+    return summary, result["out"]
