@@ -25,6 +25,7 @@ from torch import Tensor, nn
 
 from ..config import from_dict
 from ..errors import ConfigError, HvpError
+from ..jsonio import plain
 from .config import ACTION_DIM, STATE_DIM, ACTConfig
 from .ensembler import TemporalEnsembler
 from .model import ACT
@@ -263,17 +264,9 @@ class ACTPolicy(nn.Module):
 
 # --------------------------------------------------------------------------- checkpoints
 def _plain(obj, path) -> object:
-    """JSON-compatible copy (what weights_only loading accepts), numpy scalars converted."""
-    def default(o):
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, (np.floating, np.integer, np.bool_)):
-            return o.item()
-        if isinstance(o, Path):
-            return str(o)
-        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    """JSON-compatible copy (what weights_only loading accepts), numpy values and paths converted."""
     try:
-        return json.loads(json.dumps(obj, default=default))
+        return json.loads(json.dumps(obj, default=plain))
     except (TypeError, ValueError) as err:
         raise CheckpointError(f"{path}: extra checkpoint data must be plain JSON-like values ({err})") from err
 
