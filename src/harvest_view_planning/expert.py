@@ -100,6 +100,20 @@ def path_schedule(travel_m: float, turn_rad: float, limits: MotionLimits, speed_
     return smooth_trapezoid(n * dt, ramp_s, dt * np.arange(1, n + 1), ramp_up)
 
 
+def trackable(kinematics, path, joints: np.ndarray, limits: MotionLimits) -> bool:
+    """Every waypoint of ``path`` (base_link -> camera poses) solvable by ``kinematics`` from the
+    previous one, starting at ``joints``, within the per-step swing bound with a margin (0.8 of
+    ``limits.max_joint_step_rad``), as the MotionExecutor will demand."""
+    q = np.asarray(joints, float)
+    bound = 0.8 * limits.max_joint_step_rad
+    for wp in path:
+        res = kinematics.ik(wp, q, max_joint_step_rad=bound)
+        if not res.success:
+            return False
+        q = res.joints
+    return True
+
+
 @dataclass
 class ExpertPlan:
     start_step: int
@@ -245,7 +259,7 @@ class ScriptedExpert:
             if not self._reachable(pose, t_bw):
                 continue
             path = self._path(start, target, d0, r0, d, r)
-            if not self._trackable(path, t_bw):
+            if not trackable(self.sim.kinematics, (t_bw @ wp for wp in path), self.sim.joints, self.limits):
                 continue  # passes too near a singularity: some step would swing the arm
             self.evaluated += evaluated
             return ExpertPlan(step, path, pose, evaluated)
@@ -255,18 +269,6 @@ class ScriptedExpert:
     def _reachable(self, pose: np.ndarray, t_bw: np.ndarray) -> bool:
         ik = self.sim.kinematics.ik(t_bw @ pose, self.sim.joints)
         return bool(ik.success and np.max(np.abs(ik.joints - self.sim.joints)) <= self.config.max_joint_travel_rad)
-
-    def _trackable(self, path: list[np.ndarray], t_bw: np.ndarray) -> bool:
-        """Every waypoint solvable from the previous one within the per-step swing bound (with
-        a margin), as the MotionExecutor will demand."""
-        q = self.sim.joints
-        bound = 0.8 * self.limits.max_joint_step_rad
-        for wp in path:
-            res = self.sim.kinematics.ik(t_bw @ wp, q, max_joint_step_rad=bound)
-            if not res.success:
-                return False
-            q = res.joints
-        return True
 
     def _path(self, start: np.ndarray, target: np.ndarray, d0, r0, d1, r1) -> list[np.ndarray]:
         """Orbit from the start to (d1, r1), re-aimed at the target all along, on a smooth

@@ -43,7 +43,7 @@ import numpy as np
 
 from .camera import Intrinsics, camera_config_intrinsics
 from .errors import ConfigError
-from .expert import path_schedule
+from .expert import path_schedule, trackable
 from .geometry import invert_transform, look_at, rotation_angle, se3_exp, se3_log
 from .motion import MotionLimits
 
@@ -445,7 +445,7 @@ class RvpPlanner:
             if not ik.success or np.max(np.abs(ik.joints - joints)) > cfg.max_joint_travel_rad:
                 continue
             path = self._path(current, pose)
-            if self._trackable(path, joints):
+            if trackable(self.kinematics, path, joints, self.limits):
                 self.history.append({"gain": g, "utility": utility, "goal": pose[:3, 3].tolist()})
                 return RvpMove(path, pose, start_step, g, utility)
         return None
@@ -457,13 +457,3 @@ class RvpPlanner:
         s_k = path_schedule(travel, turn, self.limits, self.config.speed_fraction, self.config.ramp_s, self.dt)
         xi = se3_log(invert_transform(start) @ goal)
         return [start @ se3_exp(s * xi) for s in s_k]
-
-    def _trackable(self, path: list[np.ndarray], joints: np.ndarray) -> bool:
-        q = np.asarray(joints, float)
-        bound = 0.8 * self.limits.max_joint_step_rad
-        for wp in path:
-            res = self.kinematics.ik(wp, q, max_joint_step_rad=bound)
-            if not res.success:
-                return False
-            q = res.joints
-        return True
