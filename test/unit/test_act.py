@@ -275,6 +275,17 @@ def test_training_refuses_a_dataset_of_another_aspect(tmp_path):
         train(tmp_path, tmp_path / "run", tiny(), steps=1, progress=False)
 
 
+def test_a_dataset_of_the_same_aspect_is_resized_frame_by_frame_as_the_policy_resizes_what_it_sees(tmp_path):
+    from harvest_view_planning.images import resize_rgbd
+    write_episode(tmp_path / "episode_0000.hdf5", make_episode(4, 0, width=2 * W, height=2 * H))
+    (ep,) = load_dataset(tmp_path)
+    chunks = ChunkDataset([ep], tiny())
+    assert ep.images.shape == (4, 2 * H, 2 * W, 4) and chunks.images.shape == (4, H, W, 4)
+    for i, im in enumerate(ep.images):
+        rgb, depth = resize_rgbd(im[..., :3].copy(), im[..., 3].copy(), W, H)
+        assert np.array_equal(chunks.images[i, ..., :3], rgb) and np.array_equal(chunks.images[i, ..., 3], depth)
+
+
 # --------------------------------------------------------------------------- training
 def test_overfits_two_short_episodes(tmp_path):
     data = write_dataset(tmp_path / "data", [6, 8])

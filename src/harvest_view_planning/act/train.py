@@ -35,12 +35,13 @@ METRICS_NAME = "metrics.json"
 
 # --------------------------------------------------------------------------- samples
 def _resize_images(images: np.ndarray, width: int, height: int) -> np.ndarray:
-    """(T, H, W, 4) uint16 -> (T, height, width, 4): colour by area, depth nearest."""
-    import cv2
+    """(T, H, W, 4) uint16 -> (T, height, width, 4), each frame as the policy resizes what it
+    sees (:func:`images.resize_rgbd`: colour by area, depth nearest)."""
+    from ..images import resize_rgbd
     out = np.empty((len(images), height, width, 4), images.dtype)
     for i, im in enumerate(images):
-        out[i, ..., :3] = cv2.resize(np.ascontiguousarray(im[..., :3]), (width, height), interpolation=cv2.INTER_AREA)
-        out[i, ..., 3] = cv2.resize(np.ascontiguousarray(im[..., 3]), (width, height), interpolation=cv2.INTER_NEAREST)
+        out[i, ..., :3], out[i, ..., 3] = resize_rgbd(np.ascontiguousarray(im[..., :3]),
+                                                      np.ascontiguousarray(im[..., 3]), width, height)
     return out
 
 
