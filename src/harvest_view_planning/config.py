@@ -216,6 +216,13 @@ def from_dict(cls: type[T], data: dict[str, Any]) -> T:
         raise ConfigError(f"{cls.__name__}: {err}") from err
 
 
+def fields_of(cls: type, data: dict[str, Any]) -> dict[str, Any]:
+    """The entries of ``data`` whose keys are fields of the dataclass ``cls`` (a node's flat
+    ~parameters hold the fields of more than one config)."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    return {k: v for k, v in data.items() if k in names}
+
+
 def load_config(cls: type[T], source: str | Path | dict | None, section: str | None = None) -> T:
     """Load ``cls`` from a YAML file (optionally one top-level ``section`` of it) or a dict."""
     if source is None:

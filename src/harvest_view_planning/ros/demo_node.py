@@ -44,7 +44,7 @@ from visualization_msgs.msg import Marker
 from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, ViewAction
 from harvest_view_planning.srv import ResetScene
 
-from ..config import ConfigError, SimConfig
+from ..config import ConfigError, SimConfig, fields_of
 from ..demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot
 from ..errors import HvpError
 from ..evaluate import episode_row, summarise, write_results
@@ -430,8 +430,8 @@ def main() -> None:
     rospy.init_node("demo_node")
     params = private_params()
     try:
-        config = DemoNodeConfig(**{k: v for k, v in params.items() if k in DemoNodeConfig.__dataclass_fields__})
-        spec = DemoSpec(**{k: v for k, v in params.items() if k in DemoSpec.__dataclass_fields__})
+        config = DemoNodeConfig(**fields_of(DemoNodeConfig, params))
+        spec = DemoSpec(**fields_of(DemoSpec, params))
     except (HvpError, TypeError) as err:
         rospy.logfatal("demo_node: cannot start: %s", err)
         raise SystemExit(1)

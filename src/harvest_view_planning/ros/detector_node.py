@@ -129,12 +129,13 @@ def build_detector(config: DetectorNodeConfig):
 
 
 def main() -> None:
+    from ..config import fields_of
     from ..errors import HvpError
     from .params import private_params
     rospy.init_node("detector_node")
     params = private_params()
     try:
-        config = DetectorNodeConfig(**{k: v for k, v in params.items() if k in DetectorNodeConfig.__dataclass_fields__})
+        config = DetectorNodeConfig(**fields_of(DetectorNodeConfig, params))
         detector = build_detector(config)
     except HvpError as err:
         rospy.logfatal("detector_node: cannot start: %s", err)

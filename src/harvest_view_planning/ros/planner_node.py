@@ -43,7 +43,7 @@ from std_srvs.srv import Trigger, TriggerResponse
 
 from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
 
-from ..config import ConfigError
+from ..config import ConfigError, fields_of
 from ..episode import Observation
 from ..errors import HvpError
 from ..images import rgbd_problem
@@ -360,7 +360,7 @@ def main() -> None:
     params = private_params()
     kinematics = None
     try:
-        config = PlannerNodeConfig(**{k: v for k, v in params.items() if k in PlannerNodeConfig.__dataclass_fields__})
+        config = PlannerNodeConfig(**fields_of(PlannerNodeConfig, params))
         planner = build_planner(config)
         if needs_arm_model(planner):  # rvp: IK for its reachability checks, on the arm tf describes
             _, kinematics, source = kinematics_from_param(config.base_frame, config.camera_frame)

@@ -37,7 +37,7 @@ from tf2_msgs.msg import TFMessage
 from harvest_view_planning.msg import TargetVisibility, ViewAction
 from harvest_view_planning.srv import ResetScene, StartEpisode, StartEpisodeResponse
 
-from ..config import ConfigError
+from ..config import ConfigError, fields_of
 from ..errors import HvpError
 from ..recording import check_episode_name, free_bag_path, publish_bag
 from ..viewpoints import split_of
@@ -223,7 +223,7 @@ def main() -> None:
     rospy.init_node("recorder_node")
     params = private_params()
     try:
-        config = RecorderConfig(**{k: v for k, v in params.items() if k in RecorderConfig.__dataclass_fields__})
+        config = RecorderConfig(**fields_of(RecorderConfig, params))
         node = RecorderNode(config)
     except (HvpError, OSError, TypeError) as err:
         rospy.logfatal("recorder_node: cannot start: %s", err)

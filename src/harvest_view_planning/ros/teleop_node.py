@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger
 
 from harvest_view_planning.msg import TargetVisibility, ViewAction
 
-from ..config import from_dict
+from ..config import fields_of, from_dict
 from ..errors import ConfigError, HvpError
 from ..robot import CAMERA_FRAME
 from ..teleop import QUIT_KEY, Teleop, TeleopConfig, TeleopEvent, help_text
@@ -68,8 +68,8 @@ def configs_from_params(params: dict) -> tuple[TeleopNodeConfig, TeleopConfig]:
     if unknown:
         raise ConfigError(f"unknown teleop parameter(s): {', '.join(unknown)}; known: "
                           f"{', '.join(sorted(core_names | node_names))}")
-    node = from_dict(TeleopNodeConfig, {k: v for k, v in params.items() if k in node_names})
-    core = from_dict(TeleopConfig, {k: v for k, v in params.items() if k in core_names})
+    node = from_dict(TeleopNodeConfig, fields_of(TeleopNodeConfig, params))
+    core = from_dict(TeleopConfig, fields_of(TeleopConfig, params))
     return node, core
 
 
