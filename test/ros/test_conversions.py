@@ -6,7 +6,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from harvest_view_planning.camera import intrinsics
 from harvest_view_planning.geometry import look_at
 from harvest_view_planning.msg import TargetVisibility, ViewAction
-from harvest_view_planning.ros import conversions as cv
+from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import ResetScene, ResetSceneRequest
 
 
@@ -25,25 +25,25 @@ def test_rgb_and_depth_round_trip():
     depth = rng.uniform(0.1, 3.0, (48, 64)).astype(np.float32)
     depth[0, 0] = np.nan
     stamp = rospy.Time(12, 5)
-    m = cv.rgb_to_msg(rgb, stamp, "cam")
+    m = conv.rgb_to_msg(rgb, stamp, "cam")
     assert m.encoding == "rgb8" and m.header.frame_id == "cam" and m.header.stamp == stamp
-    np.testing.assert_array_equal(cv.msg_to_rgb(m), rgb)
-    d = cv.depth_to_msg(depth, stamp, "cam")
+    np.testing.assert_array_equal(conv.msg_to_rgb(m), rgb)
+    d = conv.depth_to_msg(depth, stamp, "cam")
     assert d.encoding == "32FC1"
-    np.testing.assert_array_equal(cv.msg_to_depth(d), depth)
+    np.testing.assert_array_equal(conv.msg_to_depth(d), depth)
 
 
 def test_realsense_16uc1_depth_is_converted_to_metres():
     from cv_bridge import CvBridge
     mm = np.array([[0, 1000], [250, 3000]], dtype=np.uint16)
-    out = cv.msg_to_depth(CvBridge().cv2_to_imgmsg(mm, encoding="16UC1"))
+    out = conv.msg_to_depth(CvBridge().cv2_to_imgmsg(mm, encoding="16UC1"))
     assert np.isnan(out[0, 0])
     np.testing.assert_allclose(out[1], [0.25, 3.0])
 
 
 def test_camera_info_is_consistent_with_the_intrinsics():
     k = intrinsics(640, 480, 42.0)
-    info = cv.camera_info_msg(k, rospy.Time(1), "camera_color_optical_frame")
+    info = conv.camera_info_msg(k, rospy.Time(1), "camera_color_optical_frame")
     assert (info.width, info.height) == (640, 480)
     assert info.K[0] == info.K[4] == k.fx and info.K[2] == 319.5 and info.K[5] == 239.5
     assert info.P[0] == k.fx and info.P[3] == 0.0
@@ -54,17 +54,17 @@ def test_camera_info_reads_back_as_intrinsics_and_an_empty_one_is_refused():
     import pytest
     from sensor_msgs.msg import CameraInfo
     k = intrinsics(640, 480, 42.0)
-    assert cv.msg_to_intrinsics(cv.camera_info_msg(k, rospy.Time(1), "cam")) == k
+    assert conv.msg_to_intrinsics(conv.camera_info_msg(k, rospy.Time(1), "cam")) == k
     with pytest.raises(ValueError, match="no usable camera model"):
-        cv.msg_to_intrinsics(CameraInfo())  # a driver that has not been calibrated publishes zeros
+        conv.msg_to_intrinsics(CameraInfo())  # a driver that has not been calibrated publishes zeros
 
 
 def test_trajectory_and_transform_conversions():
     msg = JointTrajectory()
     msg.joint_names = ["a", "b"]
     msg.points = [JointTrajectoryPoint(positions=[1.0, 2.0], time_from_start=rospy.Duration(0.1))]
-    names, pts = cv.trajectory_from_msg(msg)
+    names, pts = conv.trajectory_from_msg(msg)
     assert names == ["a", "b"] and pts[0][0] == 0.1 and pts[0][1] == [1.0, 2.0]
     t = look_at(np.array([0.1, 0.2, 0.3]), np.array([1.0, 0.5, 0.2]))
-    np.testing.assert_allclose(cv.msg_to_transform(cv.transform_to_msg(t)), t, atol=1e-12)
-    np.testing.assert_allclose(cv.msg_to_pose(cv.pose_to_msg(t)), t, atol=1e-12)
+    np.testing.assert_allclose(conv.msg_to_transform(conv.transform_to_msg(t)), t, atol=1e-12)
+    np.testing.assert_allclose(conv.msg_to_pose(conv.pose_to_msg(t)), t, atol=1e-12)

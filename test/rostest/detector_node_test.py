@@ -14,7 +14,7 @@ from harvest_view_planning.config import SceneConfig
 from harvest_view_planning.detector.boxes import iou, projected_box
 from harvest_view_planning.geometry import look_at
 from harvest_view_planning.msg import Detection2DArray
-from harvest_view_planning.ros import conversions as cv
+from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.sim import Simulator
 
 
@@ -73,10 +73,10 @@ class DetectorNodeTest(unittest.TestCase):
         self.fail(f"no {key} message within {timeout_s} s")
 
     def good(self, frame_id):
-        return cv.rgb_to_msg(self.rgb, rospy.Time.now(), frame_id)
+        return conv.rgb_to_msg(self.rgb, rospy.Time.now(), frame_id)
 
     def test_1_bad_images_are_skipped_and_the_node_keeps_working(self):
-        bad = cv._image(np.zeros((480, 640), np.uint16), "mono16", rospy.Time.now(), "bad_encoding")
+        bad = conv._image(np.zeros((480, 640), np.uint16), "mono16", rospy.Time.now(), "bad_encoding")
         empty = Image(encoding="rgb8", width=0, height=0, step=0)
         empty.header.frame_id = "empty"
         truncated = Image(encoding="rgb8", width=640, height=480, step=1920, data=b"\0" * 100)

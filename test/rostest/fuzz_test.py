@@ -35,7 +35,7 @@ from harvest_view_planning.kinematics import Kinematics
 from harvest_view_planning.motion import MotionLimits, QueueConfig
 from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, ViewAction
 from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
-from harvest_view_planning.ros import conversions as cv
+from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import ResetScene, StartEpisode
 
 TIMEOUT_S = 60.0  # guards every wait against a hang; nothing is timed
@@ -302,26 +302,27 @@ class FuzzTest(unittest.TestCase):
         rng = np.random.default_rng(0)
         rgb = rng.integers(0, 255, (H, W, 3), dtype=np.uint8)
         depth = np.full((H, W), 0.45, np.float32)
-        a, b = cv.rgb_to_msg(rgb, stamp, CAMERA_FRAME), cv.depth_to_msg(depth, stamp, CAMERA_FRAME)
+        a, b = conv.rgb_to_msg(rgb, stamp, CAMERA_FRAME), conv.depth_to_msg(depth, stamp, CAMERA_FRAME)
         if kind == "nonsense":
             a.encoding = "nonsense"
         elif kind == "depth_as_colour":
-            a = cv.depth_to_msg(depth, stamp, CAMERA_FRAME)
+            a = conv.depth_to_msg(depth, stamp, CAMERA_FRAME)
         elif kind == "colour_as_depth":
-            b = cv.rgb_to_msg(rgb, stamp, CAMERA_FRAME)
+            b = conv.rgb_to_msg(rgb, stamp, CAMERA_FRAME)
         elif kind == "truncated":
             a.data = a.data[:100]
         elif kind == "tiny":
-            a, b = cv.rgb_to_msg(rgb[:3, :4], stamp, CAMERA_FRAME), cv.depth_to_msg(depth[:3, :4], stamp, CAMERA_FRAME)
+            a = conv.rgb_to_msg(rgb[:3, :4], stamp, CAMERA_FRAME)
+            b = conv.depth_to_msg(depth[:3, :4], stamp, CAMERA_FRAME)
         elif kind == "sizes_differ":
-            b = cv.depth_to_msg(depth[::2, ::2], stamp, CAMERA_FRAME)
+            b = conv.depth_to_msg(depth[::2, ::2], stamp, CAMERA_FRAME)
         elif kind == "nan":
-            b = cv.depth_to_msg(np.full_like(depth, np.nan), stamp, CAMERA_FRAME)
+            b = conv.depth_to_msg(np.full_like(depth, np.nan), stamp, CAMERA_FRAME)
         elif kind == "empty":
-            a = Image(header=cv.header(stamp, CAMERA_FRAME), encoding="rgb8")
-            b = Image(header=cv.header(stamp, CAMERA_FRAME), encoding="32FC1")
+            a = Image(header=conv.header(stamp, CAMERA_FRAME), encoding="rgb8")
+            b = Image(header=conv.header(stamp, CAMERA_FRAME), encoding="32FC1")
         elif kind == "grey":
-            a = cv.rgb_to_msg(np.full_like(rgb, 127), stamp, CAMERA_FRAME)
+            a = conv.rgb_to_msg(np.full_like(rgb, 127), stamp, CAMERA_FRAME)
         return a, b
 
     def planner_refuses(self, row, kind, *words):

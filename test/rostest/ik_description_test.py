@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 
 from harvest_view_planning.geometry import rotation_angle
 from harvest_view_planning.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, default_robot
-from harvest_view_planning.ros import conversions as cv
+from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import SolveIK
 
 HERE = Path(__file__).resolve().parent
@@ -46,18 +46,18 @@ class IkDescriptionTest(unittest.TestCase):
         deadline = rospy.Time.now() + rospy.Duration(TIMEOUT)
         while not rospy.is_shutdown() and rospy.Time.now() < deadline:
             stamp = rospy.Time.now()
-            self.pub_js.publish(cv.joint_state_msg(ARM_JOINTS, list(q), [0.0] * 6, stamp))
+            self.pub_js.publish(conv.joint_state_msg(ARM_JOINTS, list(q), [0.0] * 6, stamp))
             try:
                 tf = self.buffer.lookup_transform(BASE_FRAME, CAMERA_FRAME, stamp, rospy.Duration(0.5))
             except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
                 continue
-            return cv.msg_to_transform(tf.transform)
+            return conv.msg_to_transform(tf.transform)
         self.fail(f"no tf {BASE_FRAME} -> {CAMERA_FRAME} for joints {list(q)}")
 
     def request(self, solve, pose: np.ndarray, seed):
         msg = PoseStamped()
         msg.header.frame_id = BASE_FRAME
-        msg.pose = cv.pose_to_msg(pose)
+        msg.pose = conv.pose_to_msg(pose)
         return solve(pose=msg, seed_joints=list(seed))
 
     def assert_same_pose(self, a: np.ndarray, b: np.ndarray, tol_m=1e-3, tol_rad=1e-3):

@@ -20,7 +20,7 @@ from harvest_view_planning.kinematics import Kinematics
 from harvest_view_planning.motion import MotionLimits, QueueConfig, compose_view_action
 from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
-from harvest_view_planning.ros import conversions as cv
+from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import SolveIK
 
 TIMEOUT = 60.0
@@ -66,7 +66,7 @@ class IkNodeTest(unittest.TestCase):
 
     def camera_pose(self):
         tf = self.buffer.lookup_transform("base_link", CAMERA_FRAME, rospy.Time(0), rospy.Duration(5.0))
-        return cv.msg_to_transform(tf.transform)
+        return conv.msg_to_transform(tf.transform)
 
     def joints(self):
         msg = rospy.wait_for_message("joint_states", JointState, timeout=TIMEOUT)
@@ -152,7 +152,7 @@ class IkNodeTest(unittest.TestCase):
         self.settled_after(self.statuses)  # whatever earlier tests sent is over
         pose = PoseStamped()
         pose.header.frame_id = "base_link"
-        pose.pose = cv.pose_to_msg(self.camera_pose())
+        pose.pose = conv.pose_to_msg(self.camera_pose())
         res = self.solve(pose=pose, seed_joints=[])
         self.assertTrue(res.success, res.message)
         np.testing.assert_allclose(res.joint_positions, self.joints(), atol=1e-3)

@@ -16,7 +16,7 @@ from std_srvs.srv import Trigger
 
 from harvest_view_planning.msg import PlannerState, ViewAction
 from harvest_view_planning.robot import BASE_FRAME, CAMERA_FRAME
-from harvest_view_planning.ros import conversions as cv
+from harvest_view_planning.ros import conversions as conv
 
 W, H = 128, 96  # the shipped policy's input size
 HOLD_TICKS = 20  # control ticks (10 Hz) the refusal must hold for
@@ -38,7 +38,7 @@ class PlannerBadInputTest(unittest.TestCase):
         pose = np.eye(4)
         pose[:3, 3] = (0.4, 0.0, 0.5)
         cls.tf = tf2_ros.StaticTransformBroadcaster()
-        cls.tf.sendTransform(cv.transform_stamped(pose, rospy.Time.now(), BASE_FRAME, CAMERA_FRAME))
+        cls.tf.sendTransform(conv.transform_stamped(pose, rospy.Time.now(), BASE_FRAME, CAMERA_FRAME))
         cls.actions, cls.states, cls.log = [], [], []
         rospy.Subscriber("view_planner/action", ViewAction, cls.actions.append, queue_size=None)
         rospy.Subscriber("view_planner/state", PlannerState, cls.states.append, queue_size=None)
@@ -61,15 +61,15 @@ class PlannerBadInputTest(unittest.TestCase):
             if mode == "stale":
                 stamp -= rospy.Duration(3.0)
             if mode == "empty":
-                a = Image(header=cv.header(stamp, CAMERA_FRAME), encoding="rgb8")
-                b = Image(header=cv.header(stamp, CAMERA_FRAME), encoding="32FC1")
+                a = Image(header=conv.header(stamp, CAMERA_FRAME), encoding="rgb8")
+                b = Image(header=conv.header(stamp, CAMERA_FRAME), encoding="32FC1")
             else:
                 r, d = (rgb[:3, :4], depth[:3, :4]) if mode == "tiny" else (rgb, depth)
                 if mode == "grey":
                     r = np.full_like(rgb, 127)  # a covered lens: the done head would call it ideal
                 if mode == "nan":
                     d = np.full_like(d, np.nan)
-                a, b = cv.rgb_to_msg(r, stamp, CAMERA_FRAME), cv.depth_to_msg(d, stamp, CAMERA_FRAME)
+                a, b = conv.rgb_to_msg(r, stamp, CAMERA_FRAME), conv.depth_to_msg(d, stamp, CAMERA_FRAME)
             cls.pub_rgb.publish(a)
             cls.pub_depth.publish(b)
             try:

@@ -15,7 +15,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from harvest_view_planning.msg import TargetVisibility
 from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
-from harvest_view_planning.ros import conversions as cv
+from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import ResetScene
 
 TIMEOUT = 60.0
@@ -55,7 +55,7 @@ class SimNodeTest(unittest.TestCase):
         self.assertAlmostEqual(info.K[5], (rgb.height - 1) / 2)
         vfov = math.degrees(2 * math.atan(info.height / 2 / info.K[4]))
         self.assertAlmostEqual(vfov, 42.0, places=6)
-        d = cv.msg_to_depth(depth)
+        d = conv.msg_to_depth(depth)
         self.assertTrue(np.isfinite(d).any())
         self.assertGreater(np.nanmin(d), 0.09)
 
@@ -191,7 +191,7 @@ class SimNodeTest(unittest.TestCase):
         rospy.sleep(0.5)  # settle: tf follows joint_states
         expected = default_robot().fk(goal, CAMERA_FRAME, base="world")
         tf = self.tf_buffer.lookup_transform("world", CAMERA_FRAME, rospy.Time(0), rospy.Duration(5.0))
-        got = cv.msg_to_transform(tf.transform)
+        got = conv.msg_to_transform(tf.transform)
         self.assertLess(np.linalg.norm(got[:3, 3] - expected[:3, 3]), 1e-3)
         angle = math.acos(np.clip((np.trace(got[:3, :3].T @ expected[:3, :3]) - 1) / 2, -1, 1))
         self.assertLess(math.degrees(angle), 0.1)

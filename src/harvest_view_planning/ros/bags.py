@@ -37,7 +37,7 @@ from ..dataset import DatasetError
 from ..episode import Episode
 from ..motion import delta_pose
 from ..robot import ARM_JOINTS, CAMERA_FRAME, RobotModel, default_robot
-from . import conversions as cv
+from . import conversions as conv
 
 TOPICS = {
     "rgb": "/camera/color/image_raw", "rgb_info": "/camera/color/camera_info",
@@ -58,7 +58,7 @@ def robot_tf(robot: RobotModel, q: np.ndarray, stamp: rospy.Time) -> TFMessage:
     msg = TFMessage()
     for j in robot.joints.values():
         t = j.transform(positions.get(j.name, 0.0) if j.actuated else 0.0)
-        msg.transforms.append(cv.transform_stamped(t, stamp, j.parent, j.child))
+        msg.transforms.append(conv.transform_stamped(t, stamp, j.parent, j.child))
     return msg
 
 
@@ -77,20 +77,20 @@ def write_episode_bag(path: str | Path, episode: Episode, vfov_deg: float = 42.0
         for i in range(episode.length):
             stamp = rospy.Time.from_sec(T0 + float(episode.time_s[i]))
             fid = CAMERA_FRAME
-            bag.write(TOPICS["joints"], cv.joint_state_msg(ARM_JOINTS, episode.joints[i], np.zeros(6), stamp), stamp)
+            bag.write(TOPICS["joints"], conv.joint_state_msg(ARM_JOINTS, episode.joints[i], np.zeros(6), stamp), stamp)
             bag.write(TOPICS["tf"], robot_tf(robot, episode.joints[i], stamp), stamp)
-            bag.write(TOPICS["rgb"], cv.rgb_to_msg(episode.rgb[i], stamp, fid), stamp)
-            bag.write(TOPICS["rgb_info"], cv.camera_info_msg(k, stamp, fid), stamp)
-            bag.write(TOPICS["depth"], cv.depth_to_msg(episode.depth[i], stamp, fid), stamp)
-            bag.write(TOPICS["depth_info"], cv.camera_info_msg(k, stamp, fid), stamp)
-            vis = TargetVisibility(header=cv.header(stamp, fid), visible_fraction=float(episode.visible_fraction[i]),
+            bag.write(TOPICS["rgb"], conv.rgb_to_msg(episode.rgb[i], stamp, fid), stamp)
+            bag.write(TOPICS["rgb_info"], conv.camera_info_msg(k, stamp, fid), stamp)
+            bag.write(TOPICS["depth"], conv.depth_to_msg(episode.depth[i], stamp, fid), stamp)
+            bag.write(TOPICS["depth_info"], conv.camera_info_msg(k, stamp, fid), stamp)
+            vis = TargetVisibility(header=conv.header(stamp, fid), visible_fraction=float(episode.visible_fraction[i]),
                                    ideal_view=bool(episode.ideal_view[i]), crop=str(episode.metadata.get("crop", "")),
                                    scene_seed=int(episode.metadata.get("seed", 0)))
             bag.write(TOPICS["visibility"], vis, stamp)
             if i < episode.length - 1:  # the last row is the closing observation, no command
-                a = cv.view_action_msg(episode.command[i], stamp, fid,
-                                       1.0 / float(episode.metadata.get("control_rate_hz", 10.0)), i,
-                                       str(episode.metadata.get("demonstrator", "")))
+                a = conv.view_action_msg(episode.command[i], stamp, fid,
+                                         1.0 / float(episode.metadata.get("control_rate_hz", 10.0)), i,
+                                         str(episode.metadata.get("demonstrator", "")))
                 bag.write(TOPICS["action"], a, stamp)
         end = rospy.Time.from_sec(T0 + float(episode.time_s[-1]) + 1e-3)
         bag.write(TOPICS["metadata"], metadata_msg({**episode.metadata, "final": True}), end)
@@ -122,9 +122,9 @@ def read_episode_bag(path: str | Path, robot: RobotModel | None = None, recovere
         with bag:
             for topic, msg, t in bag.read_messages(topics=list(TOPICS.values())):
                 if topic == TOPICS["rgb"]:
-                    rgb.append((msg.header.stamp.to_sec(), cv.msg_to_rgb(msg)))
+                    rgb.append((msg.header.stamp.to_sec(), conv.msg_to_rgb(msg)))
                 elif topic == TOPICS["depth"]:
-                    depth.append((msg.header.stamp.to_sec(), cv.msg_to_depth(msg)))
+                    depth.append((msg.header.stamp.to_sec(), conv.msg_to_depth(msg)))
                 elif topic == TOPICS["joints"]:
                     try:
                         q = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])

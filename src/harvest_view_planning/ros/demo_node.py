@@ -51,7 +51,7 @@ from ..evaluate import episode_row, summarise, write_results
 from ..images import write_png
 from ..liveness import AnswerWatch
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
-from . import conversions as cv
+from . import conversions as conv
 
 #: What demo_node publishes for RViz (both visualization_msgs/Marker).
 PATH_TOPIC = "demo/camera_path"
@@ -148,7 +148,7 @@ class DemoNode:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0))
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
             return None
-        return cv.msg_to_transform(tf.transform)
+        return conv.msg_to_transform(tf.transform)
 
     def _add_row(self, time_s: float) -> None:
         """Append the current view to the open trace (caller holds the lock)."""
@@ -223,7 +223,7 @@ class DemoNode:
     # ------------------------------------------------------------------ RViz
     def _publish_path(self) -> None:
         m = Marker()
-        m.header = cv.header(rospy.Time(0), self.config.base_frame)
+        m.header = conv.header(rospy.Time(0), self.config.base_frame)
         m.ns, m.id, m.type, m.action = "camera_path", 0, Marker.LINE_STRIP, Marker.ADD
         m.pose.orientation.w = 1.0
         m.scale.x = 0.004
@@ -235,7 +235,7 @@ class DemoNode:
 
     def _publish_status(self, text: str, ideal: bool = False) -> None:
         m = Marker()
-        m.header = cv.header(rospy.Time(0), self.config.target_frame)
+        m.header = conv.header(rospy.Time(0), self.config.target_frame)
         m.ns, m.id, m.type, m.action = "status", 0, Marker.TEXT_VIEW_FACING, Marker.ADD
         m.pose.orientation.w = 1.0
         m.pose.position.z = 0.12
@@ -303,7 +303,7 @@ class DemoNode:
         settled = rospy.Time.now() + rospy.Duration.from_sec(self.config.settle_s)
         if not self._wait_sim(lambda: self._fresh_frame(settled, seed), self.config.settle_s + 5.0, 60.0):
             raise HvpError(f"no camera frame or tf from sim_node within 60 s after resetting scene {seed}")
-        before = (cv.msg_to_rgb(self._image), self._target_circle())
+        before = (conv.msg_to_rgb(self._image), self._target_circle())
         trace = EpisodeTrace(seed=seed, crop=scene_cfg.crop, occlusion=scene_cfg.occlusion, viewpoint=res.viewpoint,
                              planner=self._state.planner if self._state else self.spec.planner, density=self.density,
                              max_steps=self.spec.max_steps, initial_visible_fraction=float(res.visible_fraction),
@@ -360,15 +360,15 @@ class DemoNode:
             self._trace = None
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.target_frame, rospy.Time(0))
-            trace.target_position = cv.msg_to_transform(tf.transform)[:3, 3]
+            trace.target_position = conv.msg_to_transform(tf.transform)[:3, 3]
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
             pass
-        after = (cv.msg_to_rgb(self._image), self._target_circle())
+        after = (conv.msg_to_rgb(self._image), self._target_circle())
         return trace, before, after
 
     def _publish_path_clear(self) -> None:
         m = Marker()
-        m.header = cv.header(rospy.Time(0), self.config.base_frame)
+        m.header = conv.header(rospy.Time(0), self.config.base_frame)
         m.ns, m.id, m.action = "camera_path", 0, Marker.DELETE
         self.pub_path.publish(m)
 

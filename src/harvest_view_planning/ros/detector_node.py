@@ -27,7 +27,7 @@ from sensor_msgs.msg import Image
 from harvest_view_planning.msg import Detection2DArray
 
 from ..errors import ConfigError
-from . import conversions as cv
+from . import conversions as conv
 
 COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8")
 
@@ -104,19 +104,19 @@ class DetectorNode:
         if not self._due():
             return
         try:
-            rgb = cv.msg_to_rgb(msg)
+            rgb = conv.msg_to_rgb(msg)
             dets = self.detector.detect(np.ascontiguousarray(rgb), self.config.min_score, self.config.max_detections)
         except Exception as err:  # cv_bridge raises its own error types, the detector DetectorError
             self._warn_once(f"image skipped: {type(err).__name__}: {err}")
             return
-        self.pub.publish(cv.detections_to_msg(dets, msg.header, msg.width, msg.height))
+        self.pub.publish(conv.detections_to_msg(dets, msg.header, msg.width, msg.height))
         self.processed += 1
         if self._last_warning:
             rospy.loginfo("detector_node: images are fine again")
             self._last_warning = ""
         if self.pub_image.get_num_connections() > 0:
             from ..detector.draw import draw_detections
-            self.pub_image.publish(cv.rgb_to_msg(draw_detections(rgb, dets), msg.header.stamp, msg.header.frame_id))
+            self.pub_image.publish(conv.rgb_to_msg(draw_detections(rgb, dets), msg.header.stamp, msg.header.frame_id))
 
 
 def build_detector(config: DetectorNodeConfig):

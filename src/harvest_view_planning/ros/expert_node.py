@@ -28,7 +28,7 @@ from ..expert import ScriptedExpert
 from ..motion import MotionExecutor, ViewCommand
 from ..robot import ARM_JOINTS, CAMERA_FRAME
 from ..sim import Simulator
-from . import conversions as cv
+from . import conversions as conv
 from .params import private_params
 
 
@@ -115,15 +115,15 @@ class ExpertNode:
             elif self.step >= self.max_steps:
                 self.state = "failed"
             if self.state == "running":
-                self.pub_action.publish(cv.view_action_msg(twist, rospy.Time.now(), CAMERA_FRAME, 1.0 / self.rate_hz,
-                                                           self.step, self.expert.name))
+                self.pub_action.publish(conv.view_action_msg(twist, rospy.Time.now(), CAMERA_FRAME, 1.0 / self.rate_hz,
+                                                             self.step, self.expert.name))
                 self.step += 1
         if self.state != "running":
             rospy.loginfo("expert_node: episode %s after %d steps", self.state, self.step)
         self._publish_state()
 
     def spin(self) -> None:
-        cv.spin_at(self.rate_hz, self.tick)
+        conv.spin_at(self.rate_hz, self.tick)
 
 
 def main() -> None:

@@ -42,7 +42,7 @@ from ..kinematics import IkConfig
 from ..lograte import ReasonLog
 from ..motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
-from . import conversions as cv
+from . import conversions as conv
 from .params import kinematics_from_param, private_params, section
 
 
@@ -130,12 +130,12 @@ class IkNode:
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as err:
             self._warn("tf", f"no tf {self.config.base_frame} -> {self.config.camera_frame} yet: {err}")
             return None
-        return cv.msg_to_transform(tf.transform)
+        return conv.msg_to_transform(tf.transform)
 
     def _status(self, cmd: ViewCommand, plan: MotionPlan) -> None:
         ik = plan.ik
         self.pub_status.publish(IkStatus(
-            header=cv.header(rospy.Time.now(), self.config.base_frame), step=cmd.step, source=cmd.source,
+            header=conv.header(rospy.Time.now(), self.config.base_frame), step=cmd.step, source=cmd.source,
             success=plan.success, reason=plan.reason, clamped=plan.clamped,
             position_error_m=ik.position_error_m if ik else 0.0, orientation_error_rad=ik.orientation_error_rad if ik else 0.0,
             solve_time_s=ik.solve_time_s if ik else 0.0, trajectory_duration_s=plan.trajectory_duration_s,
@@ -177,7 +177,7 @@ class IkNode:
             if plan.success:
                 traj = JointTrajectory()
                 # Stamped now: a controller (sim_node's too) counts time_from_start from the stamp.
-                traj.header = cv.header(now_stamp, "")
+                traj.header = conv.header(now_stamp, "")
                 traj.joint_names = list(ARM_JOINTS)
                 traj.points = [JointTrajectoryPoint(positions=[float(v) for v in q],
                                                     time_from_start=rospy.Duration.from_sec(t))
@@ -199,7 +199,7 @@ class IkNode:
         if seed is None or seed.shape != (6,):
             return SolveIKResponse(success=False, message="need 6 seed joints (none given and no joint_states yet)")
         try:
-            res = self.executor.kin.ik(cv.msg_to_pose(req.pose.pose), seed)
+            res = self.executor.kin.ik(conv.msg_to_pose(req.pose.pose), seed)
         except HvpError as err:
             return SolveIKResponse(success=False, message=str(err))
         return SolveIKResponse(success=res.success, message=res.reason or "ok", joint_positions=list(res.joints),

@@ -52,7 +52,7 @@ from ..lograte import ReasonLog, reason_key
 from ..motion import delta_pose
 from ..planners import make_planner, needs_arm_model
 from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
-from . import conversions as cv
+from . import conversions as conv
 
 
 @dataclass
@@ -154,8 +154,8 @@ class PlannerNode:
             self._refuse(f"empty image (colour {rgb_msg.width}x{rgb_msg.height}, depth {depth_msg.width}x{depth_msg.height})")
             return
         try:
-            rgb = cv.msg_to_rgb(rgb_msg)
-            depth = cv.msg_to_depth(depth_msg)
+            rgb = conv.msg_to_rgb(rgb_msg)
+            depth = conv.msg_to_depth(depth_msg)
         except Exception as err:  # cv_bridge raises its own error types for bad encodings
             self._refuse(f"({rgb_msg.encoding}/{depth_msg.encoding}): {err}")
             return
@@ -168,7 +168,7 @@ class PlannerNode:
 
     def _on_info(self, msg: CameraInfo) -> None:
         try:
-            k = cv.msg_to_intrinsics(msg)
+            k = conv.msg_to_intrinsics(msg)
         except ValueError as err:
             self._warn(f"camera_info refused: {err}")
             return
@@ -218,7 +218,7 @@ class PlannerNode:
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as err:
             self._wait(f"waiting for tf {self.config.base_frame} -> {self.config.camera_frame}: {err}")
             return None
-        return cv.msg_to_transform(tf.transform)
+        return conv.msg_to_transform(tf.transform)
 
     # ------------------------------------------------------------------ services
     def _on_start(self, _req) -> TriggerResponse:
@@ -262,7 +262,7 @@ class PlannerNode:
     def _publish_state(self, waiting: str = "") -> None:
         """The state; ``waiting``: a running episode that cannot step now, and why."""
         elapsed = (rospy.Time.now() - self._t0).to_sec() if self._t0 is not None else 0.0
-        self.pub_state.publish(PlannerState(header=cv.header(rospy.Time.now(), self.config.camera_frame),
+        self.pub_state.publish(PlannerState(header=conv.header(rospy.Time.now(), self.config.camera_frame),
                                             state="waiting" if waiting else self.state,
                                             planner=getattr(self.planner, "name", "?"), step=self.step,
                                             elapsed_s=elapsed, message=waiting or self.message,
@@ -333,9 +333,9 @@ class PlannerNode:
             issued = rospy.Time.now()
             self._last_step_time = issued
             self.watch.sent(self.step, time.monotonic())
-            self.pub_action.publish(cv.view_action_msg(twist, issued, self.config.camera_frame,
-                                                       1.0 / self.config.rate_hz, self.step,
-                                                       getattr(self.planner, "name", "planner")))
+            self.pub_action.publish(conv.view_action_msg(twist, issued, self.config.camera_frame,
+                                                         1.0 / self.config.rate_hz, self.step,
+                                                         getattr(self.planner, "name", "planner")))
             self.step += 1
             if self.config.use_stop_rule and self.planner.done():
                 self.state, self.message = "done", "the planner considers the view reached"
@@ -344,7 +344,7 @@ class PlannerNode:
         self._publish_state()
 
     def spin(self) -> None:
-        cv.spin_at(self.config.rate_hz, self.tick)
+        conv.spin_at(self.config.rate_hz, self.tick)
 
 
 def build_planner(config: PlannerNodeConfig):

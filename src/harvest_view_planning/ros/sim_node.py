@@ -50,7 +50,7 @@ from ..errors import HvpError, SceneError
 from ..lograte import ReasonLog, reason_key
 from ..robot import CAMERA_FRAME
 from ..sim import Simulator
-from . import conversions as cv
+from . import conversions as conv
 from .params import private_params, section
 
 
@@ -120,7 +120,7 @@ class SimNode:
 
     # ----------------------------------------------------------------- callbacks
     def _on_command(self, msg: JointTrajectory) -> None:
-        names, points = cv.trajectory_from_msg(msg)
+        names, points = conv.trajectory_from_msg(msg)
         self._commands.put((names, points, msg.header.stamp.to_sec()))
 
     def _on_reset(self, req) -> ResetSceneResponse:
@@ -164,9 +164,9 @@ class SimNode:
     def _publish_marker(self) -> None:
         scene = self.sim.world.scene
         m = Marker()
-        m.header = cv.header(rospy.Time(0), self.config.world_frame)
+        m.header = conv.header(rospy.Time(0), self.config.world_frame)
         m.ns, m.id, m.type, m.action = "target", 0, Marker.SPHERE, Marker.ADD
-        m.pose = cv.pose_to_msg(np.eye(4))
+        m.pose = conv.pose_to_msg(np.eye(4))
         m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in scene.target_position)
         d = 2.0 * scene.crop.radius_m + 0.01
         m.scale.x = m.scale.y = d
@@ -179,22 +179,22 @@ class SimNode:
         frame = self.sim.render()
         vis = self.sim.visibility()
         fid = self.config.camera_frame
-        self.pub_rgb.publish(cv.rgb_to_msg(frame.rgb, stamp, fid))
-        self.pub_rgb_info.publish(cv.camera_info_msg(self._k, stamp, fid))
-        self.pub_depth.publish(cv.depth_to_msg(frame.depth, stamp, fid))
-        self.pub_depth_info.publish(cv.camera_info_msg(self._k, stamp, fid))
+        self.pub_rgb.publish(conv.rgb_to_msg(frame.rgb, stamp, fid))
+        self.pub_rgb_info.publish(conv.camera_info_msg(self._k, stamp, fid))
+        self.pub_depth.publish(conv.depth_to_msg(frame.depth, stamp, fid))
+        self.pub_depth_info.publish(conv.camera_info_msg(self._k, stamp, fid))
         scene = self.sim.world.scene
-        msg = TargetVisibility(header=cv.header(stamp, fid), visible_fraction=vis.visible_fraction,
+        msg = TargetVisibility(header=conv.header(stamp, fid), visible_fraction=vis.visible_fraction,
                                in_frame=vis.in_frame, ideal_view=vis.ideal_view, distance_m=vis.distance_m,
                                visible_pixels=vis.visible_pixels, unoccluded_pixels=vis.unoccluded_pixels,
                                crop=scene.crop.name, scene_seed=scene.seed)
         self.pub_vis.publish(msg)
         t = np.eye(4)
         t[:3, 3] = scene.target_position
-        self.tf.sendTransform(cv.transform_stamped(t, stamp, self.config.world_frame, self.config.target_frame))
+        self.tf.sendTransform(conv.transform_stamped(t, stamp, self.config.world_frame, self.config.target_frame))
 
     def publish_joints(self, velocities: np.ndarray) -> None:
-        self.pub_joints.publish(cv.joint_state_msg(self.sim.joint_names, self.sim.joints, velocities, self._stamp()))
+        self.pub_joints.publish(conv.joint_state_msg(self.sim.joint_names, self.sim.joints, velocities, self._stamp()))
 
     # ----------------------------------------------------------------- main loop
     def _apply_commands(self) -> None:

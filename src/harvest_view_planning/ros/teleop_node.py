@@ -31,7 +31,7 @@ from ..config import fields_of, from_dict
 from ..errors import ConfigError, HvpError
 from ..robot import CAMERA_FRAME
 from ..teleop import QUIT_KEY, Teleop, TeleopConfig, TeleopEvent, help_text
-from . import conversions as cv
+from . import conversions as conv
 from .params import private_params
 
 KeySource = Union[Callable[[], Union[str, None]], Iterable[Union[str, None]]]
@@ -170,7 +170,7 @@ class TeleopNode:
 
     def action_msg(self, event: TeleopEvent) -> ViewAction:
         msg = ViewAction()
-        msg.header = cv.header(rospy.Time.now(), self.config.frame_id)
+        msg.header = conv.header(rospy.Time.now(), self.config.frame_id)
         t = msg.twist
         (t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z) = (float(v) for v in event.twist)
         msg.duration = float(self.teleop.config.duration_s)
