@@ -1,5 +1,6 @@
 """Message conversions with a sourced workspace and no master."""
 import numpy as np
+import pytest
 import rospy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -68,3 +69,25 @@ def test_trajectory_and_transform_conversions():
     t = look_at(np.array([0.1, 0.2, 0.3]), np.array([1.0, 0.5, 0.2]))
     np.testing.assert_allclose(conv.msg_to_transform(conv.transform_to_msg(t)), t, atol=1e-12)
     np.testing.assert_allclose(conv.msg_to_pose(conv.pose_to_msg(t)), t, atol=1e-12)
+
+
+def test_arm_joints_are_read_by_name_and_another_groups_states_are_none():
+    from harvest_view_planning.robot import ARM_JOINTS
+    q = [0.1, -1.2, 1.5, -0.3, 0.9, 2.0]
+    names = list(reversed(ARM_JOINTS)) + ["gripper_joint"]  # any order, extra joints ignored
+    msg = conv.joint_state_msg(names, list(reversed(q)) + [0.04], [0.0] * 7, rospy.Time(1))
+    np.testing.assert_array_equal(conv.arm_joints(msg), q)
+    assert conv.arm_joints(msg).dtype == float
+    assert conv.arm_joints(conv.joint_state_msg(["gripper_joint"], [0.04], [0.0], rospy.Time(1))) is None
+    short = conv.joint_state_msg(ARM_JOINTS, q[:5], [0.0] * 5, rospy.Time(1))  # fewer positions than names
+    assert conv.arm_joints(short) is None
+
+
+def test_tf_errors_are_what_a_failed_lookup_raises():
+    import tf2_ros
+    buffer = tf2_ros.BufferCore()  # the lookup of tf2_ros.Buffer, without a master
+    buffer.set_transform(conv.transform_stamped(np.eye(4), rospy.Time(1), "base_link", "tool0"), "test")
+    for target, source, stamp in (("base_link", "camera_link", rospy.Time(0)),  # no such frame
+                                  ("base_link", "tool0", rospy.Time(5))):  # beyond the buffer
+        with pytest.raises(conv.TF_ERRORS):
+            buffer.lookup_transform_core(target, source, stamp)

@@ -49,7 +49,7 @@ class IkDescriptionTest(unittest.TestCase):
             self.pub_js.publish(conv.joint_state_msg(ARM_JOINTS, list(q), [0.0] * 6, stamp))
             try:
                 tf = self.buffer.lookup_transform(BASE_FRAME, CAMERA_FRAME, stamp, rospy.Duration(0.5))
-            except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+            except conv.TF_ERRORS:
                 continue
             return conv.msg_to_transform(tf.transform)
         self.fail(f"no tf {BASE_FRAME} -> {CAMERA_FRAME} for joints {list(q)}")

@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 import rosbag
 import rospy
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
@@ -126,9 +125,8 @@ def read_episode_bag(path: str | Path, robot: RobotModel | None = None, recovere
                 elif topic == TOPICS["depth"]:
                     depth.append((msg.header.stamp.to_sec(), conv.msg_to_depth(msg)))
                 elif topic == TOPICS["joints"]:
-                    try:
-                        q = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
-                    except ValueError:
+                    q = conv.arm_joints(msg)
+                    if q is None:
                         continue
                     joints.append((msg.header.stamp.to_sec(), q))
                 elif topic == TOPICS["action"]:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import rospy
+import tf2_ros
 from cv_bridge import CvBridge
 from geometry_msgs.msg import Pose, Transform, TransformStamped
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -10,8 +11,13 @@ from std_msgs.msg import Header
 
 from ..camera import Intrinsics
 from ..geometry import matrix_to_quat, quat_to_matrix, make_transform
+from ..robot import ARM_JOINTS
 
 _BRIDGE = CvBridge()
+
+#: What a tf lookup raises when the transform is not there (yet): no such frame, frames not
+#: connected, or a time outside the buffer.
+TF_ERRORS = (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException)
 
 
 def header(stamp: rospy.Time, frame_id: str) -> Header:
@@ -71,6 +77,15 @@ def msg_to_intrinsics(msg: CameraInfo) -> Intrinsics:
     if msg.width < 1 or msg.height < 1 or len(k) != 9 or not all(np.isfinite(k)) or k[0] <= 0 or k[4] <= 0:
         raise ValueError(f"no usable camera model: {msg.width}x{msg.height}, K={list(msg.K)}")
     return Intrinsics(int(msg.width), int(msg.height), k[0], k[4], k[2], k[5])
+
+
+def arm_joints(msg: JointState) -> np.ndarray | None:
+    """(6,) positions of the arm (ARM_JOINTS order) in a sensor_msgs/JointState, or None when it
+    lacks one of them (another group's joint_states, e.g. a gripper's, or a malformed message)."""
+    try:
+        return np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS], dtype=float)
+    except (ValueError, IndexError):
+        return None
 
 
 def joint_state_msg(names, positions, velocities, stamp: rospy.Time) -> JointState:

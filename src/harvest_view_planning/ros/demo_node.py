@@ -50,7 +50,7 @@ from ..errors import HvpError
 from ..evaluate import episode_row, summarise, write_results
 from ..images import write_png
 from ..liveness import AnswerWatch
-from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
+from ..robot import BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
 
 #: What demo_node publishes for RViz (both visualization_msgs/Marker).
@@ -132,21 +132,20 @@ class DemoNode:
             return None
         try:
             tf = self.tf_buffer.lookup_transform(self.config.camera_frame, self.config.target_frame, rospy.Time(0))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+        except conv.TF_ERRORS:
             return None
         t = tf.transform.translation
         return target_circle(np.array(self._info.K).reshape(3, 3), np.array([t.x, t.y, t.z]), self._target_radius_m)
 
     def _on_joints(self, msg: JointState) -> None:
-        try:
-            self._joints = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
-        except (ValueError, IndexError):
-            pass
+        q = conv.arm_joints(msg)
+        if q is not None:
+            self._joints = q
 
     def _camera_pose(self) -> np.ndarray | None:
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+        except conv.TF_ERRORS:
             return None
         return conv.msg_to_transform(tf.transform)
 
@@ -361,7 +360,7 @@ class DemoNode:
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.target_frame, rospy.Time(0))
             trace.target_position = conv.msg_to_transform(tf.transform)[:3, 3]
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+        except conv.TF_ERRORS:
             pass
         after = (conv.msg_to_rgb(self._image), self._target_circle())
         return trace, before, after

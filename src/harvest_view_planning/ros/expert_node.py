@@ -26,7 +26,7 @@ from ..episode import Observation
 from ..errors import HvpError
 from ..expert import ScriptedExpert
 from ..motion import MotionExecutor, ViewCommand
-from ..robot import ARM_JOINTS, CAMERA_FRAME
+from ..robot import CAMERA_FRAME
 from ..sim import Simulator
 from . import conversions as conv
 from .params import private_params
@@ -55,10 +55,9 @@ class ExpertNode:
         self._publish_state()
 
     def _on_joints(self, msg: JointState) -> None:
-        try:
-            self._joints = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS])
-        except ValueError:
-            pass
+        q = conv.arm_joints(msg)
+        if q is not None:
+            self._joints = q
 
     def _on_ik(self, msg: IkStatus) -> None:
         if msg.source == self.expert.name and not msg.success:

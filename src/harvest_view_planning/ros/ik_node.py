@@ -113,9 +113,8 @@ class IkNode:
             rospy.logwarn("ik_node: %s", line)
 
     def _on_joints(self, msg: JointState) -> None:
-        try:
-            joints = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS], dtype=float)
-        except (ValueError, IndexError):
+        joints = conv.arm_joints(msg)
+        if joints is None:
             self._warn("joint_states names", f"joint_states lacks an arm joint: {list(msg.name)}")
             return
         if not np.all(np.isfinite(joints)):
@@ -127,7 +126,7 @@ class IkNode:
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0),
                                                  rospy.Duration(0.2))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as err:
+        except conv.TF_ERRORS as err:
             self._warn("tf", f"no tf {self.config.base_frame} -> {self.config.camera_frame} yet: {err}")
             return None
         return conv.msg_to_transform(tf.transform)

@@ -51,7 +51,7 @@ from ..liveness import AnswerWatch
 from ..lograte import ReasonLog, reason_key
 from ..motion import delta_pose
 from ..planners import make_planner, needs_arm_model
-from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
+from ..robot import BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
 
 
@@ -175,9 +175,8 @@ class PlannerNode:
         self._intrinsics = k
 
     def _on_joints(self, msg: JointState) -> None:
-        try:
-            q = np.array([msg.position[msg.name.index(n)] for n in ARM_JOINTS], dtype=float)
-        except (ValueError, IndexError):
+        q = conv.arm_joints(msg)
+        if q is None:
             return  # another group's joint_states (e.g. a gripper): not the arm
         if np.all(np.isfinite(q)):
             self._joints = q
@@ -215,7 +214,7 @@ class PlannerNode:
     def _camera_pose(self):
         try:
             tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as err:
+        except conv.TF_ERRORS as err:
             self._wait(f"waiting for tf {self.config.base_frame} -> {self.config.camera_frame}: {err}")
             return None
         return conv.msg_to_transform(tf.transform)
