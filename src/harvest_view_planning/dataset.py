@@ -190,15 +190,6 @@ class EpisodeData:
         return len(self.action)
 
 
-def read_metadata(path: Path) -> dict:
-    import h5py
-    try:
-        with h5py.File(path, "r") as f:
-            return {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
-    except OSError as err:
-        raise DatasetError(f"{path}: not a readable HDF5 episode ({err})") from err
-
-
 _READ_ERRORS = (OSError, KeyError, ValueError, TypeError, RuntimeError, MemoryError)  # what h5py raises on a damaged file
 
 

@@ -398,11 +398,6 @@ class ActPlanner:
         self._refusals = 0
         self.last_action = np.zeros(ACTION_DIM)
 
-    @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu",
-                        num_threads: int | None = 1) -> "ActPlanner":
-        return cls(load_checkpoint(path, device), device, num_threads)
-
     def reset(self, sim=None, reset=None) -> None:
         """Start an episode. ``sim`` and ``reset`` are ignored: a learned policy must not use
         privileged state."""

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -212,6 +211,3 @@ def _examples(shots, path: Path) -> Path:
         cv2.putText(legend, text, (5, 15 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     return write_png(path, vstack([legend, *rows]))
 
-
-def print_table(summary: dict, file=sys.stderr) -> None:
-    print(markdown_table(summary), file=file)

@@ -172,9 +172,3 @@ def detections_to_msg(detections, image_header: Header, width: int, height: int)
                                           x_min=x0, y_min=y0, x_max=x1, y_max=y1))
     return msg
 
-
-def msg_to_detections(msg) -> list:
-    """harvest_view_planning/Detection2DArray -> [detector.boxes.Detection]."""
-    from ..detector.boxes import Detection
-    return [Detection(d.class_name, float(d.score), np.array([d.x_min, d.y_min, d.x_max, d.y_max], float))
-            for d in msg.detections]
