@@ -48,3 +48,94 @@ def test_the_scan_resolves_relative_imports():
     assert found == ["harvest_view_planning.ros.bags", "rospy"]
     found = [line.split(" imports ")[1] for line in ros_imports(Path("act/train.py"), "from ..ros import bags\n")]
     assert found == ["harvest_view_planning.ros"]
+
+
+# The layers, lowest first (docs/ARCHITECTURE.md draws them). A module may import its own layer
+# and those below it, never one above: the arm knows nothing of planners, planners nothing of
+# experiments, and only the edge (the command line, the ROS nodes) sees everything.
+LAYERS = [
+    ("base", {"__init__", "errors", "geometry", "jsonio", "images", "torchfiles", "meshes", "disturbance", "lograte",
+              "liveness", "recording", "crops", "config"}),
+    ("arm", {"robot", "kinematics", "motion", "trajectory"}),
+    ("world", {"camera", "scene", "world", "viewpoints", "sim", "sceneplan"}),
+    ("data and the episode runner", {"dataset", "episode", "ablation"}),
+    ("planners and perception", {"expert", "rvp", "baselines", "teleop", "planners", "act", "detector"}),
+    ("experiments", {"collect", "recovery", "dagger", "evaluate", "study", "demo", "report", "stoptune", "export",
+                     "bench", "detector.confidence", "detector.commands"}),
+    ("edge", {"cli", "ros", "msg", "srv"}),  # msg, srv: the messages catkin generates
+]
+
+
+def module_name(rel: Path) -> str:
+    parts = list(rel.with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" and len(parts) > 1 else parts)
+
+
+def layer_of(module: str) -> int:
+    """The most specific entry wins: detector.confidence before detector."""
+    best = None
+    for i, (_, names) in enumerate(LAYERS):
+        for name in names:
+            if (module == name or module.startswith(name + ".")) and (best is None or len(name) > len(best[1])):
+                best = (i, name)
+    assert best is not None, f"{module} is in no layer: add it to LAYERS (and docs/ARCHITECTURE.md)"
+    return best[0]
+
+
+def package_imports(rel: Path, text: str) -> set[str]:
+    """Modules of this package that the module at ``rel`` imports (lazily or not)."""
+    out = set()
+    depth = len(rel.parts) - 1
+    for node in ast.walk(ast.parse(text, str(rel))):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = list(rel.parts[:-1])[:max(depth - (node.level - 1), 0)]
+            if node.module:
+                out.add(".".join([*base, *node.module.split(".")]))
+            else:  # from . import x: x is a module or a name of the package's __init__
+                out.update(".".join([*base, a.name]) if (PKG.joinpath(*base, a.name + ".py").is_file()
+                           or PKG.joinpath(*base, a.name).is_dir()) else ".".join(base) or "__init__" for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("harvest_view_planning"):
+            out.add(node.module[len("harvest_view_planning."):] or "__init__")
+    return {m or "__init__" for m in out}
+
+
+def test_imports_go_down_the_layers_only():
+    problems = []
+    for p in PKG.rglob("*.py"):
+        rel = p.relative_to(PKG)
+        mod = module_name(rel)
+        for imported in package_imports(rel, p.read_text()):
+            if layer_of(imported) > layer_of(mod):
+                problems.append(f"{mod} ({LAYERS[layer_of(mod)][0]}) imports {imported} ({LAYERS[layer_of(imported)][0]})")
+    assert not problems, "\n".join(sorted(problems))
+
+
+def test_there_is_no_import_circle():
+    graph = {}
+    for p in PKG.rglob("*.py"):
+        rel = p.relative_to(PKG)
+        graph[module_name(rel)] = {m for m in package_imports(rel, p.read_text()) if m != module_name(rel)}
+    graph = {k: {m for m in v if m in graph} for k, v in graph.items()}
+    done, stack, circles = set(), [], []
+
+    def visit(node):
+        if node in stack:
+            circles.append(" -> ".join(stack[stack.index(node):] + [node]))
+            return
+        if node in done:
+            return
+        stack.append(node)
+        for nxt in sorted(graph[node]):
+            visit(nxt)
+        stack.pop()
+        done.add(node)
+    for node in sorted(graph):
+        visit(node)
+    assert not circles, "\n".join(circles)
+
+
+def test_the_layer_check_sees_an_upward_import():
+    """An arm module importing a planner is caught (the check is not vacuous)."""
+    assert layer_of("motion") < layer_of("expert") < layer_of("evaluate") < layer_of("ros.planner_node")
+    assert "expert" in package_imports(Path("motion.py"), "def f():\n    from .expert import ScriptedExpert\n")
+    assert "act.policy" in package_imports(Path("detector/model.py"), "from ..act.policy import x\n")

@@ -37,7 +37,7 @@ def tiny_yolo(tmp_path_factory):
 
 
 def test_a_yolo_file_detects_behind_the_packages_detector_interface(tiny_yolo):
-    from harvest_view_planning.detector.shipped import open_detector
+    from harvest_view_planning.detector.model import open_detector
     weights, data = tiny_yolo
     det = open_detector(str(weights), yolo=True, yolo_imgsz=160)
     assert det.n_parameters > 1e6 and det.config.width == 160
@@ -54,7 +54,7 @@ def test_a_yolo_file_detects_behind_the_packages_detector_interface(tiny_yolo):
 
 
 def test_the_packages_own_loader_refuses_a_yolo_file_without_unpickling_it(tiny_yolo):
-    from harvest_view_planning.detector.shipped import open_detector
+    from harvest_view_planning.detector.model import open_detector
     weights, _ = tiny_yolo
     with pytest.raises(DetectorError, match="not a detector model this package wrote"):
         open_detector(str(weights))  # no silent fall-back to Ultralytics' pickle loading

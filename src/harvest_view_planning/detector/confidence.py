@@ -74,7 +74,7 @@ def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
     import torch
 
     from ..evaluate import EvalSpec, episode_row, evaluate, training_seeds
-    from .shipped import open_detector
+    from .model import open_detector
     torch.set_num_threads(1)
     detector = open_detector(spec.model, spec.yolo, spec.yolo_imgsz)
     seeds, checkpoint = training_seeds(spec.planner, spec.checkpoint)

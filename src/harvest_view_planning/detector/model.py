@@ -198,6 +198,21 @@ def load_detector(path: str | Path) -> "Detector":
     return Detector(model, extra=ckpt.get("extra", {}), path=path)
 
 
+def open_detector(model: str | Path | None = None, yolo: bool = False, yolo_imgsz: int = 320,
+                  yolo_classes: tuple[str, ...] | None = None):
+    """The detector to run: the package's own (``model``, or the shipped one), or with ``yolo``
+    an Ultralytics YOLO weights file of the user's (the optional extra; see :mod:`.yolo`).
+    Raises DetectorError saying how to get one."""
+    if yolo:
+        if not model:
+            raise DetectorError("a YOLO detector needs its weights file (detector_node ~model, hvp detect "
+                                "confidence --model); the shipped detector is not a YOLO")
+        from .yolo import YoloDetector
+        return YoloDetector(model, imgsz=yolo_imgsz, classes=yolo_classes)
+    from .shipped import shipped_detector
+    return load_detector(model or shipped_detector())
+
+
 class Detector:
     """The network in eval mode behind one call: ``detect(rgb) -> [Detection]``."""
 

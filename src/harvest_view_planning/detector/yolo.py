@@ -18,8 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .boxes import Detection
-from .model import DetectorError
+from .boxes import Detection, DetectorError
 
 INSTALL_HINT = ("Ultralytics is not installed: it is an optional extra (AGPL-3.0), installed by `make yolo` "
                 "(pip install -r requirements-yolo.txt into the venv)")
