@@ -123,7 +123,7 @@ def build_detector(config: DetectorNodeConfig):
     """The detector named in the config; raises DetectorError (an HvpError) saying how to train one."""
     import torch
 
-    from ..detector.shipped import open_detector
+    from ..detector.model import open_detector
     torch.set_num_threads(1)
     return open_detector(config.model, config.yolo, config.yolo_imgsz, config.yolo_classes or None)
 
