@@ -225,6 +225,19 @@ def cmd_dataset_convert(args) -> int:
     return 0 if summary["converted"] else 2
 
 
+def cmd_dataset_export(args) -> int:
+    """Episodes -> the original ACT code's layout (export.export_act)."""
+    from .export import export_act
+    summary = export_act(args.data, args.out, camera=args.camera, action=args.action)
+    if args.json:
+        print_json({k: v for k, v in summary.items() if k != "files"})
+    else:
+        info(f"exported {summary['episodes']} episodes of {summary['episode_len']} steps (shorter ones held still "
+             f"to that length) into {summary['out']}: camera_names ['{args.camera}'], state_dim 6, action "
+             f"{summary['action']} ({summary['action_dim']}); {summary['out']}/export.json maps them to their sources")
+    return 0
+
+
 # --------------------------------------------------------------------------- hvp train / evaluate
 def cmd_train(args) -> int:
     from .act.train import run_train_command
@@ -464,6 +477,17 @@ def build_parser() -> argparse.ArgumentParser:
     dc.add_argument("--out", required=True)
     dc.add_argument("--json", action="store_true", help=JSON_HELP)
     dc.set_defaults(func=cmd_dataset_convert)
+    dx = dsub.add_parser("export", help="write episodes in the layout the original ACT code loads (episode_{i}.hdf5, "
+                                        "observations/images/<camera>, qpos, qvel, action)")
+    dx.add_argument("--format", choices=("act",), default="act", help="the target layout (act: tonyzhaozh/act)")
+    dx.add_argument("--data", action="append", required=True,
+                    help="dataset folder of episode_*.hdf5 files; repeat for several (trainable episodes only)")
+    dx.add_argument("--out", required=True, help="an empty folder for episode_0.hdf5 ... and export.json")
+    dx.add_argument("--camera", default="wrist", help="camera name, as in the ACT task config's camera_names")
+    dx.add_argument("--action", choices=("twist", "qpos"), default="twist",
+                    help="twist: the camera twist labels this package trains on; qpos: the next joint angles")
+    dx.add_argument("--json", action="store_true", help=JSON_HELP)
+    dx.set_defaults(func=cmd_dataset_export)
 
     t = sub.add_parser("train", help="train the ACT policy on a demonstration folder")
     t.add_argument("--data", required=True, action="append",

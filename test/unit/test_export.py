@@ -74,3 +74,15 @@ def test_qpos_actions_are_the_next_joint_angles_and_a_used_folder_is_refused(dem
         export_act([demos], tmp_path / "q", progress=False)
     with pytest.raises(DatasetError, match="--action"):
         export_act([demos], tmp_path / "x", action="velocity", progress=False)
+
+
+def test_hvp_dataset_export_writes_the_act_layout(demos, tmp_path, capsys):
+    import json
+
+    from harvest_view_planning.cli import main
+    assert main(["dataset", "export", "--format", "act", "--data", str(demos), "--out", str(tmp_path / "e"),
+                 "--camera", "top", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["camera_names"] == ["top"] and printed["episodes"] == 3
+    with h5py.File(tmp_path / "e" / "episode_2.hdf5", "r") as f:
+        assert f["observations/images/top"].dtype == np.uint8 and f.attrs["sim"]

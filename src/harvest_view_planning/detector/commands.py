@@ -65,7 +65,8 @@ def cmd_detect_confidence(args) -> int:
     from .confidence import ConfidenceSpec, markdown_table, run_confidence
     spec = ConfidenceSpec(planner=args.planner, checkpoint=args.checkpoint, model=args.model, scenes=args.scenes,
                           seed=args.seed, crop=args.crop, occlusion=args.occlusion, density=args.density,
-                          max_steps=args.max_steps, min_score=args.min_score, out=Path(args.out) if args.out else None)
+                          max_steps=args.max_steps, min_score=args.min_score, out=Path(args.out) if args.out else None,
+                          yolo=args.yolo, yolo_imgsz=args.yolo_imgsz)
     summary = run_confidence(spec)
     files = summary.get("files", {})
     _out(args, summary, [markdown_table(summary)] + ([f"wrote {', '.join(files.values())}"] if files else []))
@@ -129,6 +130,9 @@ def add_detect_parser(sub) -> None:
     c.add_argument("--planner", choices=("act", "expert", "random", "rvp"), default="expert")
     c.add_argument("--checkpoint", default=None, help="ACT checkpoint (default: the shipped one)")
     c.add_argument("--model", default=None, help="detector model (default: the shipped models/detector.pt)")
+    c.add_argument("--yolo", action="store_true",
+                   help="--model is an Ultralytics YOLO weights file of your own (the optional extra: make yolo)")
+    c.add_argument("--yolo-imgsz", type=int, default=320, help="--yolo: the model's input size")
     c.add_argument("--scenes", type=int, default=27, help="test episodes")
     c.add_argument("--seed", type=int, default=0, help="first test scene offset (scene 1000000 + seed + i)")
     c.add_argument("--crop", default="all", help="a crop, or 'all' (in turn)")
