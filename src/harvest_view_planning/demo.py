@@ -28,7 +28,7 @@ import numpy as np
 
 from .config import SceneConfig
 from .sceneplan import ScenePlan
-from .episode import Episode
+from .episode import Episode, EpisodeRules
 from .errors import ConfigError
 
 
@@ -144,7 +144,7 @@ class EpisodeTrace:
             "stop_reason": self.stop_reason, "fault": self.fault,
             "stopped": bool(self.stopped), "stop_step": int(self.stop_step),
             # judged on the closing view: the arm has finished its last command after the stop
-            "stopped_at_ideal": bool(self.stopped and self.ideal_view and self.ideal_view[-1]),
+            "stopped_at_ideal": EpisodeRules.stopped_at_ideal(self.stopped, bool(self.ideal_view) and self.ideal_view[-1]),
             "time_to_stop_s": float(self.time_to_stop_s) if self.stopped else float("nan"),
         }
         return Episode(metadata=meta, rgb=np.zeros((0, 1, 1, 3), np.uint8), depth=np.zeros((0, 1, 1), np.float32),

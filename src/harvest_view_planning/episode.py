@@ -62,6 +62,46 @@ class Planner(Protocol):
         """The planner's own stop rule: it considers the view reached."""
 
 
+@dataclass(frozen=True)
+class EpisodeRules:
+    """When an episode ends and what counts, for every path: the in-process EpisodeRunner,
+    planner_node (its step budget and the planner's stop) and demo_node (judging the episode
+    through ROS) all ask these, so the two paths cannot drift apart.
+
+    * The budget: ``max_steps`` commands.
+    * The planner's stop: it says it is done *and* sends no motion (a planner that sets done
+      while still moving is moving).
+    * Without ``run_on`` the episode ends at the first ideal view (after the planner has held
+      still ``hold_steps`` steps there): collection, the RVP-style baseline, ``end_on_ideal``;
+      with it, it runs on to the planner's stop or the budget, so that both figures are judged.
+    * *Reached* is the first ideal view within the budget; *stopped at ideal* the planner's own
+      stop judged on the view after it (the closing observation).
+    """
+
+    max_steps: int = 50
+    run_on: bool = False
+    hold_steps: int = 0
+
+    def budget_used(self, commands: int) -> bool:
+        return commands >= self.max_steps
+
+    @staticmethod
+    def planner_stops(done: bool, twist) -> bool:
+        return bool(done) and not np.any(np.asarray(twist))
+
+    def ends_at_ideal(self, reached: bool, held: int = 0) -> bool:
+        return bool(reached) and not self.run_on and held >= self.hold_steps
+
+    def kept_rows(self, rows: int, success_step: int) -> int:
+        """Observed rows that belong to the episode, before its closing one: without ``run_on``
+        those up to the first ideal view (``success_step``, -1 if none)."""
+        return success_step if (success_step >= 0 and not self.run_on) else rows
+
+    @staticmethod
+    def stopped_at_ideal(stopped: bool, closing_view_ideal: bool) -> bool:
+        return bool(stopped) and bool(closing_view_ideal)
+
+
 @dataclass
 class RunnerConfig:
     control_rate_hz: float = 10.0
@@ -81,6 +121,10 @@ class RunnerConfig:
     @property
     def period_s(self) -> float:
         return 1.0 / self.control_rate_hz
+
+    @property
+    def rules(self) -> EpisodeRules:
+        return EpisodeRules(self.max_steps, run_on=not self.stop_on_success, hold_steps=self.hold_steps)
 
 
 @dataclass
@@ -132,6 +176,7 @@ class EpisodeRunner:
             density: int | None = None, demonstrator: str | None = None, extra_metadata: dict | None = None,
             wrap_viewpoint: bool = False) -> Episode:
         cfg = self.config
+        rules = cfg.rules
         sim = self.sim
         reset = sim.reset(seed, scene_config, viewpoint, density, wrap_viewpoint=wrap_viewpoint)
         viewpoint = reset.viewpoint.index if reset.viewpoint is not None else -1
@@ -160,8 +205,8 @@ class EpisodeRunner:
                               camera_pose=pose, joints=joints)
             if vis.ideal_view and success_step is None:
                 success_step = step
-            finished = (step >= cfg.max_steps or planner_stopped
-                        or (success_step is not None and cfg.stop_on_success and held >= cfg.hold_steps))
+            finished = (rules.budget_used(step) or planner_stopped
+                        or rules.ends_at_ideal(success_step is not None, held))
             if finished:
                 self._log(log, obs, pose, joints, np.zeros(6), True, vis, t, cfg.record_images)
                 break
@@ -170,7 +215,7 @@ class EpisodeRunner:
             wall_steps.append(time.perf_counter() - w0)
             # The planner's own CPU time, not the wall clock: a loaded machine must not change results.
             compute = time.thread_time() - c0
-            if planner.done() and not np.any(twist) and (success_step is None or not cfg.stop_on_success):
+            if rules.planner_stops(planner.done(), twist) and (success_step is None or rules.run_on):
                 planner_stopped = True  # gave up or thinks it is there: observed once more, then the end
                 stop_step = step
             held = held + 1 if (success_step is not None and not np.any(twist)) else 0
@@ -203,7 +248,7 @@ class EpisodeRunner:
             "stopped": bool(planner_stopped),
             "stop_step": -1 if stop_step is None else int(stop_step),
             # the view observed after the planner's stop (the arm held still for one period)
-            "stopped_at_ideal": bool(planner_stopped and log.ideal_view[-1]),
+            "stopped_at_ideal": rules.stopped_at_ideal(planner_stopped, log.ideal_view[-1]),
             "time_to_stop_s": float(stop_step * dt + compute_overflow) if stop_step is not None else float("nan"),
             "steps": int(step), "ik_failures": int(ik_failures), "ik_failure_reasons": failure_reasons, "planner_stopped": planner_stopped,
             "control_rate_hz": cfg.control_rate_hz, "max_steps": cfg.max_steps,

@@ -91,8 +91,8 @@ MUTATIONS = [
                "and in_frame"),),
              (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
     Mutation("stopped_at_ideal_ignores_view", "any planner stop counts as stopped at ideal",
-             (("src/harvest_view_planning/episode.py", '"stopped_at_ideal": bool(planner_stopped and log.ideal_view[-1])',
-               '"stopped_at_ideal": bool(planner_stopped)'),),
+             (("src/harvest_view_planning/episode.py", "return bool(stopped) and bool(closing_view_ideal)",
+               "return bool(stopped)"),),
              ("test/unit/test_closed_loop.py::test_a_planner_stop_ends_the_episode_and_is_judged_on_the_view_it_stopped_in",)),
     # ----------------------------------------------------------------- honest evaluation
     Mutation("training_seeds_empty", "a checkpoint's training scenes are not read, so not refused",

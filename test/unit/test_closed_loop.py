@@ -365,3 +365,18 @@ def test_with_a_twist_bound_the_done_head_stops_only_a_policy_that_wants_to_hold
     planner.reset()
     [planner.act(_obs(k)) for k in range(2)]
     assert planner.done()
+
+
+def test_the_episode_rules_every_path_applies():
+    """EpisodeRules is what the runner, planner_node and demo_node ask: a planner that says done
+    while it still moves is moving; without run_on the rows after the first ideal view go."""
+    from harvest_view_planning.episode import EpisodeRules
+    rules = EpisodeRules(max_steps=5, run_on=False, hold_steps=2)
+    assert not EpisodeRules.planner_stops(True, [0.01, 0, 0, 0, 0, 0]) and EpisodeRules.planner_stops(True, np.zeros(6))
+    assert not EpisodeRules.planner_stops(False, np.zeros(6))
+    assert rules.budget_used(5) and not rules.budget_used(4)
+    assert rules.ends_at_ideal(True, held=2) and not rules.ends_at_ideal(True, held=1) and not rules.ends_at_ideal(False, 9)
+    assert rules.kept_rows(12, 7) == 7 and rules.kept_rows(12, -1) == 12
+    on = EpisodeRules(run_on=True)
+    assert not on.ends_at_ideal(True, 99) and on.kept_rows(12, 7) == 12
+    assert EpisodeRules.stopped_at_ideal(True, True) and not EpisodeRules.stopped_at_ideal(True, False)

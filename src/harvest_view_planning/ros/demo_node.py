@@ -46,6 +46,7 @@ from harvest_view_planning.srv import ResetScene
 
 from ..config import ConfigError, SimConfig, fields_of
 from ..demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot
+from ..episode import EpisodeRules
 from ..errors import HvpError
 from ..evaluate import episode_row, summarise, write_results
 from ..images import write_png
@@ -102,7 +103,10 @@ class DemoNode:
         self._step_row: dict[int, int] = {}
         self._ended = ""
         self._last_compute_step = -1
-        self._run_on = not config.end_on_ideal and spec.planner != "rvp"
+        # the episode's rules, as the in-process runner applies them (episode.EpisodeRules): the
+        # RVP-style planner's one stop rule is its view budget, so its episodes end at the first ideal view
+        self.rules = EpisodeRules(spec.max_steps, run_on=not config.end_on_ideal and spec.planner != "rvp")
+        self._run_on = self.rules.run_on
         self.watch = AnswerWatch(config.ik_timeout_s)
         self._source = ""  # the planner's ViewAction.source in this episode
         self.pub_path = rospy.Publisher(PATH_TOPIC, Marker, queue_size=2, latch=True)
@@ -172,7 +176,7 @@ class DemoNode:
             self._action_stamps.append(t)
             self._step_row[int(msg.step)] = len(tr.time_s)
             self._add_row(t - self._t0)  # the view this command was chosen from
-            if len(self._action_stamps) >= self.spec.max_steps and not self._ended:
+            if self.rules.budget_used(len(self._action_stamps)) and not self._ended:
                 self._ended = f"step budget of {self.spec.max_steps} used up"
 
     def _on_ik(self, msg: IkStatus) -> None:
@@ -200,7 +204,7 @@ class DemoNode:
                 return
             steps = sum(1 for s in self._action_stamps if s < t - 1e-6)
             tr.mark_ideal(t - self._t0, steps)
-            if not self._run_on:
+            if self.rules.ends_at_ideal(True):
                 self._ended = self._ended or "ideal view"
 
     def _on_state(self, msg: PlannerState) -> None:
@@ -348,8 +352,8 @@ class DemoNode:
         with self._lock:
             trace.stop_reason = ended
             t_close = (rospy.Time.now().to_sec() - self._t0) if self._t0 is not None else 0.0
-            if trace.success and not self._run_on:  # rows from the ideal view on are not part of the episode
-                keep = trace.success_step
+            if trace.success and self.rules.ends_at_ideal(True):  # rows from the ideal view on are not part of it
+                keep = self.rules.kept_rows(len(trace.time_s), trace.success_step)
                 for name in ("time_s", "camera_pose", "joints", "action_ok", "visible_fraction", "ideal_view"):
                     del getattr(trace, name)[keep:]
                 t_close = trace.time_to_ideal_s

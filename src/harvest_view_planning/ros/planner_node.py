@@ -44,7 +44,7 @@ from std_srvs.srv import Trigger, TriggerResponse
 from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
 
 from ..config import ConfigError, fields_of
-from ..episode import Observation
+from ..episode import EpisodeRules, Observation
 from ..errors import HvpError
 from ..images import rgbd_problem
 from ..liveness import AnswerWatch
@@ -98,6 +98,7 @@ class PlannerNodeConfig:
 class PlannerNode:
     def __init__(self, config: PlannerNodeConfig, planner, tf_buffer: tf2_ros.Buffer, kinematics=None):
         self.config = config
+        self.rules = EpisodeRules(config.max_steps, run_on=True)  # planner_node never sees the ground truth
         self.planner = planner
         self.kinematics = kinematics  # rvp: the arm's IK for its reachability checks
         self.tf_buffer = tf_buffer
@@ -336,9 +337,10 @@ class PlannerNode:
                                                          1.0 / self.config.rate_hz, self.step,
                                                          getattr(self.planner, "name", "planner")))
             self.step += 1
-            if self.config.use_stop_rule and self.planner.done():
+            # the episode's rules, as the in-process runner applies them (episode.EpisodeRules)
+            if self.config.use_stop_rule and EpisodeRules.planner_stops(self.planner.done(), twist):
                 self.state, self.message = "done", "the planner considers the view reached"
-            elif self.step >= self.config.max_steps:
+            elif self.rules.budget_used(self.step):
                 self.state, self.message = "aborted", f"step budget of {self.config.max_steps} used up"
         self._publish_state()
 
