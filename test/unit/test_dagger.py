@@ -1,5 +1,6 @@
 """True DAgger: the policy drives, the expert labels every state it visits."""
 import numpy as np
+import pytest
 from harvest_view_planning.config import SceneConfig
 from harvest_view_planning.dagger import DaggerLabeller
 from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
@@ -68,19 +69,40 @@ def test_an_ideal_view_off_the_experts_path_is_labelled_hold_still_without_a_new
     assert labeller.searches == searches
 
 
-def test_hvp_collect_dagger_writes_the_policys_states_with_the_experts_labels(tmp_path):
+@pytest.fixture(scope="module")
+def dagger_folder(tmp_path_factory):
+    """One DAgger episode of the shipped policy on train scene 400."""
     from harvest_view_planning.act.shipped import shipped_checkpoint
     from harvest_view_planning.collect import CollectSpec
     from harvest_view_planning.dagger import collect_dagger
-    from harvest_view_planning.dataset import load_dataset
-    summary = collect_dagger(CollectSpec(episodes=1, seed=400, goal_depth=0.3, out=tmp_path),
+    out = tmp_path_factory.mktemp("dagger")
+    summary = collect_dagger(CollectSpec(episodes=1, seed=400, goal_depth=0.3, out=out),
                              str(shipped_checkpoint()), progress=False)
+    return out, summary
+
+
+def test_hvp_collect_dagger_writes_the_policys_states_with_the_experts_labels(dagger_folder):
+    from harvest_view_planning.dataset import load_dataset
+    folder, summary = dagger_folder
     assert summary["written"] == 1 and summary["expert_searches"] >= 1
-    (ep,) = load_dataset(tmp_path)  # kept for training whatever the policy did
+    (ep,) = load_dataset(folder)  # kept for training whatever the policy did
     assert ep.metadata["expert_labels_every_step"] and ep.metadata["demonstrator"] == "act-dagger"
     import h5py
-    with h5py.File(next(tmp_path.glob("*.hdf5"))) as f:
+    with h5py.File(next(folder.glob("*.hdf5"))) as f:
         executed = f["command"][()]
     # the labels are the expert's, not the policy's executed commands
     assert np.max(np.abs(ep.action[:-1] - executed[:-1])) > 0.01
     assert ep.ideal_view is not None and len(ep.ideal_view) == len(ep.action)
+
+
+def test_without_dagger_action_labels_a_dagger_episode_trains_the_done_head_only(dagger_folder):
+    from harvest_view_planning.act.config import ACTConfig
+    from harvest_view_planning.act.train import ChunkDataset
+    from harvest_view_planning.dataset import load_dataset
+    eps = load_dataset(dagger_folder[0])
+    both = ChunkDataset(eps, ACTConfig(done_head=True))
+    done_only = ChunkDataset(eps, ACTConfig(done_head=True, dagger_action_labels=False))
+    assert not both.is_pad[:, 0].any()  # the first entry of every chunk is a real label
+    assert done_only.is_pad.all()  # every action label masked out
+    np.testing.assert_array_equal(done_only.done, both.done)  # the done labels stay
+    assert done_only.done.any() and not done_only.done.all()

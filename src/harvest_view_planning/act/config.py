@@ -74,6 +74,10 @@ class ACTConfig:
     # What the done head reads: "pool" (the backbone map averaged over the image: what is there) or
     # "grid" (the whole map, cell by cell: also where, e.g. a leaf edge over the fruit at the centre)
     done_head_input: str = "pool"
+    # False: DAgger episodes (hvp collect --dagger: the policy's own states, labelled by the
+    # expert) train the done head only, on what the image shows in the states the policy reaches;
+    # their action labels are masked out, so the motion is learnt from demonstrations alone
+    dagger_action_labels: bool = True
 
     # Inputs and augmentation (training only; a closed loop must read the image, not copy Δp)
     use_delta_pose: bool = True  # false: Δp is zero in training and at inference
@@ -117,7 +121,7 @@ class ACTConfig:
                f"act.hidden_dim ({self.hidden_dim}) must be divisible by act.n_heads ({self.n_heads})")
         require(self.hidden_dim % 4 == 0, f"act.hidden_dim must be a multiple of 4 (2-D sine positions), got {self.hidden_dim}")
         require(_is_int(self.seed) and self.seed >= 0, f"act.seed must be an integer >= 0, got {self.seed!r}")
-        for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose"):
+        for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose", "dagger_action_labels"):
             require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
                      "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "done_weight", "done_threshold", "done_min_visible", "done_max_twist",

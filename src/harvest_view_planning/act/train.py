@@ -50,7 +50,8 @@ class ChunkDataset:
 
     Attributes (N = total steps):
         images (N, H, W, 4) uint16; delta_pose (N, 6); action (N, k, 6), zero past the episode
-        end; is_pad (N, k) bool, True there; done (N,) float32, 1 where the observed view is
+        end; is_pad (N, k) bool, True there (and everywhere in a DAgger episode when
+        ``dagger_action_labels`` is off: it then trains the done head only); done (N,) float32, 1 where the observed view is
         ideal (ground truth; 0 for episodes recorded without it) and, with ``done_min_visible``,
         at least that visible; episode (N,) and step (N,) indices.
     """
@@ -75,7 +76,10 @@ class ChunkDataset:
             images.append(imgs)
             dps.append(ep.delta_pose.astype(np.float32))
             actions.append(padded[offsets])  # (T, k, 6)
-            pads.append(offsets >= t_len)  # (T, k)
+            pad = offsets >= t_len  # (T, k)
+            if not config.dagger_action_labels and ep.metadata.get("expert_labels_every_step"):
+                pad = np.ones_like(pad)  # a DAgger episode teaches the done head only
+            pads.append(pad)
             ep_idx.append(np.full(t_len, i))
             steps.append(np.arange(t_len))
             done = np.zeros(t_len, bool) if ep.ideal_view is None else ep.ideal_view.astype(bool)
