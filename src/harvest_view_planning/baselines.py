@@ -25,6 +25,11 @@ class RandomPlanner:
         self._rng = None
         self._twist = np.zeros(6)
 
+    def seek(self, episode: int) -> None:
+        """Make the next episode the ``episode``-th walk: a Ray worker handed episodes 1, 4, ...
+        of a run draws the walks one process running them all in turn would draw."""
+        self._episode = int(episode)
+
     def act(self, obs) -> np.ndarray:
         if self._rng is None:
             self._rng = np.random.default_rng([self.seed, self._episode])

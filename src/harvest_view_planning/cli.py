@@ -145,20 +145,26 @@ def cmd_demo_in_process(args) -> int:
 # --------------------------------------------------------------------------- hvp collect / dataset
 def cmd_collect(args) -> int:
     from .collect import CollectSpec, collect
+    from .parallel import check_workers, uses_ray
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
                        goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
                        disturbance=args.disturbance)
     if args.recovery and args.dagger:
         raise HvpError("choose one of --recovery and --dagger")
+    check_workers(args.workers, args.ray_address)
+    workers = {"workers": args.workers, "address": args.ray_address}
+    if args.ros and uses_ray(args.workers, args.ray_address):
+        raise HvpError("--ros drives one live graph: no --workers or --ray-address")
     if args.dagger:
         if args.ros or args.bags:
             raise HvpError("--dagger runs in-process and writes HDF5 only (no --ros, no --bags)")
         from .dagger import collect_dagger
-        summary = collect_dagger(spec, args.dagger)
+        summary = collect_dagger(spec, args.dagger, **workers)
         if args.json:
             print_json(summary)
         else:
+            say_retried(summary)
             info(f"{summary['written']} DAgger episodes ({summary['states']} states labelled by the expert, "
                  f"{summary['expert_searches']} searches; the policy reached the ideal view in "
                  f"{summary['policy_reached']} of {summary['episodes']}); wrote {summary['out']} in "
@@ -168,10 +174,11 @@ def cmd_collect(args) -> int:
         if args.ros or args.bags:
             raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
         from .recovery import collect_recovery
-        summary = collect_recovery(spec, args.recovery)
+        summary = collect_recovery(spec, args.recovery, **workers)
         if args.json:
             print_json(summary)
         else:
+            say_retried(summary)
             info(f"{summary['written']} recovery demonstrations of {summary['episodes']} episodes "
                  f"({summary['policy_solved_before_takeover']} solved by the policy before the takeover); "
                  f"wrote {summary['out']} in {summary['wall_time_s']} s")
@@ -185,10 +192,11 @@ def cmd_collect(args) -> int:
         write_bag = None
         if spec.bags:
             from .ros.bags import write_episode_bag as write_bag  # the ROS edge, handed to the core
-        summary = collect(spec, write_bag=write_bag)
+        summary = collect(spec, write_bag=write_bag, **workers)
     if args.json:
         print_json(summary)
     else:
+        say_retried(summary)
         info(f"{summary['episodes']} episodes, expert success {summary['success_rate']:.1%}, "
              f"mean {summary['mean_steps']:.1f} steps, {summary['mean_time_to_ideal_s']:.2f} s to the ideal view; "
              f"wrote {summary['out']} in {summary['wall_time_s']} s")
@@ -238,6 +246,12 @@ def cmd_dataset_export(args) -> int:
     return 0
 
 
+def say_retried(summary: dict) -> None:
+    """Name the episodes that lost their Ray worker and were played again on another."""
+    for r in summary.get("retried_episodes", []):
+        info(f"episode {r['episode']} (scene {r['seed']}) was retried on another worker: {r['reason']}")
+
+
 # --------------------------------------------------------------------------- hvp train / evaluate
 def cmd_train(args) -> int:
     from .act.train import run_train_command
@@ -246,7 +260,11 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     from .evaluate import EvalSpec, evaluate, markdown_table, training_seeds
+    from .parallel import check_workers, uses_ray
+    check_workers(args.workers, args.ray_address)
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
+    if args.ros and uses_ray(args.workers, args.ray_address):
+        raise HvpError("--ros drives one live graph: no --workers or --ray-address")
     if args.ros:
         if (args.ablate or args.split != "test" or args.disturbance != "none" or args.done_threshold is not None
                 or args.done_patience is not None or args.done_max_twist is not None
@@ -275,10 +293,11 @@ def cmd_evaluate(args) -> int:
                  f"{summary['success_rate']:.1%} (95 % CI {lo:.1%}-{hi:.1%}); wrote {out}")
             print(markdown_table(summary), end="")
         return 0
-    summary = evaluate(spec)
+    summary = evaluate(spec, workers=args.workers, address=args.ray_address)
     if args.json:
         print_json(summary)
     else:
+        say_retried(summary)
         lo, hi = summary["success_rate_ci95"]
         info(f"{args.planner}: success {summary['successes']}/{summary['episodes']} = {summary['success_rate']:.1%} "
              f"(95 % CI {lo:.1%}-{hi:.1%}), mean time {summary['mean_time_s']:.2f} s (median "
@@ -366,6 +385,15 @@ def cmd_bench(args) -> int:
 
 
 JSON_HELP = "print the result as one JSON object on stdout (progress and messages stay on stderr)"
+
+
+def add_workers_args(q) -> None:
+    q.add_argument("--workers", type=int, default=1,
+                   help="play the episodes on N Ray workers, each with its own simulator (default 1: in this "
+                        "process, Ray not started); the same files and rows as one process")
+    q.add_argument("--ray-address", metavar="ADDR", default=None,
+                   help="run the workers on the Ray cluster at ADDR (host:port, or auto for the one `ray start` "
+                        "began on this machine) instead of a private local Ray instance")
 
 
 def package_version() -> str:
@@ -462,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .disturbance import DISTURBANCES
     c.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="demonstrate on plants that move (sway, offset, sway+offset; see hvp evaluate)")
+    add_workers_args(c)
     c.add_argument("--json", action="store_true", help=JSON_HELP)
     c.set_defaults(func=cmd_collect)
 
@@ -549,6 +578,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--ros: published image width (default 128, the in-process size, so that both paths see "
                         "the same pixels; 640 for RealSense-sized frames the planners resize)")
     e.add_argument("--height", type=int, default=96, help="--ros: published image height (default 96)")
+    add_workers_args(e)
     e.add_argument("--json", action="store_true", help=JSON_HELP)
     e.set_defaults(func=cmd_evaluate)
 

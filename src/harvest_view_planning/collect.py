@@ -105,50 +105,69 @@ class NoisyExpert:
         return out
 
 
-def collect(spec: CollectSpec, progress: bool = True, write_bag=None) -> dict:
-    """Run the expert in-process over ``spec.episodes`` episodes; returns the summary.
-    ``write_bag(path, episode, vfov_deg)`` writes each episode's rosbag when ``spec.bags``."""
-    import sys
+class CollectJob:
+    """``hvp collect``'s episodes as a :class:`~.parallel.EpisodeJob`: each worker builds a
+    simulator, the runner and the expert once; an episode comes back with its training labels
+    (the clean commands under DART noise, else None) for the driver to write."""
 
-    from tqdm import tqdm
+    def __init__(self, spec: CollectSpec):
+        self.spec = spec
 
-    from .episode import EpisodeRunner, RunnerConfig
-    from .expert import ExpertConfig, ScriptedExpert
-    from .motion import MotionExecutor
-    from .sim import Simulator
-    sim = Simulator()
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
-                           RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps))
-    expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth))
-    noisy = NoisyExpert(expert, spec.noise, spec.seed) if spec.noise > 0 else None
+    def open(self):
+        from .episode import EpisodeRunner, RunnerConfig
+        from .expert import ExpertConfig, ScriptedExpert
+        spec = self.spec
+        runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps))
+        expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth))
+        noisy = NoisyExpert(expert, spec.noise, spec.seed) if spec.noise > 0 else None
+        return runner, expert, noisy
+
+    def run(self, state, i: int):
+        runner, expert, noisy = state
+        spec = self.spec
+        seed, scene_cfg, vp = spec.episode_plan(i)
+        extra = {"dart_noise": spec.noise, "goal_depth": spec.goal_depth}
+        ep = runner.run(noisy or expert, seed, scene_cfg, vp, spec.density, demonstrator="expert",
+                        wrap_viewpoint=True, extra_metadata=extra)
+        if noisy is None:
+            return ep, None
+        ep.metadata["dart_episode_scale"] = noisy.episode_scale
+        return ep, noisy.episode_labels(ep.length)
+
+    def close(self, state) -> None:
+        state[0].sim.close()
+
+
+def collect(spec: CollectSpec, progress: bool = True, write_bag=None, workers: int = 1,
+            address: str | None = None) -> dict:
+    """Run the expert in-process (or on ``workers`` Ray workers, :func:`~.parallel.run_episodes`)
+    over ``spec.episodes`` episodes; returns the summary. Each episode's file is written here as
+    it comes back, the same bytes whichever worker played it. ``write_bag(path, episode,
+    vfov_deg)`` writes each episode's rosbag when ``spec.bags``. Ctrl-C keeps the files of the
+    episodes that finished and raises KeyboardInterrupt again."""
+    from .config import SimConfig
+    from .parallel import run_episodes
     if spec.bags and write_bag is None:
         raise HvpError("bags were asked for but no bag writer was given (the command line passes "
                        "ros.bags.write_episode_bag; the core does not import the ROS edge)")
-    if not spec.bags:
-        write_bag = None
+    vfov_deg = SimConfig().camera.vfov_deg
+
+    def write(i, result) -> dict:
+        ep, actions = result
+        name = f"episode_{i:04d}"
+        write_episode(spec.out / f"{name}.hdf5", ep, actions=actions)
+        if spec.bags:
+            write_bag(spec.out / "bags" / f"{name}.bag", ep, vfov_deg)
+        return ep.metadata
+
+    def postfix(rows):
+        return {"success": f"{sum(r['success'] for r in rows)}/{len(rows)}", "steps": rows[-1]["steps"]}
     t0 = time.perf_counter()
-    rows = []
-    bar = tqdm(range(spec.episodes), desc="collect", unit="ep", file=sys.stderr, disable=not progress)
-    try:
-        for i in bar:
-            seed, scene_cfg, vp = spec.episode_plan(i)
-            extra = {"dart_noise": spec.noise, "goal_depth": spec.goal_depth}
-            ep = runner.run(noisy or expert, seed, scene_cfg, vp, spec.density, demonstrator="expert",
-                            wrap_viewpoint=True, extra_metadata=extra)
-            name = f"episode_{i:04d}"
-            if noisy is not None:
-                ep.metadata["dart_episode_scale"] = noisy.episode_scale
-                write_episode(spec.out / f"{name}.hdf5", ep, actions=noisy.episode_labels(ep.length))
-            else:
-                write_episode(spec.out / f"{name}.hdf5", ep)
-            if write_bag is not None:
-                write_bag(spec.out / "bags" / f"{name}.bag", ep, sim.config.camera.vfov_deg)
-            m = ep.metadata
-            rows.append(m)
-            ok = sum(r["success"] for r in rows)
-            bar.set_postfix(success=f"{ok}/{len(rows)}", steps=m["steps"])
-    finally:
-        sim.close()
+    outcome = run_episodes(CollectJob(spec), spec.episodes, workers, address, on_result=write, desc="collect",
+                           progress=progress, postfix=postfix)
+    if outcome.interrupted:
+        raise KeyboardInterrupt
+    rows = outcome.in_order()
     wall = time.perf_counter() - t0
     ok = [r for r in rows if r["success"]]
     return {
@@ -158,5 +177,6 @@ def collect(spec: CollectSpec, progress: bool = True, write_bag=None) -> dict:
         "failed": [{"seed": r["seed"], "crop": r["crop"], "occlusion": r["occlusion"], "viewpoint": r["viewpoint"]}
                    for r in rows if not r["success"]],
         "out": str(spec.out), "bags": spec.bags, "noise": spec.noise, "goal_depth": spec.goal_depth,
+        "workers": outcome.workers, "retried_episodes": outcome.retried_with(lambda i: spec.episode_plan(i)[0]),
         "wall_time_s": round(wall, 1),
     }

@@ -27,7 +27,6 @@ policy's own path; the labels are never perturbed.
 """
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -134,55 +133,79 @@ class DaggerLabeller:
         return out
 
 
-def collect_dagger(spec, checkpoint: str, progress: bool = True) -> dict:
+class DaggerJob:
+    """``hvp collect --dagger``'s episodes as a :class:`~.parallel.EpisodeJob`: each worker loads
+    the policy and builds a simulator once; an episode comes back with the labeller's counts and,
+    with at least two labelled observations, the episode to write and its labels."""
+
+    def __init__(self, spec, checkpoint: str):
+        self.spec, self.checkpoint = spec, checkpoint
+
+    def open(self):
+        import torch
+
+        from .act.policy import ActPlanner, load_checkpoint
+        from .episode import EpisodeRunner, RunnerConfig
+        from .expert import ExpertConfig, ScriptedExpert
+        torch.set_num_threads(1)
+        runner = EpisodeRunner.in_new_simulator(RunnerConfig(max_steps=self.spec.max_steps, stop_on_success=False))
+        expert = ScriptedExpert(ExpertConfig(goal_depth=self.spec.goal_depth))
+        labeller = DaggerLabeller(ActPlanner(load_checkpoint(self.checkpoint), stop=False), expert,
+                                  noise=self.spec.noise, seed=self.spec.seed)
+        return runner, labeller
+
+    def run(self, state, i: int) -> dict:
+        runner, labeller = state
+        spec = self.spec
+        seed, scene_cfg, vp = spec.episode_plan(i)
+        ep = runner.run(labeller, seed, scene_cfg, vp, spec.density, demonstrator="act-dagger",
+                        wrap_viewpoint=True,
+                        extra_metadata={"dagger_checkpoint": str(self.checkpoint), "dart_noise": spec.noise,
+                                        "goal_depth": spec.goal_depth})
+        keep = labeller.labelled_length(ep.length)
+        out = {"reached": ep.success, "searches": labeller.searches, "unlabelled": keep < ep.length,
+               "episode": None, "labels": None}
+        if keep >= 2:
+            if keep < ep.length:
+                ep = _prefix(ep, keep)
+            ep.metadata["dagger_episode_scale"] = labeller.episode_scale
+            # training keeps successful episodes, and these: every labelled state is a
+            # demonstration of what to do from it, whatever the policy then did
+            ep.metadata["expert_labels_every_step"] = True
+            out["episode"], out["labels"] = ep, labeller.episode_labels(ep.length)
+        return out
+
+    def close(self, state) -> None:
+        state[0].sim.close()
+
+
+def collect_dagger(spec, checkpoint: str, progress: bool = True, workers: int = 1, address: str | None = None) -> dict:
     """Episodes of ``spec`` (a CollectSpec: scenes, crops, occlusion, disturbance, noise, out)
     driven by the policy in ``checkpoint`` (its stop rule off: the labeller ends an episode),
     every visited state labelled by the expert; writes every episode with at least two
-    labelled observations."""
-    import torch
-    from tqdm import tqdm
+    labelled observations, here as each comes back from its worker (:func:`~.parallel.run_episodes`)."""
+    from .parallel import run_episodes
 
-    from .act.policy import ActPlanner, load_checkpoint
-    from .episode import EpisodeRunner, RunnerConfig
-    from .expert import ExpertConfig, ScriptedExpert
-    from .motion import MotionExecutor
-    from .sim import Simulator
-    torch.set_num_threads(1)
-    sim = Simulator()
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
-                           RunnerConfig(max_steps=spec.max_steps, stop_on_success=False))
-    expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth))
-    labeller = DaggerLabeller(ActPlanner(load_checkpoint(checkpoint), stop=False), expert,
-                              noise=spec.noise, seed=spec.seed)
+    def write(i, result) -> dict:
+        ep = result.pop("episode")
+        if ep is not None:
+            write_episode(Path(spec.out) / f"episode_{i:04d}.hdf5", ep, actions=result.pop("labels"))
+            result["states"] = ep.length
+        return result
+
+    def postfix(done):
+        return {"written": sum("states" in r for r in done), "policy_reached": sum(r["reached"] for r in done)}
     t0 = time.perf_counter()
-    written, reached, states, searches, unlabelled = 0, 0, 0, 0, 0
-    bar = tqdm(range(spec.episodes), desc="dagger", unit="ep", file=sys.stderr, disable=not progress)
-    try:
-        for i in bar:
-            seed, scene_cfg, vp = spec.episode_plan(i)
-            ep = runner.run(labeller, seed, scene_cfg, vp, spec.density, demonstrator="act-dagger",
-                            wrap_viewpoint=True,
-                            extra_metadata={"dagger_checkpoint": str(checkpoint), "dart_noise": spec.noise,
-                                            "goal_depth": spec.goal_depth})
-            reached += ep.success
-            searches += labeller.searches
-            keep = labeller.labelled_length(ep.length)
-            unlabelled += keep < ep.length
-            if keep >= 2:
-                if keep < ep.length:
-                    ep = _prefix(ep, keep)
-                ep.metadata["dagger_episode_scale"] = labeller.episode_scale
-                # training keeps successful episodes, and these: every labelled state is a
-                # demonstration of what to do from it, whatever the policy then did
-                ep.metadata["expert_labels_every_step"] = True
-                write_episode(Path(spec.out) / f"episode_{i:04d}.hdf5", ep, actions=labeller.episode_labels(ep.length))
-                written += 1
-                states += ep.length
-            bar.set_postfix(written=written, policy_reached=reached)
-    finally:
-        sim.close()
-    return {"episodes": spec.episodes, "written": written, "states": states, "policy_reached": reached,
-            "expert_searches": searches, "ended_unlabelled": unlabelled, "out": str(spec.out),
+    outcome = run_episodes(DaggerJob(spec, checkpoint), spec.episodes, workers, address, on_result=write,
+                           desc="dagger", progress=progress, postfix=postfix)
+    if outcome.interrupted:
+        raise KeyboardInterrupt
+    done = outcome.in_order()
+    return {"episodes": spec.episodes, "written": sum("states" in r for r in done),
+            "states": sum(r.get("states", 0) for r in done), "policy_reached": sum(r["reached"] for r in done),
+            "expert_searches": sum(r["searches"] for r in done), "ended_unlabelled": sum(r["unlabelled"] for r in done),
+            "out": str(spec.out), "workers": outcome.workers,
+            "retried_episodes": outcome.retried_with(lambda i: spec.episode_plan(i)[0]),
             "wall_time_s": round(time.perf_counter() - t0, 1)}
 
 

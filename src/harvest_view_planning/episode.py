@@ -51,6 +51,9 @@ class Planner(Protocol):
     # planner that plans on the arm's kinematics and the camera model and must be given them by
     # begin(kinematics, camera, crop, seed) outside the simulator (the RVP-style baseline).
     needs_arm_model: bool
+    # Optional too: seek(episode) for a planner whose episodes draw from a counter (the random
+    # walk): evaluate.EvalJob calls it with the episode's index, so that a worker that runs only
+    # some of a run's episodes plays each as one process running them all in turn would.
 
     def reset(self, sim: Simulator, reset: ResetResult) -> None:
         """Start an episode. Privileged planners (the expert) may keep ``sim``; learned ones must not."""
@@ -171,6 +174,14 @@ class EpisodeRunner:
         self.sim = sim
         self.executor = executor
         self.config = config or RunnerConfig()
+
+    @classmethod
+    def in_new_simulator(cls, config: RunnerConfig | None = None) -> EpisodeRunner:
+        """A runner on a simulator of its own (``runner.sim``; close it when done), its commands
+        through a MotionExecutor on the simulator's kinematics: what each collection or
+        evaluation worker builds once."""
+        sim = Simulator()
+        return cls(sim, MotionExecutor(sim.kinematics), config)
 
     def run(self, planner: Planner, seed: int, scene_config: SceneConfig | None = None, viewpoint: int = 0,
             density: int | None = None, demonstrator: str | None = None, extra_metadata: dict | None = None,

@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,6 +113,9 @@ def markdown_table(summary: dict) -> str:
              f"{f(summary['median_time_s'], '.2f')} s | {stopped} | {f(summary['mean_steps'], '.1f')} | "
              f"{f(summary['mean_path_length_m'], '.2f')} m | {f(summary['mean_joint_travel_rad'], '.1f')} rad | "
              f"{summary['ik_failures']} | {f(summary['wall_time_per_step_ms'], '.1f')} ms |"]
+    if summary.get("interrupted"):
+        lines += ["", f"Interrupted: {summary['episodes']} of {summary['scenes']['count']} episodes finished "
+                  f"(missing: {', '.join(map(str, summary['episodes_missing']))})"]
     if summary.get("faults"):
         lines += ["", f"Not judged: {summary['faults']} episode(s) cut short by a fault of the graph, not the planner: "
                   + "; ".join(f"scene {e['seed']}: {e['fault']}" for e in summary.get("fault_episodes", []))]
@@ -186,50 +188,90 @@ RVP_MAX_CONTROL_STEPS = 1200
 STOP_RULE_KEYS = ("done_threshold", "done_patience", "done_max_twist", "stop_threshold", "stop_patience", "refusal_backoff")
 
 
-def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=None) -> dict:
+class EvalJob:
+    """``hvp evaluate``'s episodes as a :class:`~.parallel.EpisodeJob`: each worker builds a
+    simulator, the planner and the runner once and plays the episodes it is handed by index.
+    ``planner`` and ``on_episode`` (see :func:`evaluate`) exist in-process only."""
+
+    def __init__(self, spec: EvalSpec, planner=None, on_episode=None):
+        self.spec, self.planner, self.on_episode = spec, planner, on_episode
+
+    def open(self):
+        from .episode import EpisodeRunner, RunnerConfig
+        spec = self.spec
+        runner = EpisodeRunner.in_new_simulator(RunnerConfig(max_steps=spec.runner_max_steps,
+                                                             record_images=spec.record_images,
+                                                             stop_on_success=not spec.run_on))
+        planner = self.planner or build_planner(spec)
+        acting = planner
+        if spec.ablation:
+            from .ablation import AblatedPlanner
+            acting = AblatedPlanner(planner, spec.ablation)
+        t_bw = np.linalg.inv(runner.sim.robot.fk(np.zeros(6), "base_link", base="world"))  # world -> base_link
+        return runner, planner, acting, t_bw
+
+    def run(self, state, i: int) -> dict:
+        runner, planner, acting, t_bw = state
+        sim = runner.sim
+        seed, scene_cfg, vp = self.spec.scene_plan.episode(i)
+        seek = getattr(planner, "seek", None)  # a planner whose episodes draw from a counter
+        if seek is not None:
+            seek(i)
+        ep = runner.run(acting, seed, scene_cfg, vp, eval_density(self.spec), wrap_viewpoint=True)
+        if self.on_episode is not None:
+            self.on_episode(ep, sim)
+        # For the report's pictures: the camera's path and (ground truth) the fruit, in base_link.
+        return {"row": episode_row(ep), "camera": ep.camera_pose[:, :3, 3].astype(np.float32),
+                "target": (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]}
+
+    def close(self, state) -> None:
+        state[0].sim.close()
+
+
+def build_planner(spec: EvalSpec):
+    return make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
+                        temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides)
+
+
+def eval_density(spec: EvalSpec) -> int:
+    from .config import SimConfig
+    return spec.density or SimConfig().viewpoints.test_density
+
+
+def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=None, workers: int = 1,
+             address: str | None = None) -> dict:
     """Run ``spec``'s episodes; ``on_episode(episode, sim)``, if given, is called after each one
     while its scene is still built (``hvp detect confidence`` renders its first and last view).
     ``planner``: an already built planner standing for ``spec.planner`` (``hvp tune-stop`` passes
     the policy with its stop off and a recorder around it); by default
-    :func:`~harvest_view_planning.planners.make_planner` builds it from the spec."""
-    from tqdm import tqdm
+    :func:`~harvest_view_planning.planners.make_planner` builds it from the spec.
 
-    from .episode import EpisodeRunner, RunnerConfig
-    from .motion import MotionExecutor
-    from .sim import Simulator
+    ``workers`` > 1 or a Ray ``address`` plays the episodes on Ray workers
+    (:func:`~.parallel.run_episodes`; not with ``on_episode`` or ``planner``): the same rows, in
+    episode order. After Ctrl-C the episodes that finished are written (``interrupted`` and
+    ``episodes_missing`` in summary.json) and KeyboardInterrupt is raised again."""
+    from .parallel import run_episodes, uses_ray
     plan = spec.scene_plan
     refuse_training_scenes(plan, spec.training_seeds)
-    sim = Simulator()
-    density = spec.density or sim.config.viewpoints.test_density
+    if uses_ray(workers, address) and (on_episode is not None or planner is not None):
+        raise HvpError("an evaluation with a planner or an episode callback of its own runs in-process (--workers 1)")
+    density = eval_density(spec)
     if planner is None:
-        planner = make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
-                               temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides)
-    acting = planner
-    if spec.ablation:
-        from .ablation import AblatedPlanner
-        acting = AblatedPlanner(planner, spec.ablation)
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
-                           RunnerConfig(max_steps=spec.runner_max_steps, record_images=spec.record_images,
-                                        stop_on_success=not spec.run_on))
-    rows = []
-    trajectories = {}
-    t_bw = np.linalg.inv(sim.robot.fk(np.zeros(6), "base_link", base="world"))  # world -> base_link
+        planner = build_planner(spec)  # here for the summary's settings; each Ray worker builds its own
+    job = EvalJob(spec, None if uses_ray(workers, address) else planner, on_episode)
+
+    def reached(rows):
+        return {"reached": f"{sum(r['row']['success'] for r in rows)}/{len(rows)}",
+                "stopped_ok": sum(r["row"]["stopped_at_ideal"] for r in rows)}
     t0 = time.perf_counter()
-    bar = tqdm(range(spec.scenes), desc=f"evaluate {spec.planner}", unit="ep", file=sys.stderr, disable=not progress)
-    try:
-        for i in bar:
-            seed, scene_cfg, vp = plan.episode(i)
-            ep = runner.run(acting, seed, scene_cfg, vp, density, wrap_viewpoint=True)
-            rows.append(episode_row(ep))
-            # For the report's pictures: the camera's path and (ground truth) the fruit, in base_link.
-            trajectories[f"camera_{seed}"] = ep.camera_pose[:, :3, 3].astype(np.float32)
-            trajectories[f"target_{seed}"] = (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]
-            if on_episode is not None:
-                on_episode(ep, sim)
-            bar.set_postfix(reached=f"{sum(r['success'] for r in rows)}/{len(rows)}",
-                            stopped_ok=sum(r["stopped_at_ideal"] for r in rows))
-    finally:
-        sim.close()
+    outcome = run_episodes(job, spec.scenes, workers, address, desc=f"evaluate {spec.planner}", progress=progress,
+                           postfix=reached)
+    done = outcome.in_order()
+    rows = [r["row"] for r in done]
+    trajectories = {}
+    for r in done:
+        trajectories[f"camera_{r['row']['seed']}"] = r["camera"]
+        trajectories[f"target_{r['row']['seed']}"] = r["target"]
     summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density,
                "split": spec.split, "ablation": spec.ablation, "run_on": spec.run_on,
                "disturbance": spec.disturbance,
@@ -241,12 +283,18 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
                   if spec.planner == "act" else {}),
                **({"stop_overrides": spec.stop_overrides} if spec.stop_overrides else {}),
                **summarise(rows),
+               "workers": outcome.workers,
+               "retried_episodes": outcome.retried_with(lambda i: plan.episode(i)[0]),
+               **({"interrupted": True, "episodes_missing": sorted(set(range(spec.scenes)) - set(outcome.results))}
+                  if outcome.interrupted else {}),
                "wall_time_s": round(time.perf_counter() - t0, 1)}
-    if spec.out:
+    if spec.out and rows:
         out = Path(spec.out)
         write_results(out, rows, summary)
         np.savez_compressed(out / "trajectories.npz", **trajectories)
         (out / "summary.md").write_text(markdown_table(summary))
+    if outcome.interrupted:
+        raise KeyboardInterrupt
     return summary
 
 

@@ -14,7 +14,6 @@ there, so the first labels say "go on from here", not "brake and start again fro
 """
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -91,43 +90,66 @@ def slice_episode(ep: Episode, start: int) -> Episode:
                    ideal_view=cut(ep.ideal_view), time_s=cut(ep.time_s) - ep.time_s[start])
 
 
-def collect_recovery(spec, checkpoint: str, progress: bool = True) -> dict:
-    """Episodes of ``spec`` (a CollectSpec: scenes, crops, occlusion, out) driven by the policy
-    in ``checkpoint`` until the expert takes over; writes the expert's parts that succeed."""
-    import torch
-    from tqdm import tqdm
+class RecoveryJob:
+    """``hvp collect --recovery``'s episodes as a :class:`~.parallel.EpisodeJob`: each worker
+    loads the policy and builds a simulator once; an episode comes back as its kept segment and
+    labels (None when the policy solved it or the expert failed after the takeover)."""
 
-    from .act.policy import ActPlanner, load_checkpoint
-    from .episode import EpisodeRunner, RunnerConfig
-    from .expert import ExpertConfig, ScriptedExpert
-    from .motion import MotionExecutor
-    from .sim import Simulator
-    torch.set_num_threads(1)
-    sim = Simulator()
-    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics),
-                           RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps + 25))
-    expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth, ramp_up=False))
-    planner = TakeoverPlanner(ActPlanner(load_checkpoint(checkpoint)), expert, seed=spec.seed,
-                              max_step=spec.takeover_max_step)
+    def __init__(self, spec, checkpoint: str):
+        self.spec, self.checkpoint = spec, checkpoint
+
+    def open(self):
+        import torch
+
+        from .act.policy import ActPlanner, load_checkpoint
+        from .episode import EpisodeRunner, RunnerConfig
+        from .expert import ExpertConfig, ScriptedExpert
+        spec = self.spec
+        torch.set_num_threads(1)
+        runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps + 25))
+        expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth, ramp_up=False))
+        planner = TakeoverPlanner(ActPlanner(load_checkpoint(self.checkpoint)), expert, seed=spec.seed,
+                                  max_step=spec.takeover_max_step)
+        return runner, planner
+
+    def run(self, state, i: int) -> tuple[str, Episode | None, np.ndarray | None]:
+        runner, planner = state
+        seed, scene_cfg, vp = self.spec.episode_plan(i)
+        ep = runner.run(planner, seed, scene_cfg, vp, self.spec.density, demonstrator="expert-recovery",
+                        wrap_viewpoint=True, extra_metadata={"recovery_checkpoint": str(self.checkpoint)})
+        if planner.switch_step is None:
+            return "policy_solved", None, None  # the policy reached the ideal view itself: nothing to correct
+        if not ep.success:
+            return "expert_failed", None, None
+        seg = slice_episode(ep, planner.switch_step)
+        return "written", seg, planner.segment_labels(seg.length)
+
+    def close(self, state) -> None:
+        state[0].sim.close()
+
+
+def collect_recovery(spec, checkpoint: str, progress: bool = True, workers: int = 1, address: str | None = None) -> dict:
+    """Episodes of ``spec`` (a CollectSpec: scenes, crops, occlusion, out) driven by the policy
+    in ``checkpoint`` until the expert takes over; writes the expert's parts that succeed, here
+    as each comes back from its worker (:func:`~.parallel.run_episodes`)."""
+    from .parallel import run_episodes
+
+    def write(i, result) -> str:
+        kind, seg, labels = result
+        if kind == "written":
+            write_episode(Path(spec.out) / f"episode_{i:04d}.hdf5", seg, actions=labels)
+        return kind
+
+    def postfix(kinds):
+        return {"written": kinds.count("written"), "policy_solved": kinds.count("policy_solved")}
     t0 = time.perf_counter()
-    written, policy_solved, expert_failed = 0, 0, 0
-    bar = tqdm(range(spec.episodes), desc="recovery", unit="ep", file=sys.stderr, disable=not progress)
-    try:
-        for i in bar:
-            seed, scene_cfg, vp = spec.episode_plan(i)
-            ep = runner.run(planner, seed, scene_cfg, vp, spec.density, demonstrator="expert-recovery",
-                            wrap_viewpoint=True, extra_metadata={"recovery_checkpoint": str(checkpoint)})
-            if planner.switch_step is None:
-                policy_solved += 1  # the policy reached the ideal view itself: nothing to correct
-            elif not ep.success:
-                expert_failed += 1
-            else:
-                seg = slice_episode(ep, planner.switch_step)
-                write_episode(Path(spec.out) / f"episode_{i:04d}.hdf5", seg, actions=planner.segment_labels(seg.length))
-                written += 1
-            bar.set_postfix(written=written, policy_solved=policy_solved)
-    finally:
-        sim.close()
-    return {"episodes": spec.episodes, "written": written, "policy_solved_before_takeover": policy_solved,
-            "expert_failed_after_takeover": expert_failed, "out": str(spec.out),
+    outcome = run_episodes(RecoveryJob(spec, checkpoint), spec.episodes, workers, address, on_result=write,
+                           desc="recovery", progress=progress, postfix=postfix)
+    if outcome.interrupted:
+        raise KeyboardInterrupt
+    kinds = outcome.in_order()
+    return {"episodes": spec.episodes, "written": kinds.count("written"),
+            "policy_solved_before_takeover": kinds.count("policy_solved"),
+            "expert_failed_after_takeover": kinds.count("expert_failed"), "out": str(spec.out),
+            "workers": outcome.workers, "retried_episodes": outcome.retried_with(lambda i: spec.episode_plan(i)[0]),
             "wall_time_s": round(time.perf_counter() - t0, 1)}

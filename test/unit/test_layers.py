@@ -55,7 +55,7 @@ def test_the_scan_resolves_relative_imports():
 # experiments, and only the edge (the command line, the ROS nodes) sees everything.
 LAYERS = [
     ("base", {"__init__", "errors", "geometry", "jsonio", "images", "torchfiles", "meshes", "disturbance", "lograte",
-              "liveness", "recording", "crops", "config"}),
+              "liveness", "recording", "crops", "config", "parallel"}),
     ("arm", {"robot", "kinematics", "motion", "trajectory"}),
     ("world", {"camera", "scene", "world", "viewpoints", "sim", "sceneplan"}),
     ("data and the episode runner", {"dataset", "episode", "ablation"}),

@@ -18,7 +18,7 @@ KEYS = {
     "visualization_msgs": "visualization_msgs", "PyKDL": "python3-pykdl", "numpy": "python3-numpy",
     "yaml": "python3-yaml", "h5py": "python3-h5py", "cv2": "python3-opencv", "tqdm": "python3-tqdm",
     "matplotlib": "python3-matplotlib", "pytest": "python3-pytest",
-    "torch": "pip:torch", "torchvision": "pip:torchvision", "pybullet": "pip:pybullet",
+    "torch": "pip:torch", "torchvision": "pip:torchvision", "pybullet": "pip:pybullet", "ray": "pip:ray",
 }
 
 

@@ -1,0 +1,160 @@
+"""Episodes on Ray workers (parallel.run_episodes): the same rows and files as one process, a
+worker that dies has its episode played again elsewhere, Ctrl-C keeps what finished.
+
+The Ray tests share one two-node cluster on this machine (ray.cluster_utils.Cluster, each node
+one CPU, on the loopback interface), as ``hvp evaluate --ray-address`` would use a real one;
+the Ctrl-C test starts ``hvp evaluate --workers 2`` with a private local instance."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harvest_view_planning import evaluate as evaluate_module
+from harvest_view_planning.collect import CollectSpec, collect
+from harvest_view_planning.evaluate import EvalJob, EvalSpec, evaluate
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+WALL_CLOCK = {"wall_time_per_step_s"}  # a measurement, not a result: differs between any two runs
+EVAL = dict(planner="random", scenes=4, max_steps=8)  # random: its walks draw from an episode counter
+
+
+def rows_of(folder: Path) -> list[dict]:
+    with open(folder / "episodes.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in csv.DictReader(f)]
+
+
+def hdf5_contents(folder: Path) -> dict:
+    import h5py
+    out = {}
+    for path in sorted(folder.glob("episode_*.hdf5")):
+        with h5py.File(path, "r") as f:
+            items = {}
+            f.visititems(lambda name, obj: items.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+            attrs = {k: v for k, v in f.attrs.items() if k not in WALL_CLOCK}
+        out[path.name] = (items, attrs)
+    return out
+
+
+def assert_same_hdf5(a: dict, b: dict) -> None:
+    assert sorted(a) == sorted(b)
+    for name in a:
+        (da, aa), (db, ab) = a[name], b[name]
+        assert sorted(da) == sorted(db) and sorted(aa) == sorted(ab), name
+        for key in da:
+            assert same(da[key], db[key]), (name, key)
+        for key in aa:
+            assert same(aa[key], ab[key]), (name, key)
+
+
+def same(x, y) -> bool:
+    """Equal values, NaN equal to NaN (an episode that never reached an ideal view has no time)."""
+    x, y = np.asarray(x), np.asarray(y)
+    return np.array_equal(x, y, equal_nan=x.dtype.kind == "f" and y.dtype.kind == "f")
+
+
+class DyingEvalJob(EvalJob):
+    """EvalJob whose worker kills its own process (SIGKILL) when first handed episode 1."""
+
+    def run(self, state, i):
+        marker = Path(self.spec.out) / "worker_killed"
+        if i == 1 and not marker.exists():
+            marker.write_text(str(os.getpid()))
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().run(state, i)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """Two Ray nodes of one CPU each on 127.0.0.1. Ray would rewrite a loopback address to the
+    machine's own (RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 keeps it), and the workers import this
+    module (DyingEvalJob) from PYTHONPATH."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+        mp.setenv("PYTHONPATH", os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
+        from ray._private import ray_constants
+        from ray.cluster_utils import Cluster
+        mp.setattr(ray_constants, "ENABLE_RAY_CLUSTER", False)
+        node = {"num_cpus": 1, "node_ip_address": "127.0.0.1", "object_store_memory": 100 * 2 ** 20}
+        c = Cluster(initialize_head=True, head_node_args={**node, "include_dashboard": False})
+        c.add_node(**node)
+        c.wait_for_nodes()
+        yield c
+        c.shutdown()
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval1")
+    evaluate(EvalSpec(**EVAL, out=out), progress=False)
+    return out
+
+
+def test_in_process_runs_never_import_ray():
+    code = ("import sys\nfrom harvest_view_planning import cli, collect, evaluate, parallel\n"
+            "o = parallel.run_episodes(type('J', (), {'open': lambda s: 0, 'run': lambda s, st, i: i * i, "
+            "'close': lambda s, st: None})(), 3, progress=False)\n"
+            "assert o.in_order() == [0, 1, 4], o\nassert 'ray' not in sys.modules\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_evaluation_on_a_two_node_cluster_gives_the_in_process_rows(cluster, in_process, tmp_path):
+    summary = evaluate(EvalSpec(**EVAL, out=tmp_path), progress=False, workers=2, address=cluster.address)
+    assert summary["workers"] == 2 and summary["retried_episodes"] == []
+    assert rows_of(tmp_path) == rows_of(in_process)
+    assert (tmp_path / "summary.md").read_text().split("|")[:-3] == (in_process / "summary.md").read_text().split("|")[:-3]
+    one, two = np.load(in_process / "trajectories.npz"), np.load(tmp_path / "trajectories.npz")
+    assert list(one) == list(two) and all(np.array_equal(one[k], two[k]) for k in one)
+
+
+def test_collection_on_workers_writes_the_in_process_files(cluster, tmp_path):
+    spec = dict(episodes=4, seed=7, max_steps=6, noise=1.0)  # DART: labels and scales seeded per episode
+    one = collect(CollectSpec(**spec, out=tmp_path / "one"), progress=False)
+    two = collect(CollectSpec(**spec, out=tmp_path / "two"), progress=False, workers=2, address=cluster.address)
+    assert_same_hdf5(hdf5_contents(tmp_path / "one"), hdf5_contents(tmp_path / "two"))
+    assert len(hdf5_contents(tmp_path / "two")) == 4
+    def results(summary):
+        return json.dumps({k: v for k, v in summary.items() if k not in ("out", "wall_time_s", "workers")}, sort_keys=True)
+    assert results(one) == results(two)
+
+
+def test_a_killed_worker_has_its_episode_retried_on_another(cluster, in_process, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(evaluate_module, "EvalJob", DyingEvalJob)
+    summary = evaluate(EvalSpec(**EVAL, out=tmp_path), workers=2, address=cluster.address)
+    killed = int((tmp_path / "worker_killed").read_text())
+    assert killed != os.getpid()
+    assert [r["episode"] for r in summary["retried_episodes"]] == [1]
+    assert json.loads((tmp_path / "summary.json").read_text())["retried_episodes"][0]["seed"] == 1_000_001
+    assert "episode 1 is retried on another worker" in capsys.readouterr().err
+    assert rows_of(tmp_path) == rows_of(in_process)  # none lost, none twice, the same episodes
+
+
+def test_ctrl_c_stops_the_workers_and_keeps_what_finished(tmp_path):
+    """SIGINT once the first episode has come back: exit status 130, the finished rows written,
+    summary.json marked interrupted, and the private Ray instance gone with its workers (each in
+    a process group of its own, all in the run's session)."""
+    out = tmp_path / "eval"
+    cmd = [sys.executable, str(ROOT / "scripts" / "hvp"), "evaluate", "--planner", "random", "--scenes", "40",
+           "--max-steps", "8", "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, start_new_session=True)
+    seen = b""
+    while b"1/40" not in seen:  # tqdm's count: an episode has finished
+        chunk = proc.stderr.read1(4096)
+        assert chunk, seen.decode(errors="replace")[-2000:]
+        seen += chunk
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole foreground group
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (seen + err).decode(errors="replace")[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and 1 <= summary["episodes"] < 40
+    assert len(rows_of(out)) == summary["episodes"] == 40 - len(summary["episodes_missing"])
+    left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert not left, f"processes of the interrupted run still alive: {left}"
