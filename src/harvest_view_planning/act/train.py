@@ -8,6 +8,12 @@ with its own learning rate for the backbone; the validation loss is evaluated ev
 ``out/policy_last.pt``, for selection by rollouts on validation scenes); ``out/loss.png`` plots
 train and validation L1 and KL, ``out/metrics.json`` records the run. For a given seed a CPU run
 is deterministic (seeded torch and numpy generators, deterministic algorithms).
+
+Under ``torchrun --nproc_per_node N`` (gloo on CPU, nccl on CUDA, one GPU a process) each step's
+batch is split across the N ranks: every rank draws the same batch from the same seeded sampler
+and augmentation stream and trains on its slice, DistributedDataParallel averages the gradients,
+so a step sees the single-process batch. Rank 0 alone validates and writes the checkpoints, the
+plot and metrics.json (the logged training losses are averaged over the ranks).
 """
 from __future__ import annotations
 
@@ -16,6 +22,7 @@ import contextlib
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -194,6 +201,49 @@ def _deterministic():
         torch.backends.cudnn.benchmark = prev_bench
 
 
+@dataclass(frozen=True)
+class Ranks:
+    """This process's place in a torchrun job (one process: rank 0 of 1)."""
+
+    rank: int = 0
+    world: int = 1
+    backend: str | None = None  # gloo or nccl when distributed
+
+    def shard(self, n: int) -> slice:
+        """This rank's part of a batch of ``n`` samples."""
+        return slice(self.rank * n // self.world, (self.rank + 1) * n // self.world)
+
+
+def join_ranks(device) -> tuple[Ranks, torch.device]:
+    """The process group torchrun describes (WORLD_SIZE, RANK, LOCAL_RANK in the environment),
+    joined, and this rank's device: ``cuda:LOCAL_RANK`` with nccl when training on CUDA, the CPU
+    with gloo otherwise. Without torchrun: rank 0 of 1 on ``device``."""
+    import os
+    dev = _resolve_device(device)
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return Ranks(), dev
+    import torch.distributed as dist
+    if dev.type == "cuda":
+        dev = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        torch.cuda.set_device(dev)
+    backend = "nccl" if dev.type == "cuda" else "gloo"
+    if not dist.is_initialized():
+        dist.init_process_group(backend)
+    return Ranks(dist.get_rank(), dist.get_world_size(), backend), dev
+
+
+def _mean_over_ranks(parts: dict, ranks: Ranks, device: torch.device) -> dict:
+    """The loss parts of a step averaged over the ranks (each computed them on its slice)."""
+    if ranks.world == 1:
+        return parts
+    import torch.distributed as dist
+    keys = sorted(parts)
+    values = torch.tensor([parts[k] for k in keys], dtype=torch.float64, device=device)
+    dist.all_reduce(values)
+    return {k: float(v) / ranks.world for k, v in zip(keys, values.tolist())}
+
+
 def _resolve_device(device) -> torch.device:
     if device is None:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -294,7 +344,8 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             by default each bad file (unreadable, truncated, damaged, NaN or inf actions or Δp)
             is named on stderr, skipped and listed in metrics.json's ``skipped_files``.
     Returns:
-        The metrics written to metrics.json.
+        The metrics written to metrics.json (on a torchrun rank other than 0, which writes
+        nothing: ``{"rank": r, "world_size": n}``).
     """
     from tqdm import tqdm
 
@@ -303,7 +354,10 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     overrides = {k: v for k, v in (("steps", steps), ("seed", seed)) if v is not None}
     if overrides:
         config = config.replace(**overrides)
-    dev = _resolve_device(device)
+    ranks, dev = join_ranks(device)
+    if config.batch_size % ranks.world:
+        raise ConfigError(f"batch_size {config.batch_size} does not split evenly over {ranks.world} torchrun ranks")
+    lead = ranks.rank == 0  # validates, writes the files, shows the progress bar
     data_dirs = [Path(d) for d in data_dir] if isinstance(data_dir, (list, tuple)) else [Path(data_dir)]
     data_dir, out_dir = ", ".join(str(d) for d in data_dirs), Path(out_dir)
 
@@ -312,7 +366,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         episodes, bad = load_episodes(d, strict=strict)
         loaded += episodes
         skipped += [str(err) for err in bad]
-    for why in skipped:  # as hvp dataset convert names the bags it skips
+    for why in skipped if lead else ():  # as hvp dataset convert names the bags it skips
         print(f"skipped: {why}", file=sys.stderr, flush=True)
     check_one_resolution(data_dir, loaded)
     if max_episodes is not None:
@@ -336,7 +390,8 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         from .policy import load_checkpoint
         start = load_checkpoint(init)
         stats = start.get_stats()  # the weights were fitted to these
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if lead:
+        out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = out_dir / CHECKPOINT_NAME
     # Scene seeds travel in the checkpoint, so that evaluation can refuse scenes it has seen.
     split_info = {"data_dir": str(data_dir),
@@ -363,6 +418,12 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             except RuntimeError as err:
                 raise ConfigError(f"--init {init}: its network does not fit this config: "
                                   f"{str(err).splitlines()[0]}") from err
+        model = policy
+        if ranks.world > 1:  # gradients averaged over the ranks during backward
+            from torch.nn.parallel import DistributedDataParallel
+            if dev.type == "cuda":  # batch statistics over the whole batch, as one process computes them
+                policy = torch.nn.SyncBatchNorm.convert_sync_batchnorm(policy)
+            model = DistributedDataParallel(policy, device_ids=[dev.index] if dev.type == "cuda" else None)
         optimizer = torch.optim.AdamW(
             [{"params": policy.model.other_parameters, "lr": config.lr},
              {"params": policy.model.backbone_parameters, "lr": config.lr_backbone}],
@@ -371,23 +432,28 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         augmenting = (config.augment_shift_px or config.augment_colour or config.augment_depth_noise_m
                       or config.delta_pose_dropout or config.delta_pose_noise)
         aug_rng = np.random.default_rng([config.seed, 2]) if augmenting else None  # its own stream
-        bar = tqdm(range(1, config.steps + 1), desc="train", unit="step", file=sys.stderr, disable=not progress,
-                   dynamic_ncols=True)
+        bar = tqdm(range(1, config.steps + 1), desc="train", unit="step", file=sys.stderr,
+                   disable=not (progress and lead), dynamic_ncols=True)
         train_wall0 = time.perf_counter()
         policy.train()
         for step in bar:
-            batch = train_set.batch(sampler.next(), dev, augment=aug_rng, dp_std=stats["delta_pose_std"])
-            loss, parts = policy(batch)
+            batch = train_set.batch(sampler.next(), "cpu" if ranks.world > 1 else dev, augment=aug_rng,
+                                    dp_std=stats["delta_pose_std"])
+            if ranks.world > 1:  # every rank drew the whole batch (the same streams): its slice
+                part = ranks.shard(len(batch["done"]))
+                batch = {k: v[part].to(dev) for k, v in batch.items()}
+            loss, parts = model(batch)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip_norm > 0:
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip_norm)
             optimizer.step()
+            parts = _mean_over_ranks(parts, ranks, dev)
             history["step"].append(step)
             for key in ("loss", "l1", "kl"):
                 history[key].append(parts[key])
             history["done"].append(parts.get("done", float("nan")))
-            if len(val_set) and (step % config.val_every == 0 or step == config.steps):
+            if lead and len(val_set) and (step % config.val_every == 0 or step == config.steps):
                 val = evaluate(policy, val_set, config.batch_size, config.seed + 1, dev)
                 history["val"].append({"step": step, **val})
                 if val["loss"] < best["loss"]:
@@ -402,6 +468,8 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
                 bar.set_postfix(postfix, refresh=False)
         bar.close()
         train_wall = time.perf_counter() - train_wall0
+        if not lead:
+            return _leave_ranks(ranks, {"rank": ranks.rank, "world_size": ranks.world})
         if not len(val_set):
             save_checkpoint(ckpt_path, policy, {"step": config.steps, "seed": config.seed, **split_info})
         else:  # the last step too: checkpoint selection by rollouts on val scenes may prefer it
@@ -431,6 +499,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         "episodes": counts,
         "samples": {"train": len(train_set), "val": len(val_set)},
         "batch_size": sampler.batch_size,
+        "world_size": ranks.world, "distributed_backend": ranks.backend,
         "parameters": policy.n_parameters,
         "checkpoint": str(ckpt_path),
         "checkpoint_mb": round(ckpt_path.stat().st_size / 1e6, 3),
@@ -441,7 +510,16 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         "history": {"train": train_curve, "val": history["val"]},
     }
     (out_dir / METRICS_NAME).write_text(json.dumps(metrics, indent=2) + "\n")
-    return metrics
+    return _leave_ranks(ranks, metrics)
+
+
+def _leave_ranks(ranks: Ranks, result: dict) -> dict:
+    """Wait for every rank (rank 0 has written the files), then leave the process group."""
+    if ranks.world > 1:
+        import torch.distributed as dist
+        dist.barrier()
+        dist.destroy_process_group()
+    return result
 
 
 # --------------------------------------------------------------------------- hvp train
@@ -451,13 +529,16 @@ def run_train_command(args: argparse.Namespace) -> int:
     config = load_config(ACTConfig, args.config)
     metrics = train(args.data, args.out, config, steps=args.steps, seed=args.seed, device=args.device, progress=True,
                     max_episodes=args.max_episodes, init=args.init, strict=args.strict)
+    if "rank" in metrics:  # a torchrun rank other than 0: rank 0 reports
+        return 0
     if args.json:
         print_json({k: v for k, v in metrics.items() if k != "history"})
     else:
         best = metrics["best_val_loss"]
         info(f"trained {metrics['steps']} steps on {metrics['episodes']['train']} episodes "
-             f"({metrics['samples']['train']} samples) in {metrics['wall_time_s']:.1f} s on {metrics['device']}; "
-             f"final train L1 {metrics['final_train']['l1']:.4f}, KL {metrics['final_train']['kl']:.4f}"
+             f"({metrics['samples']['train']} samples) in {metrics['wall_time_s']:.1f} s on {metrics['device']}"
+             + (f" x {metrics['world_size']} ranks ({metrics['distributed_backend']})" if metrics["world_size"] > 1 else "")
+             + f"; final train L1 {metrics['final_train']['l1']:.4f}, KL {metrics['final_train']['kl']:.4f}"
              + (f"; best val loss {best:.4f} at step {metrics['best_step']}" if best is not None else ""))
         info(f"wrote {metrics['checkpoint']} ({metrics['checkpoint_mb']:.1f} MB), {metrics['loss_plot']}, "
              f"{Path(args.out) / METRICS_NAME}")
