@@ -19,6 +19,9 @@ KEYS = {
     "yaml": "python3-yaml", "h5py": "python3-h5py", "cv2": "python3-opencv", "tqdm": "python3-tqdm",
     "matplotlib": "python3-matplotlib", "pytest": "python3-pytest",
     "torch": "pip:torch", "torchvision": "pip:torchvision", "pybullet": "pip:pybullet", "ray": "pip:ray",
+    "PIL": "pip:pillow",
+    # the optional extra (make yolo), pinned in requirements-yolo.txt, never a default dependency
+    "ultralytics": "extra:ultralytics-opencv-headless",
 }
 
 
@@ -53,8 +56,10 @@ def declared() -> set:
 
 def test_every_imported_module_is_a_declared_dependency():
     deps = declared()
-    pins = {line.split("==")[0].strip().lower() for line in (ROOT / "requirements.txt").read_text().splitlines()
-            if line.strip() and not line.startswith("#")}
+    def pinned(name):
+        return {line.split("==")[0].strip().lower() for line in (ROOT / name).read_text().splitlines()
+                if line.strip() and not line.startswith("#")}
+    pins, extra = pinned("requirements.txt"), pinned("requirements-yolo.txt")
     problems = []
     for module, where in sorted(imported_modules(python_files()).items()):
         if module in sys.stdlib_module_names or module in OWN or module == "__future__":
@@ -65,6 +70,9 @@ def test_every_imported_module_is_a_declared_dependency():
         elif key.startswith("pip:"):
             if key[4:].lower() not in pins:
                 problems.append(f"{module}: not pinned in requirements.txt")
+        elif key.startswith("extra:"):
+            if key[6:].lower() not in extra:
+                problems.append(f"{module}: not pinned in requirements-yolo.txt")
         elif key not in deps:
             problems.append(f"{module} (imported by {sorted(where)[0]}): package.xml lacks <exec_depend>{key}</exec_depend>")
     assert not problems, "\n".join(problems)
