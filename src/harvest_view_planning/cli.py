@@ -27,7 +27,7 @@ def cmd_scene(args) -> int:
     finally:
         sim.close()
     vis = shot["visibility"]
-    result = {**vis.to_dict(), "scene": res.summary(), "camera_position": sim.camera_pose()[:3, 3],
+    result = {**vis.to_dict(), "scene": res.summary(), "camera_position": sim.camera_pose_world()[:3, 3],
               "joints": res.joints, "files": shot["files"]}
     if args.json:
         print_json(result)
@@ -371,10 +371,15 @@ def cmd_study(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_benchmarks, write_benchmarks_md
-    results = run_benchmarks(quick=args.quick)
+    from . import bench
+    if args.scaling:
+        results = bench.run_scaling(scenes=args.scenes, train_steps=args.train_steps)
+        write = bench.write_scaling_md
+    else:
+        results = bench.run_benchmarks(quick=args.quick)
+        write = bench.write_benchmarks_md
     if args.write:
-        write_benchmarks_md(Path(args.write), results)
+        write(Path(args.write), results)
         info(f"updated {args.write}")
     if args.json:
         print_json(results)
@@ -598,6 +603,11 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="timing benchmarks (docs/BENCHMARKS.md)")
     b.add_argument("--write", default=None, help="update this markdown file's generated section")
     b.add_argument("--quick", action="store_true", help="fewer repetitions (smoke test)")
+    b.add_argument("--scaling", action="store_true",
+                   help="instead: evaluation on 2 Ray workers vs 1 process, Ray's start-up, training on 2 torchrun "
+                        "ranks vs 1 (minutes; its own section of the markdown file)")
+    b.add_argument("--scenes", type=int, default=20, help="--scaling: evaluation scenes (default 20)")
+    b.add_argument("--train-steps", type=int, default=40, help="--scaling: training steps (default 40)")
     b.add_argument("--json", action="store_true", help=JSON_HELP)
     b.set_defaults(func=cmd_bench)
 

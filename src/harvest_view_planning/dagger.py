@@ -71,7 +71,7 @@ class DaggerLabeller:
         self.searches += 1
         self.plan = self.expert.plan_from_here(step, ramp_up)
         if self.plan is not None:
-            self.path = [self.sim.camera_pose()] + list(self.plan.waypoints)
+            self.path = [self.sim.camera_pose_world()] + list(self.plan.waypoints)
 
     def _nearest(self, pose: np.ndarray) -> tuple[int, float, float]:
         d = [float(np.linalg.norm(w[:3, 3] - pose[:3, 3])) for w in self.path]
@@ -82,7 +82,7 @@ class DaggerLabeller:
         """The expert's command at the current state (None: it finds no path from here)."""
         if self.plan is None:
             return None
-        pose = self.sim.camera_pose()
+        pose = self.sim.camera_pose_world()
         j, dist, turn = self._nearest(pose)
         if dist > self.replan_m or turn > self.replan_rad or j == len(self.path) - 1:
             if self.sim.visibility().ideal_view:

@@ -159,7 +159,7 @@ class ScriptedExpert:
             if self.plan is None:
                 return np.zeros(6)
             k = 0
-        current = self.sim.camera_pose()
+        current = self.sim.camera_pose_world()
         return se3_log(invert_transform(current) @ self.plan.waypoints[k]) / self.dt
 
     def done(self) -> bool:
@@ -181,7 +181,7 @@ class ScriptedExpert:
 
     # ------------------------------------------------------------------ internals
     def _at_end(self) -> bool:
-        return self.plan is not None and np.linalg.norm(self.sim.camera_pose()[:3, 3] - self.plan.goal[:3, 3]) < 1e-3
+        return self.plan is not None and np.linalg.norm(self.sim.camera_pose_world()[:3, 3] - self.plan.goal[:3, 3]) < 1e-3
 
     def _replan(self, step: int) -> None:
         self.replans += 1
@@ -231,7 +231,7 @@ class ScriptedExpert:
         sim = self.sim
         world = sim.world
         target = world.scene.target_position
-        start = sim.camera_pose()
+        start = sim.camera_pose_world()
         d0 = start[:3, 3] - target
         r0 = float(np.linalg.norm(d0))
         d0 /= r0

@@ -139,13 +139,15 @@ class Simulator:
             self.disturbance.apply(self.world, self.time_s - self.episode_start_s)
 
     # ----------------------------------------------------------------- sensing
-    def camera_pose(self) -> np.ndarray:
-        return self.world.camera_pose()
+    def camera_pose_world(self) -> np.ndarray:
+        """world -> camera optical frame (the simulator's frame; an Observation's ``camera_pose``
+        is the same camera in base_link, as tf gives it on a real arm)."""
+        return self.world.camera_pose_world()
 
     def render(self, policy_size: bool = False, segmentation: bool = False) -> Frame:
         cam = self.config.camera
         w, h = (cam.policy_width, cam.policy_height) if policy_size else (cam.width, cam.height)
-        return self.world.render(self.camera_pose(), w, h, segmentation=segmentation)
+        return self.world.render(self.camera_pose_world(), w, h, segmentation=segmentation)
 
     def visibility(self) -> Visibility:
         return self.world.visibility()

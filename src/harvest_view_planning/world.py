@@ -178,7 +178,7 @@ class HarvestWorld:
             for name, value in zip(ARM_JOINTS, self.joints):
                 pb.resetJointState(self.robot_id, self._joint_index[name], float(value), physicsClientId=self._robot_client)
 
-    def camera_pose(self, q: np.ndarray | None = None) -> np.ndarray:
+    def camera_pose_world(self, q: np.ndarray | None = None) -> np.ndarray:
         """world -> camera_color_optical_frame (4x4) from the URDF's forward kinematics."""
         return self.robot.fk(self.joints if q is None else q, CAMERA_FRAME, base="world")
 
@@ -225,7 +225,7 @@ class HarvestWorld:
         """Ground truth of the target's visibility from ``t_world_cam`` (default: the arm's camera)."""
         scene = self._require_scene()
         if t_world_cam is None:
-            t_world_cam = self.camera_pose()
+            t_world_cam = self.camera_pose_world()
         vc = self.visibility_config
         w, h = vc.width, vc.height
         visible = int(np.count_nonzero(self._segmentation(self._client, t_world_cam, w, h) == self.target_id))

@@ -25,7 +25,7 @@ def test_initial_viewpoints_are_occluded_reachable_and_aimed(sim, pepper_scene):
 
 def test_reset_puts_the_arm_at_the_viewpoint(sim, pepper_scene):
     vp = pepper_scene.viewpoint
-    np.testing.assert_allclose(sim.camera_pose(), vp.pose_world, atol=1e-4)
+    np.testing.assert_allclose(sim.camera_pose_world(), vp.pose_world, atol=1e-4)
     assert pepper_scene.visibility.visible_fraction < 0.6
 
 

@@ -85,7 +85,7 @@ def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
         row = episode_row(ep)
         views = {}
         for which, q in (("initial", ep.joints[0]), ("final", ep.joints[-1])):
-            v = view_confidence(sim.world, sim.world.camera_pose(q), detector, cam.width, cam.height, cam.vfov_deg,
+            v = view_confidence(sim.world, sim.world.camera_pose_world(q), detector, cam.width, cam.height, cam.vfov_deg,
                                 spec.min_score)
             views[which] = v
             row[f"{which}_confidence"] = v["confidence"]
