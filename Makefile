@@ -2,6 +2,7 @@
 #   make demo    set up what is missing, then run the demo (writes into out/demo)
 #   make test    set up what is missing, then run every test
 #   make bench   set up what is missing, then run the benchmarks (docs/BENCHMARKS.md)
+#   make bench-scaling  Ray workers and torchrun ranks against one process (docs/BENCHMARKS.md)
 #   make mutation  break each safety, honesty and metric guard on purpose; the unit tests must notice
 # `make setup` is idempotent: a second run on a set-up machine only checks and takes seconds.
 SHELL := /bin/bash
@@ -26,7 +27,7 @@ APT_PACKAGES := python3-rospy python3-rosbag python3-rostest python3-roslaunch p
 
 CATKIN_INPUTS := CMakeLists.txt package.xml setup.py $(wildcard msg/*.msg srv/*.srv)
 
-.PHONY: setup apt demo test yolo bench mutation model clean
+.PHONY: setup apt demo test yolo bench bench-scaling mutation model clean
 setup: apt $(STAMP)/venv $(STAMP)/catkin
 
 # Checks with dpkg-query (well under a second); installs only what is missing.
@@ -69,6 +70,11 @@ $(STAMP)/yolo: $(STAMP)/venv requirements-yolo.txt
 
 bench: setup
 	./env.sh hvp bench --write docs/BENCHMARKS.md
+
+# Scaling out (docs/BENCHMARKS.md, its own section; a few minutes): hvp evaluate --scenes 20 on 2 Ray
+# workers against one process, Ray's start-up, hvp train on 2 torchrun CPU ranks against one.
+bench-scaling: setup
+	./env.sh hvp bench --scaling --write docs/BENCHMARKS.md
 
 # Each mutation in test/mutation/mutations.py, applied to a scratch copy of the tree, must make
 # the unit tests named for it fail (about a minute); non-zero exit if one survives or is stale.

@@ -121,7 +121,7 @@ class _Worker:
         return self.job.run(self.state, index)
 
 
-def _connect(address: str | None, workers: int) -> bool:
+def connect_ray(address: str | None, workers: int) -> bool:
     """Connect to Ray (True when this call did and so must disconnect). No address: a private
     local instance of ``workers`` CPUs on the loopback interface, never a cluster that happens to
     run here."""
@@ -144,7 +144,7 @@ def _run_on_ray(job, count: int, workers: int, address, finished, outcome: Outco
 
     import ray
     from ray.exceptions import ObjectLostError, RayActorError, RayTaskError, WorkerCrashedError
-    started = _connect(address, workers)
+    started = connect_ray(address, workers)
     actors = {}
     try:
         cpus = ray.cluster_resources().get("CPU", 0)

@@ -158,3 +158,20 @@ def test_ctrl_c_stops_the_workers_and_keeps_what_finished(tmp_path):
     assert len(rows_of(out)) == summary["episodes"] == 40 - len(summary["episodes_missing"])
     left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
     assert not left, f"processes of the interrupted run still alive: {left}"
+
+
+def test_the_scaling_benchmark_replaces_its_own_section_only(tmp_path):
+    from harvest_view_planning.bench import SCALING_BEGIN, write_scaling_md
+    r = {"date": "2026-12-16", "machine": "2 cores", "load_average_start": 2.0, "load_average_end": 2.5, "workers": 2,
+         "scenes": 20, "evaluate_1_s": 60.0, "evaluate_2_s": 40.0, "evaluate_speedup": 1.5, "train_samples": 100,
+         "batch_size": 32, "train_1_steps_per_s": 4.0, "train_2_steps_per_s": 5.0, "train_speedup": 1.25,
+         "train_steps": 40, "train_1_wall_s": 12.0, "train_2_wall_s": 15.0, "ray_init_s": 3.0, "ray_startup_s": 8.0,
+         "evaluate_same_results": True, "reached": "17/20",
+         "evaluate_1_cpu_s_per_episode": 1.5, "evaluate_2_cpu_s_per_episode": 1.6}
+    md = tmp_path / "BENCHMARKS.md"
+    md.write_text("# Benchmarks\n\nother text\n")
+    write_scaling_md(md, r)
+    write_scaling_md(md, {**r, "evaluate_speedup": 1.7})
+    text = md.read_text()
+    assert text.startswith("# Benchmarks\n\nother text\n") and text.count(SCALING_BEGIN) == 1
+    assert "## Scaling out" in text and "**1.7x**" in text and "**1.5x**" not in text
