@@ -279,7 +279,7 @@ def scaling_markdown(r: dict) -> str:
     n = r["workers"]
     return "\n".join([
         SCALING_BEGIN, "",
-        f"Measured {r['date']} on {r['machine']}, shared with other work (load average "
+        f"Measured {r['date']} on {r['machine']} (load average "
         f"{r['load_average_start']} at the start, {r['load_average_end']} at the end), by `hvp bench --scaling "
         f"--write docs/BENCHMARKS.md`" + (f" at niceness {r['niceness']}" if r.get("niceness") else "") + ":", "",
         "| what | 1 process | " + f"{n} workers / ranks | ratio |", "| --- | ---: | ---: | ---: |",
