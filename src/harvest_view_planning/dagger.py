@@ -167,7 +167,7 @@ class DaggerJob:
                "episode": None, "labels": None}
         if keep >= 2:
             if keep < ep.length:
-                ep = _prefix(ep, keep)
+                ep = ep.rows(slice(0, keep), steps=keep - 1, truncated_unlabelled=True)
             ep.metadata["dagger_episode_scale"] = labeller.episode_scale
             # training keeps successful episodes, and these: every labelled state is a
             # demonstration of what to do from it, whatever the policy then did
@@ -207,16 +207,3 @@ def collect_dagger(spec, checkpoint: str, progress: bool = True, workers: int = 
             "out": str(spec.out), "workers": outcome.workers,
             "retried_episodes": outcome.retried_with(lambda i: spec.episode_plan(i)[0]),
             "wall_time_s": round(time.perf_counter() - t0, 1)}
-
-
-def _prefix(ep, keep: int):
-    """The first ``keep`` observations of ``ep``."""
-    from dataclasses import replace
-
-    def cut(a):
-        return a[:keep] if len(a) else a
-    return replace(ep, rgb=cut(ep.rgb), depth=cut(ep.depth), delta_pose=cut(ep.delta_pose),
-                   camera_pose=cut(ep.camera_pose), joints=cut(ep.joints), command=cut(ep.command),
-                   action_ok=cut(ep.action_ok), visible_fraction=cut(ep.visible_fraction),
-                   ideal_view=cut(ep.ideal_view), time_s=cut(ep.time_s),
-                   metadata={**ep.metadata, "steps": keep - 1, "truncated_unlabelled": True})

@@ -150,6 +150,16 @@ class Episode:
     def length(self) -> int:
         return len(self.time_s)
 
+    def rows(self, sl: slice, **metadata) -> "Episode":
+        """The observed rows ``sl`` of every per-step array (images too, when recorded), with
+        ``metadata`` updated by the keyword arguments; times as recorded."""
+        from dataclasses import fields, replace
+
+        def cut(a):
+            return a[sl] if len(a) else a
+        per_step = {f.name: cut(getattr(self, f.name)) for f in fields(self) if f.name != "metadata"}
+        return replace(self, metadata={**self.metadata, **metadata}, **per_step)
+
     @property
     def success(self) -> bool:
         return bool(self.metadata.get("success", False))

@@ -78,16 +78,12 @@ class TakeoverPlanner:
 
 def slice_episode(ep: Episode, start: int) -> Episode:
     """The steps from ``start`` on, as an episode of its own (times from zero)."""
-    def cut(a):
-        return a[start:] if len(a) else a
-    meta = {**ep.metadata, "takeover_step": int(start), "steps": int(ep.length - start - 1)}
-    if meta.get("success_step", -1) >= 0:
-        meta["success_step"] = int(meta["success_step"] - start)
-        meta["time_to_ideal_s"] = float(meta["success_step"] / float(meta.get("control_rate_hz", 10.0)))
-    return replace(ep, metadata=meta, rgb=cut(ep.rgb), depth=cut(ep.depth), delta_pose=cut(ep.delta_pose),
-                   camera_pose=cut(ep.camera_pose), joints=cut(ep.joints), command=cut(ep.command),
-                   action_ok=cut(ep.action_ok), visible_fraction=cut(ep.visible_fraction),
-                   ideal_view=cut(ep.ideal_view), time_s=cut(ep.time_s) - ep.time_s[start])
+    meta = {"takeover_step": int(start), "steps": int(ep.length - start - 1)}
+    if ep.metadata.get("success_step", -1) >= 0:
+        meta["success_step"] = int(ep.metadata["success_step"] - start)
+        meta["time_to_ideal_s"] = float(meta["success_step"] / float(ep.metadata.get("control_rate_hz", 10.0)))
+    part = ep.rows(slice(start, None), **meta)
+    return replace(part, time_s=part.time_s - ep.time_s[start])
 
 
 class RecoveryJob:
