@@ -273,10 +273,11 @@ class QueueConfig:
     waypoints: int = 4  # IK waypoints per action along its screw motion
     settle_s: float = 0.05  # after the queued motion's end, the next action starts from the measured pose
     max_tracking_error_rad: float = 0.002  # measured joints further than this from the plan: drop the queue
+    max_lag_s: float = 0.2  # an arm this far behind on the planned path (a late trajectory) shifts the plan later
     history_s: float = 1.0  # how long past waypoints are kept to compare joint_states against
 
     def __post_init__(self):
-        for name in ("max_queue_s", "start_lead_s", "settle_s", "max_tracking_error_rad", "history_s"):
+        for name in ("max_queue_s", "start_lead_s", "settle_s", "max_tracking_error_rad", "max_lag_s", "history_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0):
                 raise ConfigError(f"queue.{name} must be >= 0, got {v!r}")
@@ -301,9 +302,12 @@ class MotionQueue:
     arm is idle, the action starts from the measured joints and camera pose, ``start_lead_s``
     after now: no action starts sooner, so a trajectory that takes up to that long to reach the
     controller still finds the arm on schedule (arriving later, the controller would have to
-    catch up, faster than planned). If the measured
-    joints leave the planned motion (someone else moved or stopped the arm, a scene reset), the
-    queue is dropped and the next action starts from the measurement.
+    catch up, faster than planned). An arm that follows the planned path but behind its
+    schedule (a trajectory that reached the controller late, which then runs it late rather than
+    faster: sim_node's follower, :mod:`trajectory`) shifts the queue later by that lag, up to
+    ``max_lag_s`` in all, so the composed motion stays exact. If the measured joints leave the
+    planned motion (someone else moved or stopped the arm, a scene reset, a lag beyond
+    ``max_lag_s``), the queue is dropped and the next action starts from the measurement.
 
     Times are the caller's clock (ROS time in ik_node); :meth:`trajectory` gives the joint
     waypoints still ahead, relative to now, for a trajectory stamped now.
@@ -316,6 +320,7 @@ class MotionQueue:
         self._end_pose: np.ndarray | None = None
         self.dropped = 0  # actions refused because the queue was full
         self.resyncs = 0  # times the queue was dropped because the arm left the plan
+        self.lag_s = 0.0  # how far the queued motion has been shifted later (the arm behind schedule)
 
     @property
     def end_s(self) -> float:
@@ -326,7 +331,7 @@ class MotionQueue:
         return bool(self._points) and now_s < self.end_s + self.config.settle_s
 
     def clear(self) -> None:
-        self._points, self._end_pose = [], None
+        self._points, self._end_pose, self.lag_s = [], None, 0.0
 
     def expected(self, t_s: float) -> np.ndarray | None:
         """Joints the plan puts the arm at at time ``t_s`` (joint-linear between waypoints, as a
@@ -339,19 +344,72 @@ class MotionQueue:
                 return q0 + (q1 - q0) * ((t_s - t0) / (t1 - t0) if t1 > t0 else 1.0)
         return pts[-1][1].copy()
 
-    def check_tracking(self, joints: np.ndarray, stamp_s: float) -> str:
+    def velocity(self, t_s: float) -> np.ndarray:
+        """Joint velocities the plan gives the arm just before ``t_s`` (the segment ending at or
+        containing it; zero in a hold, before the history and after the end)."""
+        pts = self._points
+        for (t0, q0), (t1, q1) in zip(pts[:-1], pts[1:]):
+            if t0 < t_s <= t1:
+                return (q1 - q0) / (t1 - t0)
+        return np.zeros(6)
+
+    def check_tracking(self, joints: np.ndarray, stamp_s: float, velocities: np.ndarray | None = None,
+                       now_s: float | None = None) -> str:
         """Drop the queue if ``joints`` (measured at ``stamp_s``) are off the plan; returns the
-        reason when it did, '' otherwise."""
+        reason when it did, '' otherwise. With the measured ``velocities``, an arm on the planned
+        path but behind it (moving where the plan moves, at rest where it holds) shifts the
+        queue later instead (``max_lag_s`` in all); at rest, so that its motion starts no sooner
+        than ``start_lead_s`` after ``now_s``, as a motion from rest would."""
         want = self.expected(stamp_s)
         if want is None or not self._points:
             return ""
-        err = float(np.max(np.abs(np.asarray(joints, float) - want)))
-        if err <= self.config.max_tracking_error_rad:
+        joints = np.asarray(joints, float)
+        err = float(np.max(np.abs(joints - want)))
+        tol = self.config.max_tracking_error_rad
+        if err <= tol:
+            return ""
+        lag = self._lag_behind(joints, stamp_s, velocities, stamp_s if now_s is None else now_s)
+        if lag is not None:
+            self._points = [(t + lag, q) for t, q in self._points]
+            self.lag_s += lag
             return ""
         self.clear()
         self.resyncs += 1
         return (f"the arm left the queued motion (joints off by {err:.4f} rad > "
                 f"{self.config.max_tracking_error_rad} rad): queue dropped, starting from the measured pose")
+
+    #: joints slower than this (rad/s) are at rest, for telling a late arm from a stopped one
+    REST_RAD_S = 0.01
+
+    def _lag_behind(self, joints: np.ndarray, stamp_s: float, velocities: np.ndarray | None, now_s: float,
+                    resolution_s: float = 0.0025) -> float | None:
+        """How far to shift the plan later for an arm that is on its path but late, or None
+        when it is not (off the path, at rest where the plan moves: stopped, velocities
+        unknown, or more than what is left of ``max_lag_s`` behind). The match is the closest
+        plan point in the look back (of equally close ones the latest)."""
+        budget = self.config.max_lag_s - self.lag_s
+        if velocities is None or budget <= 0:
+            return None
+        best, best_err = None, np.inf
+        for lag in np.arange(resolution_s, budget + 1e-12, resolution_s):
+            want = self.expected(stamp_s - lag)
+            if want is None:
+                break
+            err = float(np.max(np.abs(joints - want)))
+            if err < best_err - 1e-12:
+                best, best_err = float(lag), err
+        if best is None or best_err > self.config.max_tracking_error_rad:
+            return None
+        at_rest = float(np.max(np.abs(velocities))) < self.REST_RAD_S
+        plan_at_rest = float(np.max(np.abs(self.velocity(stamp_s - best)))) < self.REST_RAD_S
+        if at_rest != plan_at_rest:
+            return None  # stopped on the path (or moving through a hold): not a late trajectory
+        if at_rest:  # its motion has not started: it starts as one from rest would
+            starts = min((t for (t, q), (t1, q1) in zip(self._points[:-1], self._points[1:])
+                          if t >= stamp_s - best and np.any(q1 != q)), default=None)
+            if starts is not None:
+                best = max(best, now_s + self.config.start_lead_s - starts)
+        return best if best <= budget else None
 
     def submit(self, cmd: ViewCommand, now_s: float, joints: np.ndarray, camera_pose: np.ndarray | None = None,
                joints_stamp_s: float | None = None) -> MotionPlan:

@@ -311,12 +311,76 @@ def test_an_action_arriving_as_the_queue_ends_gives_strictly_increasing_times(ex
 def test_the_queue_is_dropped_when_the_arm_leaves_the_plan(executor):
     queue = MotionQueue(executor)
     fk = executor.kin.fk
-    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
-    on_plan = queue.expected(0.1)
-    assert queue.check_tracking(on_plan, 0.1) == ""
-    # The arm stopped at the start (sim_node refused a trajectory): start again from it.
-    assert "left the queued motion" in queue.check_tracking(HOME, 0.1)
-    assert not queue.busy(0.1)
-    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.1, HOME, fk(HOME))
-    assert plan.start_s == pytest.approx(0.15)
+    rest = np.zeros(6)
+    for now in (0.0, 0.05, 0.1):  # 0.3 s of motion queued, from 0.05 s to 0.35 s
+        assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME)).success
+    on_plan = queue.expected(0.2)
+    assert queue.check_tracking(on_plan, 0.2, queue.velocity(0.2), now_s=0.2) == ""
+    # Stopped half way (an empty trajectory to the controller): on the path, but at rest where
+    # the plan moves: no late trajectory explains it.
+    stopped = queue.expected(0.15)
+    assert "left the queued motion" in queue.check_tracking(stopped, 0.2, rest, now_s=0.2)
+    assert not queue.busy(0.2) and queue.resyncs == 1
+    for now in (0.0, 0.05, 0.1):
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+    # Velocities unknown (a driver that publishes none): any departure drops the queue.
+    assert "left the queued motion" in queue.check_tracking(queue.expected(0.15), 0.2, None, now_s=0.2)
+    for now in (0.0, 0.05, 0.1):
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+    # Still at the start 0.2 s after the motion was due (sim_node refused the trajectory): more
+    # than max_lag_s late, start again from it.
+    assert "left the queued motion" in queue.check_tracking(HOME, 0.25, rest, now_s=0.25)
+    assert not queue.busy(0.25)
+    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.25, HOME, fk(HOME))
+    assert plan.start_s == pytest.approx(0.3)
     np.testing.assert_allclose(fk(plan.joints)[:3, 3], fk(HOME)[:3, 3] + 0.01 * fk(HOME)[:3, 2], atol=1e-5)
+    # An arm on another path altogether (moved by someone else) is dropped at once.
+    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.3, plan.joints, fk(plan.joints))
+    moved = queue.expected(0.4) + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.01])
+    assert "left the queued motion" in queue.check_tracking(moved, 0.4, queue.velocity(0.4), now_s=0.4)
+
+
+def test_an_arm_running_a_late_trajectory_shifts_the_plan_and_keeps_the_composed_end(executor):
+    """A trajectory that reached the controller late runs late (never faster): the arm is on
+    the planned path, moving as planned, behind its schedule. The queue shifts later by that
+    lag instead of dropping the motion, so the actions still compose onto the queued end (the CI
+    flake in ik_node.test: a dropped queue landed 6.7 mm short of the composed pose)."""
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    twist = np.array([0.02, 0, 0.08, 0, 0.2, 0])
+    for now in (0.0, 0.05, 0.1):
+        assert queue.submit(cmd(twist), now, HOME, fk(HOME)).success
+    end_s, end_q, end_pose = queue.end_s, queue._points[-1][1].copy(), queue._end_pose.copy()
+    late, late_v = queue.expected(0.2 - 0.04), queue.velocity(0.2 - 0.04)  # the arm 40 ms behind
+    assert np.max(np.abs(late - queue.expected(0.2))) > queue.config.max_tracking_error_rad
+    assert queue.check_tracking(late, 0.2, late_v, now_s=0.21) == ""
+    assert queue.resyncs == 0 and queue.lag_s == pytest.approx(0.04, abs=0.003)
+    assert queue.end_s == pytest.approx(end_s + queue.lag_s)
+    np.testing.assert_allclose(queue.expected(0.2), late, atol=queue.config.max_tracking_error_rad)
+    np.testing.assert_allclose(queue._points[-1][1], end_q)
+    assert queue.submit(cmd(twist), 0.2, late).success  # composes onto the queued end
+    np.testing.assert_allclose(queue._end_pose, compose_view_action(end_pose, twist, 0.1), atol=1e-9)
+    # The lags add up; past max_lag_s in all the arm counts as stopped.
+    t = 0.25
+    budget = queue.config.max_lag_s - queue.lag_s
+    assert queue.check_tracking(queue.expected(t), t + budget - 0.01, queue.velocity(t), now_s=t + budget) == ""
+    assert queue.lag_s == pytest.approx(queue.config.max_lag_s - 0.01, abs=0.003)
+    t = 0.3
+    assert "left the queued motion" in queue.check_tracking(queue.expected(t), t + 0.02, queue.velocity(t), now_s=t + 0.02)
+    assert queue.resyncs == 1 and queue.lag_s == 0.0
+
+
+def test_an_arm_late_to_start_starts_as_from_rest(executor):
+    """The first trajectory late to the controller: the arm still at rest at its start after
+    the motion was due. The plan waits for it, starting ``start_lead_s`` from now as any motion
+    from rest does, so the trajectory sent next never asks it to catch up."""
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    end_pose = queue._end_pose.copy()
+    assert queue.check_tracking(HOME, 0.08, np.zeros(6), now_s=0.09) == ""
+    lead = queue.config.start_lead_s
+    np.testing.assert_allclose(queue.expected(0.09 + lead), HOME)
+    assert np.any(queue.expected(0.09 + lead + 0.01) != HOME)
+    assert queue.lag_s == pytest.approx(0.09)
+    np.testing.assert_allclose(queue._end_pose, end_pose)

@@ -88,6 +88,16 @@ def arm_joints(msg: JointState) -> np.ndarray | None:
         return None
 
 
+def arm_joint_velocities(msg: JointState) -> np.ndarray | None:
+    """(6,) velocities of the arm (ARM_JOINTS order), or None when the message carries none for
+    one of them (velocity is optional in sensor_msgs/JointState) or they are not finite."""
+    try:
+        v = np.array([msg.velocity[msg.name.index(n)] for n in ARM_JOINTS], dtype=float)
+    except (ValueError, IndexError):
+        return None
+    return v if np.all(np.isfinite(v)) else None
+
+
 def joint_state_msg(names, positions, velocities, stamp: rospy.Time) -> JointState:
     msg = JointState()
     msg.header = header(stamp, "")

@@ -99,6 +99,7 @@ class IkNode:
         self._lock = threading.Lock()
         self._joints: np.ndarray | None = None
         self._joints_stamp_s = 0.0
+        self._joint_velocities = None
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
         # One IkStatus per action, bursts included: room for a second of them at 1 kHz.
         self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=1000)
@@ -121,6 +122,7 @@ class IkNode:
             self._warn("joint_states nan", f"joint_states with NaN or infinite positions ignored: {joints.tolist()}")
             return
         self._joints, self._joints_stamp_s = joints, msg.header.stamp.to_sec()
+        self._joint_velocities = conv.arm_joint_velocities(msg)
 
     def _camera_pose_from_tf(self) -> np.ndarray | None:
         try:
@@ -145,7 +147,7 @@ class IkNode:
         if self._joints is None:
             return MotionPlan(False, "no joint_states yet", np.zeros(6), False, code="no_joints")
         if q.busy(now):
-            resync = q.check_tracking(self._joints, self._joints_stamp_s)
+            resync = q.check_tracking(self._joints, self._joints_stamp_s, self._joint_velocities, now_s=now)
             if resync:
                 self._warn("resync", resync)
         if q.busy(now):
