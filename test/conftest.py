@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from harvest_view_planning.config import SceneConfig
+from harvest_view_planning.world.config import SceneConfig
 
 
 @pytest.fixture(scope="session")
 def sim():
     """One simulator for the session (building a PyBullet world costs ~50 ms, scenes ~1 s)."""
-    from harvest_view_planning.sim import Simulator
+    from harvest_view_planning.world.sim import Simulator
     s = Simulator()
     yield s
     s.close()
@@ -52,7 +52,7 @@ def _write_damaged_folder(folder, make_episode):
     import h5py
     import numpy as np
 
-    from harvest_view_planning.dataset import write_episode
+    from harvest_view_planning.episodes.dataset import write_episode
     for i in (0, 4):
         write_episode(folder / f"episode_{i:04d}.hdf5", make_episode(i))
     nan = write_episode(folder / "episode_0001.hdf5", make_episode(1))

@@ -8,16 +8,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .crops import CROP_NAMES
+from .world.crops import CROP_NAMES
 from .errors import HvpError
-from .jsonio import info, print_json
+from .common.jsonio import info, print_json
 
 
 # --------------------------------------------------------------------------- hvp scene
 def cmd_scene(args) -> int:
-    from .config import SceneConfig
-    from .demo import scene_images
-    from .sim import Simulator
+    from .world.config import SceneConfig
+    from .experiments.demo import scene_images
+    from .world.sim import Simulator
     sim = Simulator()
     try:
         res = sim.reset(args.seed, SceneConfig(crop=args.crop, occlusion=args.occlusion, clutter=args.clutter),
@@ -41,8 +41,8 @@ def cmd_scene(args) -> int:
 
 # --------------------------------------------------------------------------- hvp fk
 def cmd_fk(args) -> int:
-    from .geometry import transform_to_pose
-    from .robot import BASE_FRAME, CAMERA_FRAME, TOOL_FRAME, default_robot
+    from .common.geometry import transform_to_pose
+    from .arm.robot import BASE_FRAME, CAMERA_FRAME, TOOL_FRAME, default_robot
     q = np.array(args.joints, dtype=float)
     if not np.all(np.isfinite(q)):
         raise HvpError(f"joint values must be finite, got {args.joints}")
@@ -65,10 +65,10 @@ def cmd_fk(args) -> int:
 
 # --------------------------------------------------------------------------- hvp ik
 def cmd_ik(args) -> int:
-    from .geometry import pose_to_transform
-    from .kinematics import Kinematics
-    from .robot import BASE_FRAME, CAMERA_FRAME
-    from .sim import SimConfig
+    from .common.geometry import pose_to_transform
+    from .arm.kinematics import Kinematics
+    from .arm.robot import BASE_FRAME, CAMERA_FRAME
+    from .world.sim import SimConfig
     values = np.array(args.pose, dtype=float)
     if not np.all(np.isfinite(values)):
         raise HvpError(f"pose values must be finite, got {args.pose}")
@@ -128,7 +128,7 @@ def cmd_demo(args) -> int:
 def cmd_demo_in_process(args) -> int:
     """Headless and in-process: every crop's initial scene, then the shipped ACT policy on a few
     pepper test scenes (before/after pictures)."""
-    from .demo import run_in_process
+    from .experiments.demo import run_in_process
     summary = run_in_process(args.out, args.seed, args.occlusion, args.episodes)
     if args.json:
         print_json(summary)
@@ -144,8 +144,8 @@ def cmd_demo_in_process(args) -> int:
 
 # --------------------------------------------------------------------------- hvp collect / dataset
 def cmd_collect(args) -> int:
-    from .collect import CollectSpec, collect
-    from .parallel import check_workers, uses_ray
+    from .experiments.collect import CollectSpec, collect
+    from .common.parallel import check_workers, uses_ray
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
                        goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
@@ -159,7 +159,7 @@ def cmd_collect(args) -> int:
     if args.dagger:
         if args.ros or args.bags:
             raise HvpError("--dagger runs in-process and writes HDF5 only (no --ros, no --bags)")
-        from .dagger import collect_dagger
+        from .experiments.dagger import collect_dagger
         summary = collect_dagger(spec, args.dagger, **workers)
         if args.json:
             print_json(summary)
@@ -173,7 +173,7 @@ def cmd_collect(args) -> int:
     if args.recovery:
         if args.ros or args.bags:
             raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
-        from .recovery import collect_recovery
+        from .experiments.recovery import collect_recovery
         summary = collect_recovery(spec, args.recovery, **workers)
         if args.json:
             print_json(summary)
@@ -204,7 +204,7 @@ def cmd_collect(args) -> int:
 
 
 def cmd_dataset_info(args) -> int:
-    from .dataset import dataset_info
+    from .episodes.dataset import dataset_info
     ds = dataset_info(args.dir)
     if args.json:
         print_json(ds)
@@ -223,7 +223,7 @@ def cmd_dataset_convert(args) -> int:
     """Bags -> HDF5 episodes (ros/bags.convert_bags): a bad bag is reported by name and the
     others still converted; exit status 2 when none could be."""
     from .ros.bags import convert_bags
-    from .sim import SimConfig
+    from .world.sim import SimConfig
     cam = SimConfig().camera
     summary = convert_bags(args.bags, args.out, cam.policy_width, cam.policy_height)
     if args.json:
@@ -235,7 +235,7 @@ def cmd_dataset_convert(args) -> int:
 
 def cmd_dataset_export(args) -> int:
     """Episodes -> the original ACT code's layout (export.export_act)."""
-    from .export import export_act
+    from .experiments.export import export_act
     summary = export_act(args.data, args.out, camera=args.camera, action=args.action)
     if args.json:
         print_json({k: v for k, v in summary.items() if k != "files"})
@@ -259,8 +259,8 @@ def cmd_train(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from .evaluate import EvalSpec, evaluate, markdown_table, training_seeds
-    from .parallel import check_workers, uses_ray
+    from .experiments.evaluate import EvalSpec, evaluate, markdown_table, training_seeds
+    from .common.parallel import check_workers, uses_ray
     check_workers(args.workers, args.ray_address)
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros and uses_ray(args.workers, args.ray_address):
@@ -316,7 +316,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_tune_stop(args) -> int:
-    from . import stoptune
+    from .experiments import stoptune
     out = Path(args.out)
     results, rollouts = stoptune.tune(out, args.checkpoint, args.scenes, args.seed, args.crop, args.max_steps,
                                       rollouts_from=args.rollouts)
@@ -340,7 +340,7 @@ def cmd_tune_stop(args) -> int:
 
 # --------------------------------------------------------------------------- hvp bench
 def cmd_report(args) -> int:
-    from .report import build_report
+    from .experiments.report import build_report
     cmd = "hvp report " + " ".join([f"--run {d}" for d in args.run] + [f"--curve {d}" for d in args.curve]
                                    + [f"--crops {d}" for d in args.crops] + [f"--ablation {d}" for d in args.ablation])
     written = build_report(args.run, args.out, args.images, curve=args.curve or None, crops=args.crops or None,
@@ -353,7 +353,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from . import study
+    from .experiments import study
     if args.study == "curve":
         try:
             demos = [int(v) for v in args.demos.split(",") if v.strip()]
@@ -371,7 +371,7 @@ def cmd_study(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from . import bench
+    from .experiments import bench
     if args.scaling:
         results = bench.run_scaling(scenes=args.scenes, train_steps=args.train_steps)
         write = bench.write_scaling_md
@@ -417,8 +417,8 @@ def package_version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .config import OCCLUSION_LEVELS
-    from .crops import CROP_NAMES
+    from .world.config import OCCLUSION_LEVELS
+    from .world.crops import CROP_NAMES
     p = argparse.ArgumentParser(prog="hvp", description="harvest_view_planning command line. Exit status: 0 done, "
                                 "1 a run-time error (the message says why), 2 a usage error, 130 interrupted (Ctrl-C)")
     p.add_argument("--version", action="version", version=f"hvp (harvest_view_planning) {package_version()}")
@@ -492,7 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--recovery: the expert takes over at a seeded step in 3..N (or at the first refusal)")
     c.add_argument("--goal-depth", type=float, default=0.0,
                    help="end the expert's paths this fraction further inside the ideal region (0..1)")
-    from .disturbance import DISTURBANCES
+    from .world.disturbance import DISTURBANCES
     c.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="demonstrate on plants that move (sway, offset, sway+offset; see hvp evaluate)")
     add_workers_args(c)
@@ -561,7 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--split", choices=("test", "val"), default="test",
                    help="test: scenes from 1000000 (the reported figures); val: the reserved validation scenes "
                         "from 900000 (all tuning, ablations, checkpoint selection)")
-    from .ablation import ABLATIONS
+    from .episodes.ablation import ABLATIONS
     e.add_argument("--ablate", choices=ABLATIONS, default=None,
                    help="doctor what the planner sees: frozen-image (the first frame throughout), blank-image "
                         "(grey, 0.3 m depth) or zero-dp (pose change forced to zero)")
@@ -573,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="act with a done head: ... while its own twist norm stays below this (0 = no such condition)")
     e.add_argument("--refusal-backoff", type=float, default=None,
                    help="act: scale of a twist after each refused one in a row (default: the checkpoint's)")
-    from .disturbance import DISTURBANCES
+    from .world.disturbance import DISTURBANCES
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="plants that move: sway (leaves oscillate, 3 cm), offset (the target drifts 3 cm from where "
                         "the first frame shows it) or both; seeded per scene")

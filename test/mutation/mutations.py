@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-MOTION = "src/harvest_view_planning/motion.py"
+MOTION = "src/harvest_view_planning/arm/motion.py"
 T_MOTION = "test/unit/test_motion.py"
 T_WORLD = "test/unit/test_world.py"
 
@@ -22,7 +22,7 @@ class Mutation:
 MUTATIONS = [
     # ----------------------------------------------------------------- files from anywhere
     Mutation("weights_only_false", "checkpoints and detector models unpickled with code allowed",
-             (("src/harvest_view_planning/torchfiles.py", 'torch.load(path, map_location="cpu", weights_only=True)',
+             (("src/harvest_view_planning/common/torchfiles.py", 'torch.load(path, map_location="cpu", weights_only=True)',
                'torch.load(path, map_location="cpu", weights_only=False)'),),
              ("test/unit/test_act.py::test_a_malicious_checkpoint_is_refused_without_advice_to_load_it_anyway",
               "test/unit/test_detector.py::test_a_malicious_model_file_is_refused_without_advice_to_load_it_anyway")),
@@ -69,7 +69,7 @@ MUTATIONS = [
              (f"{T_MOTION}::test_bad_commands_are_refused_with_the_reason",)),
     # ----------------------------------------------------------------- swings
     Mutation("swing_guard_ik", "IK returns a far solution instead of refusing the swing",
-             (("src/harvest_view_planning/kinematics.py",
+             (("src/harvest_view_planning/arm/kinematics.py",
                "if max_joint_step_rad is not None and best_dist > max_joint_step_rad:", "if False:"),),
              ("test/unit/test_kinematics.py::test_a_large_jump_is_rejected_as_a_swing",)),
     Mutation("swing_limit_not_passed", "MotionExecutor.plan asks IK without the swing limit",
@@ -81,33 +81,33 @@ MUTATIONS = [
              (f"{T_MOTION}::test_a_swing_is_refused_by_plan_and_by_plan_path",)),
     # ----------------------------------------------------------------- the success metric
     Mutation("visible_threshold_040", "an ideal view needs only 40 % of the fruit visible",
-             (("src/harvest_view_planning/config.py", "min_visible_fraction: float = 0.95", "min_visible_fraction: float = 0.40"),),
+             (("src/harvest_view_planning/world/config.py", "min_visible_fraction: float = 0.95", "min_visible_fraction: float = 0.40"),),
              (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
     Mutation("min_distance_0", "no minimum distance to the fruit",
-             (("src/harvest_view_planning/config.py", "min_distance_m: float = 0.15", "min_distance_m: float = 0.0"),),
+             (("src/harvest_view_planning/world/config.py", "min_distance_m: float = 0.15", "min_distance_m: float = 0.0"),),
              (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
     Mutation("max_distance_085", "an ideal view as far as 0.85 m",
-             (("src/harvest_view_planning/config.py", "max_distance_m: float = 0.60", "max_distance_m: float = 0.85"),),
+             (("src/harvest_view_planning/world/config.py", "max_distance_m: float = 0.60", "max_distance_m: float = 0.85"),),
              (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
     Mutation("ideal_ignores_distance", "the distance rule dropped from ideal_view",
-             (("src/harvest_view_planning/world.py", "and in_frame and vc.min_distance_m <= distance <= vc.max_distance_m",
+             (("src/harvest_view_planning/world/world.py", "and in_frame and vc.min_distance_m <= distance <= vc.max_distance_m",
                "and in_frame"),),
              (f"{T_WORLD}::test_the_ideal_view_boundaries",)),
     Mutation("stopped_at_ideal_ignores_view", "any planner stop counts as stopped at ideal",
-             (("src/harvest_view_planning/episode.py", "return bool(stopped) and bool(closing_view_ideal)",
+             (("src/harvest_view_planning/episodes/episode.py", "return bool(stopped) and bool(closing_view_ideal)",
                "return bool(stopped)"),),
              ("test/unit/test_closed_loop.py::test_a_planner_stop_ends_the_episode_and_is_judged_on_the_view_it_stopped_in",)),
     # ----------------------------------------------------------------- honest evaluation
     Mutation("training_seeds_empty", "a checkpoint's training scenes are not read, so not refused",
-             (("src/harvest_view_planning/evaluate.py", 'return set(int(s) for s in meta.get("train_seeds", [])), ckpt',
+             (("src/harvest_view_planning/experiments/evaluate.py", 'return set(int(s) for s in meta.get("train_seeds", [])), ckpt',
                "return set(), ckpt"),),
              ("test/unit/test_evaluate.py::test_evaluating_a_checkpoint_on_its_training_scenes_is_refused",)),
     Mutation("split_always_test", "split_of calls every scene a test scene",
-             (("src/harvest_view_planning/viewpoints.py", '    if seed < VAL_SEED_OFFSET:\n        return "train"\n'
+             (("src/harvest_view_planning/world/viewpoints.py", '    if seed < VAL_SEED_OFFSET:\n        return "train"\n'
                '    return "val" if seed < TEST_SEED_OFFSET else "test"', '    return "test"'),),
              ("test/unit/test_closed_loop.py::test_the_validation_split_is_a_reserved_block_disjoint_from_train_and_test",)),
     Mutation("rvp_peeks_at_the_fruit", "the RVP planner reads the simulator's fruit position at reset",
-             (("src/harvest_view_planning/rvp.py", "reset.scene.crop,\n                       int(reset.scene.seed))",
+             (("src/harvest_view_planning/planners/rvp.py", "reset.scene.crop,\n                       int(reset.scene.seed))",
                "reset.scene.crop,\n                       int(reset.scene.seed + 0 * reset.scene.target_position[0]))"),),
              ("test/unit/test_rvp.py::test_rvp_through_the_runner_finds_the_ideal_view_with_only_what_a_real_arm_has",)),
     # ----------------------------------------------------------------- recording (rostest tier: ~5 s)
@@ -124,11 +124,11 @@ MUTATIONS = [
              ("test/unit/test_act.py::test_ensemble_equals_the_papers_weighted_sum",)),
     # ----------------------------------------------------------------- DAgger labels
     Mutation("dagger_ideal_not_held", "an ideal view off the expert's path gets a fresh search, not \"hold still\"",
-             (("src/harvest_view_planning/dagger.py", "            if self.sim.visibility().ideal_view:\n                return np.zeros(6)  # off",
+             (("src/harvest_view_planning/experiments/dagger.py", "            if self.sim.visibility().ideal_view:\n                return np.zeros(6)  # off",
                "            if False:\n                return np.zeros(6)  # off"),),
              ("test/unit/test_dagger.py::test_an_ideal_view_off_the_experts_path_is_labelled_hold_still_without_a_new_search",)),
     Mutation("dagger_no_replan", "the labeller never searches again when the policy drives off the path",
-             (("src/harvest_view_planning/dagger.py", "if dist > self.replan_m or turn > self.replan_rad or j == len(self.path) - 1:",
+             (("src/harvest_view_planning/experiments/dagger.py", "if dist > self.replan_m or turn > self.replan_rad or j == len(self.path) - 1:",
                "if j == len(self.path) - 1:"),),
              ("test/unit/test_dagger.py::test_labels_from_states_the_policy_drove_off_to_still_lead_to_the_ideal_view",)),
 ]

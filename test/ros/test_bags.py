@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from harvest_view_planning.cli import main
-from harvest_view_planning.config import SceneConfig
-from harvest_view_planning.dataset import DatasetError, load_episode, write_episode
-from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
-from harvest_view_planning.expert import ScriptedExpert
-from harvest_view_planning.motion import MotionExecutor
+from harvest_view_planning.world.config import SceneConfig
+from harvest_view_planning.episodes.dataset import DatasetError, load_episode, write_episode
+from harvest_view_planning.episodes.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.planners.expert import ScriptedExpert
+from harvest_view_planning.arm.motion import MotionExecutor
 from harvest_view_planning.ros.bags import read_episode_bag, write_episode_bag
 
 
@@ -88,7 +88,7 @@ def test_hvp_collect_bags_writes_one_bag_per_episode_matching_its_hdf5(tmp_path)
     """The command line hands the ROS edge's bag writer to the core's collect (which never imports
     ros/): one bag per episode, the same frames and actions as the HDF5 beside it."""
     assert main(["collect", "--episodes", "1", "--seed", "5", "--bags", "--out", str(tmp_path)]) == 0
-    from harvest_view_planning.dataset import uint16_to_rgbd
+    from harvest_view_planning.episodes.dataset import uint16_to_rgbd
     ep = load_episode(tmp_path / "episode_0000.hdf5")
     back = read_episode_bag(tmp_path / "bags" / "episode_0000.bag")
     assert back.length == ep.length and ep.metadata["success"]
@@ -96,7 +96,7 @@ def test_hvp_collect_bags_writes_one_bag_per_episode_matching_its_hdf5(tmp_path)
 
 
 def test_collect_refuses_bags_without_a_writer(tmp_path):
-    from harvest_view_planning.collect import CollectSpec, collect
+    from harvest_view_planning.experiments.collect import CollectSpec, collect
     from harvest_view_planning.errors import HvpError
     with pytest.raises(HvpError, match="no bag writer"):
         collect(CollectSpec(episodes=1, out=tmp_path, bags=True), progress=False)

@@ -4,8 +4,8 @@ import pytest
 import rospy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from harvest_view_planning.camera import intrinsics
-from harvest_view_planning.geometry import look_at
+from harvest_view_planning.world.camera import intrinsics
+from harvest_view_planning.common.geometry import look_at
 from harvest_view_planning.msg import TargetVisibility, ViewAction
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import ResetScene, ResetSceneRequest
@@ -72,7 +72,7 @@ def test_trajectory_and_transform_conversions():
 
 
 def test_arm_joints_are_read_by_name_and_another_groups_states_are_none():
-    from harvest_view_planning.robot import ARM_JOINTS
+    from harvest_view_planning.arm.robot import ARM_JOINTS
     q = [0.1, -1.2, 1.5, -0.3, 0.9, 2.0]
     names = list(reversed(ARM_JOINTS)) + ["gripper_joint"]  # any order, extra joints ignored
     msg = conv.joint_state_msg(names, list(reversed(q)) + [0.04], [0.0] * 7, rospy.Time(1))

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from harvest_view_planning.evaluate import EvalSpec, evaluate
+from harvest_view_planning.experiments.evaluate import EvalSpec, evaluate
 from harvest_view_planning.ros.demo_ros import run_demo_launch
 
 
@@ -12,7 +12,7 @@ def _both(planner, tmp_path, seed=0):
     inproc = evaluate(EvalSpec(planner=planner, scenes=1, seed=seed, out=tmp_path / "inproc"), progress=False)
     ros = run_demo_launch(tmp_path / "ros", {"episodes": 1, "seed": seed, "planner": planner, "real_time_factor": 0},
                           private_master=True, echo=False, timeout_s=400)
-    from harvest_view_planning.report import load_run
+    from harvest_view_planning.experiments.report import load_run
     return load_run(tmp_path / "inproc").rows[0], ros["rows"][0], inproc, ros["summary"]
 
 
@@ -56,7 +56,7 @@ def test_rvp_reaches_the_ideal_view_in_process_and_through_ros(tmp_path):
     args = ["evaluate", "--planner", "rvp", "--scenes", "1", "--seed", "2", "--occlusion", "heavy", "--json"]
     assert main(args + ["--out", str(tmp_path / "inproc")]) == 0
     assert main(args + ["--ros", "--out", str(tmp_path / "ros")]) == 0
-    from harvest_view_planning.report import load_run
+    from harvest_view_planning.experiments.report import load_run
     a, b = load_run(tmp_path / "inproc").rows[0], load_run(tmp_path / "ros").rows[0]
     assert (a["seed"], a["viewpoint"], a["planner"]) == (b["seed"], b["viewpoint"], b["planner"]) == (1000002, 0, "rvp")
     assert a["success"] and b["success"], (a, b)

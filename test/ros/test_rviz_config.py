@@ -89,7 +89,7 @@ def graph(tmp_path_factory):
 _PUBLISH_DEMO_TOPICS = """
 import sys
 import rospy, tf2_ros
-from harvest_view_planning.demo import DemoSpec
+from harvest_view_planning.experiments.demo import DemoSpec
 from harvest_view_planning.ros.demo_node import DemoNode, DemoNodeConfig
 rospy.init_node("demo_node")
 node = DemoNode(DemoNodeConfig(out_dir=sys.argv[1]), DemoSpec(), 72, tf2_ros.Buffer())

@@ -7,7 +7,7 @@ from pathlib import Path
 import rospy
 import rostest
 
-from harvest_view_planning.evaluate import read_results
+from harvest_view_planning.experiments.evaluate import read_results
 from harvest_view_planning.msg import TargetVisibility
 
 SCENE = 1000003

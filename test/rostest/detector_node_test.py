@@ -10,12 +10,12 @@ import rostest
 from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 
-from harvest_view_planning.config import SceneConfig
+from harvest_view_planning.world.config import SceneConfig
 from harvest_view_planning.detector.boxes import iou, projected_box
-from harvest_view_planning.geometry import look_at
+from harvest_view_planning.common.geometry import look_at
 from harvest_view_planning.msg import Detection2DArray
 from harvest_view_planning.ros import conversions as conv
-from harvest_view_planning.sim import Simulator
+from harvest_view_planning.world.sim import Simulator
 
 
 def rendered_view():

@@ -30,11 +30,11 @@ from sensor_msgs.msg import Image, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from harvest_view_planning.geometry import rotation_angle
-from harvest_view_planning.kinematics import Kinematics
-from harvest_view_planning.motion import MotionLimits, QueueConfig
+from harvest_view_planning.common.geometry import rotation_angle
+from harvest_view_planning.arm.kinematics import Kinematics
+from harvest_view_planning.arm.motion import MotionLimits, QueueConfig
 from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, ViewAction
-from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
+from harvest_view_planning.arm.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import ResetScene, StartEpisode
 

@@ -14,8 +14,8 @@ import tf2_ros
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 
-from harvest_view_planning.geometry import rotation_angle
-from harvest_view_planning.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, default_robot
+from harvest_view_planning.common.geometry import rotation_angle
+from harvest_view_planning.arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import SolveIK
 

@@ -15,7 +15,7 @@ import rospy
 import rostest
 from rosgraph_msgs.msg import Log
 
-from harvest_view_planning.evaluate import read_results
+from harvest_view_planning.experiments.evaluate import read_results
 from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
 
 FIRST, SECOND = 1000003, 1000004

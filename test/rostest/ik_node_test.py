@@ -15,11 +15,11 @@ from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from harvest_view_planning.geometry import rotation_angle
-from harvest_view_planning.kinematics import Kinematics
-from harvest_view_planning.motion import MotionLimits, QueueConfig, compose_view_action
+from harvest_view_planning.common.geometry import rotation_angle
+from harvest_view_planning.arm.kinematics import Kinematics
+from harvest_view_planning.arm.motion import MotionLimits, QueueConfig, compose_view_action
 from harvest_view_planning.msg import IkStatus, ViewAction
-from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
+from harvest_view_planning.arm.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import SolveIK
 

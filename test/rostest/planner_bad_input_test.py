@@ -15,7 +15,7 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
 from harvest_view_planning.msg import PlannerState, ViewAction
-from harvest_view_planning.robot import BASE_FRAME, CAMERA_FRAME
+from harvest_view_planning.arm.robot import BASE_FRAME, CAMERA_FRAME
 from harvest_view_planning.ros import conversions as conv
 
 W, H = 128, 96  # the shipped policy's input size

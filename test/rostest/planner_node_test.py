@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from harvest_view_planning.msg import PlannerState, ViewAction
-from harvest_view_planning.robot import ARM_JOINTS
+from harvest_view_planning.arm.robot import ARM_JOINTS
 
 
 class PlannerNodeTest(unittest.TestCase):

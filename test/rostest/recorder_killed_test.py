@@ -22,9 +22,9 @@ import rostest
 from sensor_msgs.msg import Image, JointState
 
 from harvest_view_planning.cli import main
-from harvest_view_planning.dataset import load_episode
+from harvest_view_planning.episodes.dataset import load_episode
 from harvest_view_planning.msg import ViewAction
-from harvest_view_planning.robot import ARM_JOINTS
+from harvest_view_planning.arm.robot import ARM_JOINTS
 from harvest_view_planning.srv import StartEpisode
 
 ARGS = dict(seed=12, crop="pepper", occlusion="light", viewpoint=0, density=0, demonstrator="test")

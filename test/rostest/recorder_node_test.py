@@ -16,7 +16,7 @@ from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
 from harvest_view_planning.msg import ViewAction
-from harvest_view_planning.robot import default_robot
+from harvest_view_planning.arm.robot import default_robot
 from harvest_view_planning.srv import StartEpisode
 
 ARGS = dict(seed=11, crop="pepper", occlusion="light", viewpoint=0, density=0, demonstrator="test")

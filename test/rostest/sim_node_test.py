@@ -14,7 +14,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from harvest_view_planning.msg import TargetVisibility
-from harvest_view_planning.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
+from harvest_view_planning.arm.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import ResetScene
 

@@ -10,9 +10,9 @@ import rostest
 from std_srvs.srv import Trigger, TriggerResponse
 
 from harvest_view_planning.msg import TargetVisibility, ViewAction
-from harvest_view_planning.robot import CAMERA_FRAME
+from harvest_view_planning.arm.robot import CAMERA_FRAME
 from harvest_view_planning.ros.teleop_node import TeleopNode, TeleopNodeConfig, configs_from_params
-from harvest_view_planning.teleop import Teleop, TeleopConfig
+from harvest_view_planning.planners.teleop import Teleop, TeleopConfig
 
 TIMEOUT = 10.0
 

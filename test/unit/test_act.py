@@ -22,12 +22,12 @@ from harvest_view_planning.act.policy import (FORMAT_VERSION, ACTPolicy, ActPlan
                                               ObservationError, act_loss, compute_stats, load_checkpoint,
                                               preprocess_rgbd, save_checkpoint)
 from harvest_view_planning.act.train import ChunkDataset, run_train_command, train
-from harvest_view_planning.config import load_config
-from harvest_view_planning.dataset import load_dataset, write_episode
-from harvest_view_planning.episode import Episode, Observation
+from harvest_view_planning.world.config import load_config
+from harvest_view_planning.episodes.dataset import load_dataset, write_episode
+from harvest_view_planning.episodes.episode import Episode, Observation
 from harvest_view_planning.errors import ConfigError, HvpError
-from harvest_view_planning.geometry import make_transform, so3_exp
-from harvest_view_planning.motion import delta_pose
+from harvest_view_planning.common.geometry import make_transform, so3_exp
+from harvest_view_planning.arm.motion import delta_pose
 
 torch.set_num_threads(1)  # robust when the 2 cores are shared (OpenMP oversubscription is very slow)
 
@@ -276,7 +276,7 @@ def test_training_refuses_a_dataset_of_another_aspect(tmp_path):
 
 
 def test_a_dataset_of_the_same_aspect_is_resized_frame_by_frame_as_the_policy_resizes_what_it_sees(tmp_path):
-    from harvest_view_planning.images import resize_rgbd
+    from harvest_view_planning.common.images import resize_rgbd
     write_episode(tmp_path / "episode_0000.hdf5", make_episode(4, 0, width=2 * W, height=2 * H))
     (ep,) = load_dataset(tmp_path)
     chunks = ChunkDataset([ep], tiny())

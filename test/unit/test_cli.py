@@ -73,7 +73,7 @@ def test_ctrl_c_ends_a_long_command_without_a_traceback_and_keeps_finished_files
     import time
     from pathlib import Path
 
-    from harvest_view_planning.dataset import load_dataset
+    from harvest_view_planning.episodes.dataset import load_dataset
     out = tmp_path / "demos"
     hvp = Path(__file__).parents[2] / "scripts" / "hvp"
     # As a shell in a terminal starts it: SIGINT at its default. A runner that starts the suite in

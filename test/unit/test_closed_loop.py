@@ -5,19 +5,19 @@ import numpy as np
 import pytest
 import torch
 
-from harvest_view_planning.ablation import BLANK_DEPTH_M, BLANK_GREY, AblatedPlanner
+from harvest_view_planning.episodes.ablation import BLANK_DEPTH_M, BLANK_GREY, AblatedPlanner
 from harvest_view_planning.act.config import ACTConfig
 from harvest_view_planning.act.policy import ACTPolicy, ActPlanner
 from harvest_view_planning.act.train import augment_delta_pose, augment_images
-from harvest_view_planning.collect import NoisyExpert
-from harvest_view_planning.config import TEST_SEED_OFFSET, VAL_SEED_OFFSET, SceneConfig
-from harvest_view_planning.episode import EpisodeRunner, Observation, RunnerConfig
+from harvest_view_planning.experiments.collect import NoisyExpert
+from harvest_view_planning.world.config import TEST_SEED_OFFSET, VAL_SEED_OFFSET, SceneConfig
+from harvest_view_planning.episodes.episode import EpisodeRunner, Observation, RunnerConfig
 from harvest_view_planning.errors import HvpError, SceneError
-from harvest_view_planning.evaluate import EvalSpec, evaluate
-from harvest_view_planning.expert import ExpertConfig, ScriptedExpert
-from harvest_view_planning.motion import MotionExecutor
-from harvest_view_planning.sim import Simulator
-from harvest_view_planning.viewpoints import scene_seed, split_of
+from harvest_view_planning.experiments.evaluate import EvalSpec, evaluate
+from harvest_view_planning.planners.expert import ExpertConfig, ScriptedExpert
+from harvest_view_planning.arm.motion import MotionExecutor
+from harvest_view_planning.world.sim import Simulator
+from harvest_view_planning.world.viewpoints import scene_seed, split_of
 
 SMALL = dict(backbone_width=4, hidden_dim=16, n_heads=2, n_encoder_layers=1, n_decoder_layers=1,
              n_vae_encoder_layers=1, feedforward_dim=32, latent_dim=4, image_width=32, image_height=24)
@@ -306,7 +306,7 @@ def test_an_unknown_disturbance_is_refused():
 def test_fine_tuning_from_a_checkpoint_keeps_its_statistics_and_seen_scenes(tmp_path):
     from harvest_view_planning.act.policy import load_checkpoint
     from harvest_view_planning.act.train import train
-    from harvest_view_planning.collect import CollectSpec, collect
+    from harvest_view_planning.experiments.collect import CollectSpec, collect
     collect(CollectSpec(episodes=2, seed=40, out=tmp_path / "a"), progress=False)
     collect(CollectSpec(episodes=2, seed=50, out=tmp_path / "b"), progress=False)
     cfg = ACTConfig(**{**SMALL, "image_width": 128, "image_height": 96}, done_head=True, val_fraction=0.0, batch_size=4)
@@ -338,8 +338,8 @@ def test_the_stop_rule_can_be_overridden_for_tuning_and_is_recorded(tmp_path):
 
 
 def test_the_ablation_table_gives_the_closed_loop_gain_on_shared_scenes(tmp_path):
-    from harvest_view_planning.evaluate import summarise, write_results
-    from harvest_view_planning.report import ablation_table, load_run
+    from harvest_view_planning.experiments.evaluate import summarise, write_results
+    from harvest_view_planning.experiments.report import ablation_table, load_run
 
     def run(name, ablation, outcomes):
         rows = [dict(seed=900000 + i, crop="pepper", success=ok, time_s=1.0 if ok else float("nan"), steps=10,
@@ -370,7 +370,7 @@ def test_with_a_twist_bound_the_done_head_stops_only_a_policy_that_wants_to_hold
 def test_the_episode_rules_every_path_applies():
     """EpisodeRules is what the runner, planner_node and demo_node ask: a planner that says done
     while it still moves is moving; without run_on the rows after the first ideal view go."""
-    from harvest_view_planning.episode import EpisodeRules
+    from harvest_view_planning.episodes.episode import EpisodeRules
     rules = EpisodeRules(max_steps=5, run_on=False, hold_steps=2)
     assert not EpisodeRules.planner_stops(True, [0.01, 0, 0, 0, 0, 0]) and EpisodeRules.planner_stops(True, np.zeros(6))
     assert not EpisodeRules.planner_stops(False, np.zeros(6))

@@ -1,11 +1,11 @@
 """True DAgger: the policy drives, the expert labels every state it visits."""
 import numpy as np
 import pytest
-from harvest_view_planning.config import SceneConfig
-from harvest_view_planning.dagger import DaggerLabeller
-from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
-from harvest_view_planning.expert import ExpertConfig, ScriptedExpert
-from harvest_view_planning.motion import MotionExecutor
+from harvest_view_planning.world.config import SceneConfig
+from harvest_view_planning.experiments.dagger import DaggerLabeller
+from harvest_view_planning.episodes.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.planners.expert import ExpertConfig, ScriptedExpert
+from harvest_view_planning.arm.motion import MotionExecutor
 
 SCENE = SceneConfig(crop="pepper", occlusion="medium")
 
@@ -73,8 +73,8 @@ def test_an_ideal_view_off_the_experts_path_is_labelled_hold_still_without_a_new
 def dagger_folder(tmp_path_factory):
     """One DAgger episode of the shipped policy on train scene 400."""
     from harvest_view_planning.act.shipped import shipped_checkpoint
-    from harvest_view_planning.collect import CollectSpec
-    from harvest_view_planning.dagger import collect_dagger
+    from harvest_view_planning.experiments.collect import CollectSpec
+    from harvest_view_planning.experiments.dagger import collect_dagger
     out = tmp_path_factory.mktemp("dagger")
     summary = collect_dagger(CollectSpec(episodes=1, seed=400, goal_depth=0.3, out=out),
                              str(shipped_checkpoint()), progress=False)
@@ -82,7 +82,7 @@ def dagger_folder(tmp_path_factory):
 
 
 def test_hvp_collect_dagger_writes_the_policys_states_with_the_experts_labels(dagger_folder):
-    from harvest_view_planning.dataset import load_dataset
+    from harvest_view_planning.episodes.dataset import load_dataset
     folder, summary = dagger_folder
     assert summary["written"] == 1 and summary["expert_searches"] >= 1
     (ep,) = load_dataset(folder)  # kept for training whatever the policy did
@@ -98,7 +98,7 @@ def test_hvp_collect_dagger_writes_the_policys_states_with_the_experts_labels(da
 def test_without_dagger_action_labels_a_dagger_episode_trains_the_done_head_only(dagger_folder):
     from harvest_view_planning.act.config import ACTConfig
     from harvest_view_planning.act.train import ChunkDataset
-    from harvest_view_planning.dataset import load_dataset
+    from harvest_view_planning.episodes.dataset import load_dataset
     eps = load_dataset(dagger_folder[0])
     both = ChunkDataset(eps, ACTConfig(done_head=True))
     done_only = ChunkDataset(eps, ACTConfig(done_head=True, dagger_action_labels=False))

@@ -2,12 +2,12 @@ import h5py
 import numpy as np
 import pytest
 
-from harvest_view_planning.dataset import (DatasetError, actions_from_poses, dataset_info, jerk, load_dataset,
+from harvest_view_planning.episodes.dataset import (DatasetError, actions_from_poses, dataset_info, jerk, load_dataset,
                                            load_episode, load_episodes, rgbd_to_uint16, smooth_poses, uint16_to_rgbd,
                                            write_episode)
-from harvest_view_planning.episode import Episode
-from harvest_view_planning.geometry import look_at
-from harvest_view_planning.motion import apply_delta, compose_view_action, delta_pose
+from harvest_view_planning.episodes.episode import Episode
+from harvest_view_planning.common.geometry import look_at
+from harvest_view_planning.arm.motion import apply_delta, compose_view_action, delta_pose
 
 
 def synthetic_episode(t_len=12, h=24, w=32, seed=0, success=True) -> Episode:

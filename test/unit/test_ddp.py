@@ -15,7 +15,7 @@ from test_act import TINY, tiny, write_dataset
 
 from harvest_view_planning.act.policy import load_checkpoint
 from harvest_view_planning.act.train import ChunkDataset, Ranks, train
-from harvest_view_planning.dataset import load_dataset
+from harvest_view_planning.episodes.dataset import load_dataset
 
 HVP = Path(__file__).resolve().parents[2] / "scripts" / "hvp"
 

@@ -5,14 +5,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harvest_view_planning.evaluate import EvalSpec
-from harvest_view_planning.config import SceneConfig
-from harvest_view_planning.demo import DemoSpec, EpisodeTrace, before_after_picture, trajectory_plot
-from harvest_view_planning.evaluate import read_results, write_results
-from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.experiments.evaluate import EvalSpec
+from harvest_view_planning.world.config import SceneConfig
+from harvest_view_planning.experiments.demo import DemoSpec, EpisodeTrace, before_after_picture, trajectory_plot
+from harvest_view_planning.experiments.evaluate import read_results, write_results
+from harvest_view_planning.episodes.episode import EpisodeRunner, RunnerConfig
 from harvest_view_planning.errors import HvpError
-from harvest_view_planning.evaluate import episode_row, summarise
-from harvest_view_planning.motion import MotionExecutor
+from harvest_view_planning.experiments.evaluate import episode_row, summarise
+from harvest_view_planning.arm.motion import MotionExecutor
 
 
 def test_the_plan_is_hvp_evaluates():
@@ -117,8 +117,8 @@ def test_hvp_demo_in_process_runs_act_as_hvp_evaluate_does(tmp_path, capsys):
     import json
 
     from harvest_view_planning.cli import main
-    from harvest_view_planning.crops import CROP_NAMES
-    from harvest_view_planning.evaluate import evaluate
+    from harvest_view_planning.world.crops import CROP_NAMES
+    from harvest_view_planning.experiments.evaluate import evaluate
     assert main(["demo", "--in-process", "--episodes", "1", "--out", str(tmp_path), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed == json.loads((tmp_path / "summary.json").read_text())

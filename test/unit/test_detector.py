@@ -6,7 +6,7 @@ import torch  # a requirement: a broken environment fails here rather than skipp
 
 torch.set_num_threads(1)
 
-from harvest_view_planning.config import SceneConfig  # noqa: E402
+from harvest_view_planning.world.config import SceneConfig  # noqa: E402
 from harvest_view_planning.detector.boxes import (  # noqa: E402
     Detection, DetectorError, Letterbox, boxes_from_segmentation, iou, iou_matrix, match_target, nms,
     target_confidence)
@@ -160,7 +160,7 @@ def test_the_shipped_detector_is_surer_of_a_clear_fruit_than_of_a_hidden_one(sim
     from the scene's first heavily occluded initial viewpoint."""
     from harvest_view_planning.detector.confidence import view_confidence
     from harvest_view_planning.detector.shipped import shipped_detector
-    from harvest_view_planning.geometry import look_at
+    from harvest_view_planning.common.geometry import look_at
     detector = load_detector(shipped_detector())
     cam = sim.config.camera
     for seed, crop in ((1000000, "pepper"), (1000001, "orange")):
@@ -194,7 +194,7 @@ def test_hvp_detect_image_json(tmp_path, capsys):
     import json
 
     from harvest_view_planning.cli import main
-    from harvest_view_planning.images import write_png
+    from harvest_view_planning.common.images import write_png
     rgb = np.full((240, 320, 3), 180, np.uint8)
     png = write_png(tmp_path / "grey.png", rgb)
     assert main(["detect", "image", str(png), "--out", str(tmp_path / "annotated.png"), "--json"]) == 0

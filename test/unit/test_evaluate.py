@@ -4,9 +4,9 @@ import json
 import numpy as np
 import pytest
 
-from harvest_view_planning.config import TEST_SEED_OFFSET
+from harvest_view_planning.world.config import TEST_SEED_OFFSET
 from harvest_view_planning.errors import HvpError
-from harvest_view_planning.evaluate import EvalSpec, evaluate, summarise, wilson_interval
+from harvest_view_planning.experiments.evaluate import EvalSpec, evaluate, summarise, wilson_interval
 
 
 def test_wilson_interval_on_known_values():
@@ -60,7 +60,7 @@ def test_evaluating_a_checkpoint_on_its_training_scenes_is_refused(tmp_path, cap
 
 
 def test_markdown_table_of_a_summary():
-    from harvest_view_planning.evaluate import markdown_table
+    from harvest_view_planning.experiments.evaluate import markdown_table
     rows = [dict(crop="pepper", success=True, time_s=1.5, steps=15, path_length_m=0.1, joint_travel_rad=1.0,
                  ik_failures=0, wall_time_per_step_s=0.004, stopped=True, stopped_at_ideal=True, time_to_stop_s=1.7),
             dict(crop="apple", success=False, time_s=float("nan"), steps=50, path_length_m=0.3, joint_travel_rad=3.0,

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from harvest_view_planning.config import OCCLUSION_LEVELS, SceneConfig
-from harvest_view_planning.crops import CROP_NAMES
-from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
-from harvest_view_planning.expert import ScriptedExpert, smooth_trapezoid
-from harvest_view_planning.motion import MotionExecutor, MotionLimits
+from harvest_view_planning.world.config import OCCLUSION_LEVELS, SceneConfig
+from harvest_view_planning.world.crops import CROP_NAMES
+from harvest_view_planning.episodes.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.planners.expert import ScriptedExpert, smooth_trapezoid
+from harvest_view_planning.arm.motion import MotionExecutor, MotionLimits
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from harvest_view_planning.collect import CollectSpec, collect
-from harvest_view_planning.dataset import DatasetError, load_dataset
-from harvest_view_planning.export import export_act
+from harvest_view_planning.experiments.collect import CollectSpec, collect
+from harvest_view_planning.episodes.dataset import DatasetError, load_dataset
+from harvest_view_planning.experiments.export import export_act
 
 
 def _act_norm_stats(dataset_dir, num_episodes):

@@ -1,6 +1,6 @@
 import numpy as np
 
-from harvest_view_planning.geometry import (look_at, matrix_to_quat, quat_to_matrix, rpy_to_matrix, se3_exp,
+from harvest_view_planning.common.geometry import (look_at, matrix_to_quat, quat_to_matrix, rpy_to_matrix, se3_exp,
                                             se3_log, so3_exp, so3_log)
 
 

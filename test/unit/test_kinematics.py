@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from harvest_view_planning.config import SimConfig
+from harvest_view_planning.world.config import SimConfig
 from harvest_view_planning.errors import KinematicsError
-from harvest_view_planning.geometry import make_transform
-from harvest_view_planning.kinematics import Kinematics
+from harvest_view_planning.common.geometry import make_transform
+from harvest_view_planning.arm.kinematics import Kinematics
 
 HOME = np.array(SimConfig().home_joints)
 
@@ -75,8 +75,8 @@ def lab_urdf() -> str:
 def test_kinematics_follow_the_description_they_are_given():
     """A robot_description with another camera mount gives that mount's FK and IK (nodes hand it
     robot_description's text); without one, the packaged model's."""
-    from harvest_view_planning.kinematics import kinematics_from_description
-    from harvest_view_planning.robot import CAMERA_FRAME, RobotModel, default_robot
+    from harvest_view_planning.arm.kinematics import kinematics_from_description
+    from harvest_view_planning.arm.robot import CAMERA_FRAME, RobotModel, default_robot
     robot, kin = kinematics_from_description(lab_urdf())
     expected = RobotModel.from_urdf_string(lab_urdf()).fk(HOME, CAMERA_FRAME)
     np.testing.assert_allclose(kin.fk(HOME), expected, atol=1e-12)
@@ -91,8 +91,8 @@ def test_kinematics_follow_the_description_they_are_given():
 
 
 def test_kinematics_from_description_take_the_frames_asked_for():
-    from harvest_view_planning.kinematics import IkConfig, kinematics_from_description
-    from harvest_view_planning.robot import RobotModel
+    from harvest_view_planning.arm.kinematics import IkConfig, kinematics_from_description
+    from harvest_view_planning.arm.robot import RobotModel
     _, kin = kinematics_from_description(lab_urdf(), "base_link", "camera_link", IkConfig(restarts=0))
     assert (kin.config.base_frame, kin.config.tip_frame, kin.config.restarts) == ("base_link", "camera_link", 0)
     np.testing.assert_allclose(kin.fk(HOME), RobotModel.from_urdf_string(lab_urdf()).fk(HOME, "camera_link"), atol=1e-12)
@@ -102,12 +102,12 @@ def test_kinematics_from_description_take_the_frames_asked_for():
                                                 ("robot_base", "camera_color_optical_frame", "robot_base")])
 def test_a_description_without_the_frame_is_refused_naming_it(base, tip, missing):
     from harvest_view_planning.errors import UrdfError
-    from harvest_view_planning.kinematics import kinematics_from_description
+    from harvest_view_planning.arm.kinematics import kinematics_from_description
     with pytest.raises(UrdfError, match=f"has no link '{missing}'"):
         kinematics_from_description(lab_urdf(), base, tip)
 
 
 def test_a_chain_that_skips_the_arm_is_refused():
-    from harvest_view_planning.kinematics import kinematics_from_description
+    from harvest_view_planning.arm.kinematics import kinematics_from_description
     with pytest.raises(KinematicsError, match="expected"):
         kinematics_from_description(lab_urdf(), "tool0", "camera_color_optical_frame")

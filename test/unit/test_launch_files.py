@@ -35,7 +35,7 @@ def test_planner_launch_sets_only_parameters_planner_node_reads():
 def test_ik_launch_defaults_are_the_codes_limits():
     """ik.launch's speed args override config/ik.yaml: their defaults must be the limits
     MotionLimits documents (and the in-process runner uses)."""
-    from harvest_view_planning.motion import MotionLimits
+    from harvest_view_planning.arm.motion import MotionLimits
     root = ET.parse(next(p for p in LAUNCH if p.name == "ik.launch")).getroot()
     args = {a.get("name"): a.get("default") for a in root.findall("arg")}
     params = {p.get("name"): p.get("value") for p in root.find("node").findall("param")}

@@ -50,20 +50,28 @@ def test_the_scan_resolves_relative_imports():
     assert found == ["harvest_view_planning.ros"]
 
 
-# The layers, lowest first (docs/ARCHITECTURE.md draws them). A module may import its own layer
-# and those below it, never one above: the arm knows nothing of planners, planners nothing of
-# experiments, and only the edge (the command line, the ROS nodes) sees everything.
+# The layers, lowest first (docs/ARCHITECTURE.md draws them), one folder each (act/ and detector/
+# sit beside planners/ as their own packages). A module may import its own layer and those below
+# it, never one above: the arm knows nothing of planners, planners nothing of experiments, and only
+# the edge (the command line, the ROS nodes) sees everything.
 LAYERS = [
-    ("base", {"__init__", "errors", "geometry", "jsonio", "images", "torchfiles", "meshes", "disturbance", "lograte",
-              "liveness", "recording", "crops", "config", "parallel"}),
-    ("arm", {"robot", "kinematics", "motion", "trajectory"}),
-    ("world", {"camera", "scene", "world", "viewpoints", "sim", "sceneplan"}),
-    ("data and the episode runner", {"dataset", "episode", "ablation"}),
-    ("planners and perception", {"expert", "rvp", "baselines", "teleop", "planners", "act", "detector"}),
-    ("experiments", {"collect", "recovery", "dagger", "evaluate", "study", "demo", "report", "stoptune", "export",
-                     "bench", "detector.confidence", "detector.commands"}),
+    ("base", {"__init__", "errors", "common"}),
+    ("arm", {"arm"}),
+    ("world", {"world"}),
+    ("data and the episode runner", {"episodes"}),
+    ("planners and perception", {"planners", "act", "detector"}),
+    ("experiments", {"experiments", "detector.confidence", "detector.commands"}),
     ("edge", {"cli", "ros", "msg", "srv"}),  # msg, srv: the messages catkin generates
 ]
+
+
+def test_the_package_root_shows_the_layers():
+    """`ls src/harvest_view_planning` is the architecture: the layer folders, and at the root only
+    the package's paths (__init__), its errors and the command line. A new module goes into the
+    folder of its layer."""
+    root = {p.name for p in PKG.iterdir() if p.name != "__pycache__" and not p.name.startswith(".")}
+    folders = {n for _, names in LAYERS for n in names if "." not in n} - {"__init__", "errors", "cli"}
+    assert root - {"msg", "srv"} == {"__init__.py", "errors.py", "cli.py"} | (folders - {"msg", "srv"})
 
 
 def module_name(rel: Path) -> str:
@@ -136,6 +144,8 @@ def test_there_is_no_import_circle():
 
 def test_the_layer_check_sees_an_upward_import():
     """An arm module importing a planner is caught (the check is not vacuous)."""
-    assert layer_of("motion") < layer_of("expert") < layer_of("evaluate") < layer_of("ros.planner_node")
-    assert "expert" in package_imports(Path("motion.py"), "def f():\n    from .expert import ScriptedExpert\n")
+    assert (layer_of("arm.motion") < layer_of("planners.expert") < layer_of("experiments.evaluate")
+            < layer_of("ros.planner_node"))
+    assert "planners.expert" in package_imports(Path("arm/motion.py"),
+                                                "def f():\n    from ..planners.expert import ScriptedExpert\n")
     assert "act.policy" in package_imports(Path("detector/model.py"), "from ..act.policy import x\n")

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from harvest_view_planning.errors import ConfigError
-from harvest_view_planning.evaluate import summarise
-from harvest_view_planning.images import rgbd_problem
-from harvest_view_planning.liveness import AnswerWatch
+from harvest_view_planning.experiments.evaluate import summarise
+from harvest_view_planning.common.images import rgbd_problem
+from harvest_view_planning.common.liveness import AnswerWatch
 
 
 def test_an_unanswered_command_is_a_fault_only_once_the_peer_answered_and_the_deadline_passed():

@@ -1,7 +1,7 @@
 import pytest
 
 from harvest_view_planning.errors import ConfigError
-from harvest_view_planning.lograte import ReasonLog, reason_key
+from harvest_view_planning.common.lograte import ReasonLog, reason_key
 
 
 def test_first_occurrence_then_a_count_per_period():

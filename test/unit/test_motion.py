@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 
-from harvest_view_planning.config import SimConfig
-from harvest_view_planning.geometry import axis_angle_to_matrix, look_at, rotation_angle
-from harvest_view_planning.kinematics import Kinematics
-from harvest_view_planning.motion import (MotionExecutor, MotionLimits, MotionQueue, QueueConfig, ViewCommand, adjoint,
+from harvest_view_planning.world.config import SimConfig
+from harvest_view_planning.common.geometry import axis_angle_to_matrix, look_at, rotation_angle
+from harvest_view_planning.arm.kinematics import Kinematics
+from harvest_view_planning.arm.motion import (MotionExecutor, MotionLimits, MotionQueue, QueueConfig, ViewCommand, adjoint,
                                           apply_delta, clamp_twist, compose_view_action, delta_pose)
-from harvest_view_planning.robot import CAMERA_FRAME, default_robot
-from harvest_view_planning.trajectory import TrajectoryFollower, TrajectoryPoint
+from harvest_view_planning.arm.robot import CAMERA_FRAME, default_robot
+from harvest_view_planning.arm.trajectory import TrajectoryFollower, TrajectoryPoint
 
 HOME = np.array(SimConfig().home_joints)
 T0 = look_at(np.array([0.3, 0.1, 0.4]), np.array([0.8, 0.0, 0.3]))
@@ -173,7 +173,7 @@ def test_a_swing_is_refused_by_plan_and_by_plan_path(executor):
 def test_ik_yaml_holds_the_codes_limits():
     """config/ik.yaml is what ik_node runs; the in-process runner uses the dataclass defaults."""
     from harvest_view_planning import CONFIG_DIR
-    from harvest_view_planning.config import load_config
+    from harvest_view_planning.world.config import load_config
     assert load_config(MotionLimits, CONFIG_DIR / "ik.yaml", "limits") == MotionLimits()
     assert load_config(QueueConfig, CONFIG_DIR / "ik.yaml", "queue") == QueueConfig()
 

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harvest_view_planning import evaluate as evaluate_module
-from harvest_view_planning.collect import CollectSpec, collect
-from harvest_view_planning.evaluate import EvalJob, EvalSpec, evaluate
+from harvest_view_planning.experiments import evaluate as evaluate_module
+from harvest_view_planning.experiments.collect import CollectSpec, collect
+from harvest_view_planning.experiments.evaluate import EvalJob, EvalSpec, evaluate
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -99,7 +99,8 @@ def in_process(tmp_path_factory):
 
 
 def test_in_process_runs_never_import_ray():
-    code = ("import sys\nfrom harvest_view_planning import cli, collect, evaluate, parallel\n"
+    code = ("import sys\nfrom harvest_view_planning import cli\nfrom harvest_view_planning.experiments import collect, evaluate\n"
+            "from harvest_view_planning.common import parallel\n"
             "o = parallel.run_episodes(type('J', (), {'open': lambda s: 0, 'run': lambda s, st, i: i * i, "
             "'close': lambda s, st: None})(), 3, progress=False)\n"
             "assert o.in_order() == [0, 1, 4], o\nassert 'ray' not in sys.modules\n")
@@ -161,7 +162,7 @@ def test_ctrl_c_stops_the_workers_and_keeps_what_finished(tmp_path):
 
 
 def test_the_scaling_benchmark_replaces_its_own_section_only(tmp_path):
-    from harvest_view_planning.bench import SCALING_BEGIN, write_scaling_md
+    from harvest_view_planning.experiments.bench import SCALING_BEGIN, write_scaling_md
     r = {"date": "2026-12-16", "machine": "2 cores", "load_average_start": 2.0, "load_average_end": 2.5, "workers": 2,
          "scenes": 20, "evaluate_1_s": 60.0, "evaluate_2_s": 40.0, "evaluate_speedup": 1.5, "train_samples": 100,
          "batch_size": 32, "train_1_steps_per_s": 4.0, "train_2_steps_per_s": 5.0, "train_speedup": 1.25,

@@ -2,7 +2,7 @@
 import pytest
 
 from harvest_view_planning.errors import ConfigError
-from harvest_view_planning.planners import PLANNER_NAMES, make_planner, needs_arm_model
+from harvest_view_planning.planners.factory import PLANNER_NAMES, make_planner, needs_arm_model
 
 
 def test_every_name_builds_its_planner_and_only_rvp_needs_the_arm_model():

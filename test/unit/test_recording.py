@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from harvest_view_planning.recording import EpisodeNameError, check_episode_name, free_bag_path, publish_bag
+from harvest_view_planning.common.recording import EpisodeNameError, check_episode_name, free_bag_path, publish_bag
 
 
 @pytest.mark.parametrize("name", ["../escape_rel", "/tmp/abs", "a/b", "a\\b", "..", ".", ".hidden", "", "x\x00y",

@@ -1,12 +1,12 @@
 """Recovery demonstrations: the expert takes over from where another planner left the camera."""
 import numpy as np
 
-from harvest_view_planning.baselines import RandomPlanner
-from harvest_view_planning.config import SceneConfig
-from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
-from harvest_view_planning.expert import ScriptedExpert
-from harvest_view_planning.motion import MotionExecutor
-from harvest_view_planning.recovery import TakeoverPlanner, slice_episode
+from harvest_view_planning.planners.baselines import RandomPlanner
+from harvest_view_planning.world.config import SceneConfig
+from harvest_view_planning.episodes.episode import EpisodeRunner, RunnerConfig
+from harvest_view_planning.planners.expert import ScriptedExpert
+from harvest_view_planning.arm.motion import MotionExecutor
+from harvest_view_planning.experiments.recovery import TakeoverPlanner, slice_episode
 
 
 def test_expert_takes_over_at_the_seeded_step_and_the_slice_is_its_part(sim):
@@ -43,7 +43,7 @@ class _StopsAt:
 
 
 def test_a_policy_stop_hands_over_to_the_expert_at_its_speed_and_labels_its_commands(sim):
-    from harvest_view_planning.expert import ExpertConfig
+    from harvest_view_planning.planners.expert import ExpertConfig
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3, max_steps=75))
     expert = ScriptedExpert(ExpertConfig(ramp_up=False))
     planner = TakeoverPlanner(_StopsAt(4), expert, min_step=30, max_step=30)

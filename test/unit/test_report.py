@@ -4,8 +4,8 @@ import json
 import pytest
 
 from harvest_view_planning.errors import HvpError
-from harvest_view_planning.evaluate import EvalSpec, evaluate
-from harvest_view_planning.report import build_report, load_run, table_one
+from harvest_view_planning.experiments.evaluate import EvalSpec, evaluate
+from harvest_view_planning.experiments.report import build_report, load_run, table_one
 
 
 @pytest.fixture(scope="module")

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from harvest_view_planning.errors import UrdfError
-from harvest_view_planning.kinematics import Kinematics
-from harvest_view_planning.robot import (ARM_JOINTS, CAMERA_FRAME, RobotModel, TOOL_FRAME, default_robot, dh_fk)
+from harvest_view_planning.arm.kinematics import Kinematics
+from harvest_view_planning.arm.robot import (ARM_JOINTS, CAMERA_FRAME, RobotModel, TOOL_FRAME, default_robot, dh_fk)
 
 
 def test_urdf_fk_of_tool0_equals_dh_formula_at_random_joints():

@@ -3,7 +3,7 @@ scenes, and the planner through the episode runner."""
 import numpy as np
 import pytest
 
-from harvest_view_planning.rvp import RvpConfig, RvpPlanner, VoxelMap, fruit_mask
+from harvest_view_planning.planners.rvp import RvpConfig, RvpPlanner, VoxelMap, fruit_mask
 
 CFG = RvpConfig(voxel_m=0.01, map_size_m=0.4)
 
@@ -107,9 +107,9 @@ class _OnARealArm:
 def test_rvp_through_the_runner_finds_the_ideal_view_with_only_what_a_real_arm_has(sim):
     """Test scene 1000006 (pepper, its viewpoint 6): a few planned views, the planner kept from
     the simulator's ground truth (the ACT planner's test does the same)."""
-    from harvest_view_planning.sceneplan import ScenePlan
-    from harvest_view_planning.episode import EpisodeRunner, RunnerConfig
-    from harvest_view_planning.motion import MotionExecutor
+    from harvest_view_planning.world.sceneplan import ScenePlan
+    from harvest_view_planning.episodes.episode import EpisodeRunner, RunnerConfig
+    from harvest_view_planning.arm.motion import MotionExecutor
     seed, cfg, vp = ScenePlan(7, 0, "pepper", split="test").episode(6)
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=300, record_images=False))
     planner = RvpPlanner()
@@ -123,8 +123,8 @@ def test_rvp_through_the_runner_finds_the_ideal_view_with_only_what_a_real_arm_h
 
 
 def test_intrinsics_scale_to_the_work_size_as_the_renderer_would_make_them():
-    from harvest_view_planning.camera import intrinsics
-    from harvest_view_planning.rvp import scale_intrinsics
+    from harvest_view_planning.world.camera import intrinsics
+    from harvest_view_planning.planners.rvp import scale_intrinsics
     big, small = intrinsics(640, 480, 42.0), intrinsics(128, 96, 42.0)
     k = scale_intrinsics(big, 128, 96)
     assert (k.width, k.height) == (128, 96)
@@ -134,9 +134,9 @@ def test_intrinsics_scale_to_the_work_size_as_the_renderer_would_make_them():
 def test_rvp_started_for_a_full_size_camera_finds_the_same_fruit(sim):
     """As planner_node starts it on a 640x480 camera (camera_info): the first view's ROI estimate
     matches the one from the 128x96 render, and images of another size are refused by name."""
-    from harvest_view_planning.camera import camera_config_intrinsics
-    from harvest_view_planning.sceneplan import ScenePlan
-    from harvest_view_planning.episode import Observation
+    from harvest_view_planning.world.camera import camera_config_intrinsics
+    from harvest_view_planning.world.sceneplan import ScenePlan
+    from harvest_view_planning.episodes.episode import Observation
     seed, cfg, vp = ScenePlan(7, 0, "pepper", split="test").episode(6)
     reset = sim.reset(seed, cfg, vp, 72, wrap_viewpoint=True)
     pose = sim.kinematics.fk(sim.joints)  # base_link, as the runner and tf give it

@@ -3,10 +3,10 @@ rule do, and it tunes on validation scenes only."""
 import numpy as np
 import pytest
 
-from harvest_view_planning import stoptune
+from harvest_view_planning.experiments import stoptune
 from harvest_view_planning.cli import main
 from harvest_view_planning.errors import HvpError
-from harvest_view_planning.evaluate import EvalSpec, evaluate
+from harvest_view_planning.experiments.evaluate import EvalSpec, evaluate
 
 
 def rollout(p, tw, ideal, seed=1):

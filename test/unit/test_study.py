@@ -1,7 +1,7 @@
 """hvp study: collect -> train -> evaluate, resumable, on a tiny budget (the stages are real)."""
 import json
 
-from harvest_view_planning.study import run_crops, run_curve
+from harvest_view_planning.experiments.study import run_crops, run_curve
 
 
 def test_curve_study_runs_every_stage_and_resumes(tmp_path, capsys):

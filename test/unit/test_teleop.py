@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from harvest_view_planning.errors import ConfigError
-from harvest_view_planning.motion import MotionLimits
-from harvest_view_planning.teleop import MOVE_KEYS, Teleop, TeleopConfig, help_text
+from harvest_view_planning.arm.motion import MotionLimits
+from harvest_view_planning.planners.teleop import MOVE_KEYS, Teleop, TeleopConfig, help_text
 
 LIN, ANG = 0.05, 0.25
 
@@ -145,7 +145,7 @@ def test_help_text_lists_every_key():
 
 
 def test_the_labels_match_the_motion_in_the_optical_frame():
-    from harvest_view_planning.motion import compose_view_action
+    from harvest_view_planning.arm.motion import compose_view_action
     t = Teleop()
 
     def forward_after(key):

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from harvest_view_planning.errors import TrajectoryError
-from harvest_view_planning.robot import ARM_JOINTS, default_robot
-from harvest_view_planning.trajectory import TrajectoryPoint, TrajectoryFollower, validate_trajectory
+from harvest_view_planning.arm.robot import ARM_JOINTS, default_robot
+from harvest_view_planning.arm.trajectory import TrajectoryPoint, TrajectoryFollower, validate_trajectory
 
 LOWER, UPPER = default_robot().limits()
 Q0 = np.array([-0.6, -1.9, 2.3, -0.3, 0.9, -1.6])

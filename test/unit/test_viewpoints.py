@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from harvest_view_planning.config import TEST_SEED_OFFSET, SceneConfig
+from harvest_view_planning.world.config import TEST_SEED_OFFSET, SceneConfig
 from harvest_view_planning.errors import SceneError
-from harvest_view_planning.robot import BASE_FRAME
-from harvest_view_planning.viewpoints import cap_directions, scene_seed, split_of
+from harvest_view_planning.arm.robot import BASE_FRAME
+from harvest_view_planning.world.viewpoints import cap_directions, scene_seed, split_of
 
 
 def test_initial_viewpoints_are_occluded_reachable_and_aimed(sim, pepper_scene):

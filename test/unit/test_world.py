@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from harvest_view_planning.config import LightingConfig, SceneConfig
-from harvest_view_planning.crops import CROP_NAMES, get_crop
+from harvest_view_planning.world.config import LightingConfig, SceneConfig
+from harvest_view_planning.world.crops import CROP_NAMES, get_crop
 from harvest_view_planning.errors import ConfigError, SceneError
-from harvest_view_planning.geometry import axis_angle_to_matrix, look_at, matrix_to_quat
-from harvest_view_planning.meshes import fruit_mesh, quad_mesh
-from harvest_view_planning.scene import BodySpec, SceneSpec, generate_scene
-from harvest_view_planning.world import HarvestWorld
+from harvest_view_planning.common.geometry import axis_angle_to_matrix, look_at, matrix_to_quat
+from harvest_view_planning.world.meshes import fruit_mesh, quad_mesh
+from harvest_view_planning.world.scene import BodySpec, SceneSpec, generate_scene
+from harvest_view_planning.world.world import HarvestWorld
 
 TARGET = np.array([0.7, 0.0, 1.0])
 
@@ -94,7 +94,7 @@ def test_the_ideal_view_boundaries(world, scene, distance_m, band, ideal):
 def test_sim_yaml_defines_the_ideal_view_as_the_code_does():
     """sim_node reads config/sim.yaml; the in-process runner uses VisibilityConfig's defaults."""
     from harvest_view_planning import CONFIG_DIR
-    from harvest_view_planning.config import VisibilityConfig, load_config
+    from harvest_view_planning.world.config import VisibilityConfig, load_config
     assert load_config(VisibilityConfig, CONFIG_DIR / "sim.yaml", "visibility") == VisibilityConfig()
 
 

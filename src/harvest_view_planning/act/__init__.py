@@ -4,7 +4,7 @@
 * :mod:`.model` -- the CVAE network (:class:`ACT`);
 * :mod:`.ensembler` -- :class:`TemporalEnsembler`, the paper's weighted chunk average;
 * :mod:`.policy` -- :class:`ACTPolicy` (normalisation, loss, checkpoints) and :class:`ActPlanner`,
-  the :class:`~harvest_view_planning.episode.Planner` the episode runner and planner_node drive;
+  the :class:`~harvest_view_planning.episodes.episode.Planner` the episode runner and planner_node drive;
 * :mod:`.train` -- ``hvp train``; :mod:`.bench` -- the policy-step benchmark.
 
 Importing this package does not import torch; the submodules do.

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import load_config, require
+from ..world.config import load_config, require
 
 #: Dimensions of the pose change Δp and of an action (x, y, z, roll, pitch, yaw).
 STATE_DIM = 6

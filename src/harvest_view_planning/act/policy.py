@@ -3,13 +3,13 @@
 * :func:`preprocess_rgbd` turns an observation (RGB uint8 + depth in metres with NaN) into the
   network's (4, H, W) input: RGB / 255, depth with no return -> 0, clipped to
   [0, max_depth_m] / max_depth_m; other sizes of the same aspect ratio are resized with cv2
-  (area for colour, nearest for depth, as :mod:`~harvest_view_planning.dataset` does).
+  (area for colour, nearest for depth, as :mod:`~harvest_view_planning.episodes.dataset` does).
 * :class:`ACTPolicy` holds the config, the network and the Δp/action statistics (mean/std, stored
   in the checkpoint): ``forward(batch) -> (loss, parts)``, ``predict_action_chunk``,
   ``select_action`` (with the temporal ensemble) and ``reset``.
 * :func:`save_checkpoint` / :func:`load_checkpoint`: plain dicts and tensors, read back with
   ``torch.load(..., weights_only=True)``; anything else raises :class:`CheckpointError`.
-* :class:`ActPlanner`: the :class:`~harvest_view_planning.episode.Planner` (``name = "act"``). It
+* :class:`ActPlanner`: the :class:`~harvest_view_planning.episodes.episode.Planner` (``name = "act"``). It
   sees only the observation, never the simulator.
 """
 from __future__ import annotations
@@ -23,9 +23,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ..config import from_dict
+from ..world.config import from_dict
 from ..errors import ConfigError, HvpError
-from ..jsonio import plain
+from ..common.jsonio import plain
 from .config import ACTION_DIM, STATE_DIM, ACTConfig
 from .ensembler import TemporalEnsembler
 from .model import ACT
@@ -58,7 +58,7 @@ def _target_size(height: int, width: int, config: ACTConfig) -> None:
 
 def resize_rgbd(rgb: np.ndarray, depth: np.ndarray, config: ACTConfig) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) + (H, W) at any size of the policy's aspect ratio -> the policy's size."""
-    from ..images import resize_rgbd as resize
+    from ..common.images import resize_rgbd as resize
     h, w = depth.shape[-2:]
     _target_size(h, w, config)
     return resize(rgb, depth, config.image_width, config.image_height)
@@ -299,7 +299,7 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> ACT
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint file not found")
-    from ..torchfiles import load_weights_only, refusal
+    from ..common.torchfiles import load_weights_only, refusal
     try:
         payload = load_weights_only(path)
     except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ... by cause
@@ -408,7 +408,7 @@ class ActPlanner:
         self.last_action = np.zeros(ACTION_DIM)
 
     def act(self, obs) -> np.ndarray:
-        """(6,) twist for an :class:`~harvest_view_planning.episode.Observation` (rgb, depth,
+        """(6,) twist for an :class:`~harvest_view_planning.episodes.episode.Observation` (rgb, depth,
         delta_pose, last_action_ok)."""
         if self._done:
             return np.zeros(ACTION_DIM)

@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..config import load_config
-from ..dataset import DatasetError, EpisodeData, check_one_resolution, load_episodes, trainable
+from ..world.config import load_config
+from ..episodes.dataset import DatasetError, EpisodeData, check_one_resolution, load_episodes, trainable
 from ..errors import ConfigError
-from ..jsonio import info, print_json
+from ..common.jsonio import info, print_json
 from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
 
@@ -44,7 +44,7 @@ METRICS_NAME = "metrics.json"
 def _resize_images(images: np.ndarray, width: int, height: int) -> np.ndarray:
     """(T, H, W, 4) uint16 -> (T, height, width, 4), each frame as the policy resizes what it
     sees (:func:`images.resize_rgbd`: colour by area, depth nearest)."""
-    from ..images import resize_rgbd
+    from ..common.images import resize_rgbd
     out = np.empty((len(images), height, width, 4), images.dtype)
     for i, im in enumerate(images):
         out[i, ..., :3], out[i, ..., 3] = resize_rgbd(np.ascontiguousarray(im[..., :3]),

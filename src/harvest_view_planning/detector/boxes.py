@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import intrinsics
+from ..world.camera import intrinsics
 from ..errors import HvpError
-from ..geometry import invert_transform
+from ..common.geometry import invert_transform
 
 #: Fruits with fewer visible pixels than this (at the detector's input size) are not labelled.
 MIN_BOX_PIXELS = 20

@@ -9,7 +9,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from ..jsonio import info, print_json
+from ..common.jsonio import info, print_json
 
 
 def _out(args, obj, text_lines) -> None:
@@ -78,7 +78,7 @@ def cmd_detect_image(args) -> int:
     import torch
 
     from ..errors import HvpError
-    from ..images import write_png
+    from ..common.images import write_png
     from .draw import draw_detections
     from .model import load_detector
     from .shipped import shipped_detector
@@ -103,7 +103,7 @@ def cmd_detect_image(args) -> int:
 
 def add_detect_parser(sub) -> None:
     """Add ``detect`` and its subcommands to ``hvp``'s subparsers."""
-    from ..config import OCCLUSION_LEVELS
+    from ..world.config import OCCLUSION_LEVELS
     g = sub.add_parser("detect", help="the fruit detector: data, training, confidence before/after planning")
     gs = g.add_subparsers(dest="detect_command", required=True)
 

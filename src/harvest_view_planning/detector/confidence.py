@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import HvpError
-from ..jsonio import finite as _finite
+from ..common.jsonio import finite as _finite
 from .boxes import MATCH_IOU, MIN_BOX_PIXELS, boxes_from_segmentation, match_target, projected_box
 
 DETECTED_AT = 0.25  # "detected" in the table: a matched score at least this (YOLO's default threshold)
@@ -73,7 +73,7 @@ def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
     """Run the episodes, score both ends of each; writes the report into ``spec.out`` if set."""
     import torch
 
-    from ..evaluate import EvalSpec, episode_row, evaluate, training_seeds
+    from ..experiments.evaluate import EvalSpec, episode_row, evaluate, training_seeds
     from .model import open_detector
     torch.set_num_threads(1)
     detector = open_detector(spec.model, spec.yolo, spec.yolo_imgsz)
@@ -111,7 +111,7 @@ def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
 
 
 def _camera_size() -> tuple[int, int]:
-    from ..config import CameraConfig
+    from ..world.config import CameraConfig
     cam = CameraConfig()
     return cam.width, cam.height
 
@@ -192,7 +192,7 @@ def _bar_chart(summary: dict, path: Path) -> Path:
 
 
 def _examples(shots, path: Path) -> Path:
-    from ..images import hstack, label, vstack, write_png
+    from ..common.images import hstack, label, vstack, write_png
     from .draw import draw_detections
     rows = []
     for row, views in shots:

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import OCCLUSION_LEVELS, CameraConfig, SceneConfig, TEST_SEED_OFFSET
-from ..crops import CROP_NAMES
-from ..geometry import axis_angle_to_matrix, look_at
-from ..scene import generate_scene
-from ..viewpoints import cap_directions, split_of
+from ..world.config import OCCLUSION_LEVELS, CameraConfig, SceneConfig, TEST_SEED_OFFSET
+from ..world.crops import CROP_NAMES
+from ..common.geometry import axis_angle_to_matrix, look_at
+from ..world.scene import generate_scene
+from ..world.viewpoints import cap_directions, split_of
 from .boxes import MIN_BOX_PIXELS, DetectorError, boxes_from_segmentation, projected_box
 
 FRUIT_KINDS = ("target", "fruit")
@@ -167,8 +167,8 @@ def generate_data(spec: DataSpec, progress: bool = True) -> DetectorData:
     """Render and label ``spec.scenes * spec.views`` images (see the module docstring)."""
     from tqdm import tqdm
 
-    from ..config import SimConfig, ViewpointConfig
-    from ..world import HarvestWorld
+    from ..world.config import SimConfig, ViewpointConfig
+    from ..world.world import HarvestWorld
     sim_config = SimConfig()
     vp_config: ViewpointConfig = sim_config.viewpoints
     world = HarvestWorld(sim_config.camera, sim_config.visibility, load_robot=False)

@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..errors import ConfigError
-from ..torchfiles import load_weights_only, refusal
+from ..common.torchfiles import load_weights_only, refusal
 from .boxes import Detection, DetectorError, Letterbox, nms
 
 CLASS_NAME = "fruit"

@@ -31,11 +31,11 @@ from tf2_msgs.msg import TFMessage
 
 from harvest_view_planning.msg import TargetVisibility
 
-from ..camera import intrinsics
-from ..dataset import DatasetError
-from ..episode import Episode
-from ..motion import delta_pose
-from ..robot import ARM_JOINTS, CAMERA_FRAME, RobotModel, default_robot
+from ..world.camera import intrinsics
+from ..episodes.dataset import DatasetError
+from ..episodes.episode import Episode
+from ..arm.motion import delta_pose
+from ..arm.robot import ARM_JOINTS, CAMERA_FRAME, RobotModel, default_robot
 from . import conversions as conv
 
 TOPICS = {
@@ -214,9 +214,9 @@ def convert_bags(folder: str | Path, out: str | Path, width: int, height: int) -
     """
     import tempfile
 
-    from ..dataset import write_episode
+    from ..episodes.dataset import write_episode
     from ..errors import HvpError
-    from ..jsonio import info
+    from ..common.jsonio import info
     given, folder = folder, Path(folder)
     bags = sorted([*folder.glob("*.bag"), *(p for p in folder.glob("*.bag.active") if not p.with_suffix("").exists())])
     if not bags:

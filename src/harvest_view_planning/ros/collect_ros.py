@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..collect import CollectSpec
-from ..dataset import DatasetError, write_episode
+from ..experiments.collect import CollectSpec
+from ..episodes.dataset import DatasetError, write_episode
 from ..errors import HvpError
 
 

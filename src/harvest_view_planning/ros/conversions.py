@@ -9,9 +9,9 @@ from geometry_msgs.msg import Pose, Transform, TransformStamped
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 
-from ..camera import Intrinsics
-from ..geometry import matrix_to_quat, quat_to_matrix, make_transform
-from ..robot import ARM_JOINTS
+from ..world.camera import Intrinsics
+from ..common.geometry import matrix_to_quat, quat_to_matrix, make_transform
+from ..arm.robot import ARM_JOINTS
 
 _BRIDGE = CvBridge()
 

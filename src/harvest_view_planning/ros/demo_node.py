@@ -1,6 +1,6 @@
 """demo_node: the episode supervisor of launch/demo.launch.
 
-For each episode of the plan (:class:`~harvest_view_planning.demo.DemoSpec`: the test scenes,
+For each episode of the plan (:class:`~harvest_view_planning.experiments.demo.DemoSpec`: the test scenes,
 viewpoints and density of ``hvp evaluate``) it resets sim_node (``sim/reset``, viewpoint
 wrapped), resets and starts planner_node (``planner/reset``, ``planner/start``; before the start
 it sets ``view_planner/episode/crop`` and ``view_planner/episode/seed``, what the RVP-style
@@ -44,14 +44,14 @@ from visualization_msgs.msg import Marker
 from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, ViewAction
 from harvest_view_planning.srv import ResetScene
 
-from ..config import ConfigError, SimConfig, fields_of
-from ..demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot
-from ..episode import EpisodeRules
+from ..world.config import ConfigError, SimConfig, fields_of
+from ..experiments.demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot
+from ..episodes.episode import EpisodeRules
 from ..errors import HvpError
-from ..evaluate import episode_row, summarise, write_results
-from ..images import write_png
-from ..liveness import AnswerWatch
-from ..robot import BASE_FRAME, CAMERA_FRAME
+from ..experiments.evaluate import episode_row, summarise, write_results
+from ..common.images import write_png
+from ..common.liveness import AnswerWatch
+from ..arm.robot import BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
 
 #: What demo_node publishes for RViz (both visualization_msgs/Marker).

@@ -16,9 +16,9 @@ import threading
 import time
 from pathlib import Path
 
-from ..evaluate import RVP_MAX_CONTROL_STEPS, EvalSpec, read_results, refuse_training_scenes
+from ..experiments.evaluate import RVP_MAX_CONTROL_STEPS, EvalSpec, read_results, refuse_training_scenes
 from ..errors import HvpError
-from ..jsonio import dumps
+from ..common.jsonio import dumps
 
 #: Lines of roslaunch's output worth repeating when the launch fails.
 _PROBLEMS = ("cannot start", "[FATAL]", "[ERROR]", "Traceback", "Error")

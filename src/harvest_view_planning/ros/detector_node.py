@@ -129,7 +129,7 @@ def build_detector(config: DetectorNodeConfig):
 
 
 def main() -> None:
-    from ..config import fields_of
+    from ..world.config import fields_of
     from ..errors import HvpError
     from .params import private_params
     rospy.init_node("detector_node")

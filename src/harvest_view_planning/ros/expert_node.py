@@ -3,7 +3,7 @@
 The expert needs privileged ground truth, so this node keeps its own copy of the world: on
 ``expert/start`` (StartEpisode) it builds the same seeded scene sim_node has (scenes are
 deterministic), then at ``rate_hz`` (simulated time) it mirrors the arm from ``joint_states``,
-asks the same :class:`~harvest_view_planning.expert.ScriptedExpert` as the in-process runner for
+asks the same :class:`~harvest_view_planning.planners.expert.ScriptedExpert` as the in-process runner for
 a twist, and publishes it as a ViewAction on ``view_planner/action``. ``view_planner/ik_status``
 tells it when the arm refused a step. Its state (idle, running, done, failed, with the step)
 goes out on ``expert/state`` (std_msgs/String, JSON).
@@ -21,13 +21,13 @@ from std_msgs.msg import String
 from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.srv import StartEpisode, StartEpisodeResponse
 
-from ..config import SceneConfig
-from ..episode import Observation
+from ..world.config import SceneConfig
+from ..episodes.episode import Observation
 from ..errors import HvpError
-from ..expert import ScriptedExpert
-from ..motion import MotionExecutor, ViewCommand
-from ..robot import CAMERA_FRAME
-from ..sim import Simulator
+from ..planners.expert import ScriptedExpert
+from ..arm.motion import MotionExecutor, ViewCommand
+from ..arm.robot import CAMERA_FRAME
+from ..world.sim import Simulator
 from . import conversions as conv
 from .params import private_params
 

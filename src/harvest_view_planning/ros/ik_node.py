@@ -1,8 +1,8 @@
 """ik_node: ViewAction in, smooth joint motion out (the project's stand-in for MoveIt).
 
 Subscribes ``view_planner/action`` (ViewAction) and ``joint_states``; reads the camera pose from
-tf; hands both to the core :class:`~harvest_view_planning.motion.MotionQueue` around the
-:class:`~harvest_view_planning.motion.MotionExecutor` (the same limits and IK the in-process
+tf; hands both to the core :class:`~harvest_view_planning.arm.motion.MotionQueue` around the
+:class:`~harvest_view_planning.arm.motion.MotionExecutor` (the same limits and IK the in-process
 runner uses) and publishes a ``trajectory_msgs/JointTrajectory`` on ``arm_controller/command``,
 stamped now, with the IK waypoints of every queued action still ahead, each timed within the
 camera's speed limits and the joints' velocity limits. Each verdict goes out on
@@ -36,12 +36,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.srv import SolveIK, SolveIKResponse
 
-from ..config import ConfigError, from_dict
+from ..world.config import ConfigError, from_dict
 from ..errors import HvpError
-from ..kinematics import IkConfig
-from ..lograte import ReasonLog
-from ..motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
-from ..robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
+from ..arm.kinematics import IkConfig
+from ..common.lograte import ReasonLog
+from ..arm.motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
+from ..arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
 from .params import kinematics_from_param, private_params, section
 

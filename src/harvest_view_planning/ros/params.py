@@ -7,7 +7,7 @@ from typing import TypeVar
 import rospy
 
 from .. import URDF_PATH
-from ..config import from_dict
+from ..world.config import from_dict
 from ..errors import HvpError, UrdfError
 
 T = TypeVar("T")
@@ -42,7 +42,7 @@ def kinematics_from_param(base_frame: str, tip_frame: str, config=None):
     ``robot_description`` (a lab's calibrated camera mount), or in the packaged URDF when the
     parameter does not exist (``config``: an IkConfig for the solver); ``source`` says which, for the start-up log. Raises UrdfError
     naming the parameter and the missing frame."""
-    from ..kinematics import kinematics_from_description  # PyKDL: only the nodes that solve IK load it
+    from ..arm.kinematics import kinematics_from_description  # PyKDL: only the nodes that solve IK load it
     xml, name = robot_description()
     source = name or f"the packaged urdf/{URDF_PATH.name} (no robot_description parameter)"
     try:

@@ -15,7 +15,7 @@ with ``view_planner/episode/seed`` for its frontier sampling). Output: ViewActio
 With ``autostart`` the first episode starts as soon as images and tf arrive.
 
 A dead ik_node is noticed: every action is due its IkStatus on ``view_planner/ik_status`` within
-``ik_timeout_s`` of wall time (see :mod:`~harvest_view_planning.liveness` for why wall time) once
+``ik_timeout_s`` of wall time (see :mod:`~harvest_view_planning.common.liveness` for why wall time) once
 ik_node has answered in this episode, and ik_node's publisher must not vanish; otherwise the
 episode ends in state ``fault`` with the reason and no further actions go out.
 
@@ -43,15 +43,15 @@ from std_srvs.srv import Trigger, TriggerResponse
 
 from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
 
-from ..config import ConfigError, fields_of
-from ..episode import EpisodeRules, Observation
+from ..world.config import ConfigError, fields_of
+from ..episodes.episode import EpisodeRules, Observation
 from ..errors import HvpError
-from ..images import rgbd_problem
-from ..liveness import AnswerWatch
-from ..lograte import ReasonLog, reason_key
-from ..motion import delta_pose
-from ..planners import make_planner, needs_arm_model
-from ..robot import BASE_FRAME, CAMERA_FRAME
+from ..common.images import rgbd_problem
+from ..common.liveness import AnswerWatch
+from ..common.lograte import ReasonLog, reason_key
+from ..arm.motion import delta_pose
+from ..planners.factory import make_planner, needs_arm_model
+from ..arm.robot import BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
 
 
@@ -91,7 +91,7 @@ class PlannerNodeConfig:
             raise ConfigError(f"min_image_width/height must be >= 1, got {self.min_image_width}x{self.min_image_height}")
         if not self.log_period_s > 0:
             raise ConfigError(f"log_period_s must be > 0, got {self.log_period_s}")
-        from ..crops import get_crop
+        from ..world.crops import get_crop
         get_crop(self.crop)  # an unknown crop fails at start-up, naming the choices
 
 
@@ -193,7 +193,7 @@ class PlannerNode:
 
     def _episode_settings(self):
         """The crop (CropSpec) and seed of this episode: demo_node's per-episode parameters, else the node's."""
-        from ..crops import get_crop
+        from ..world.crops import get_crop
         name = str(rospy.get_param("view_planner/episode/crop", self.config.crop))
         try:
             crop = get_crop(name)

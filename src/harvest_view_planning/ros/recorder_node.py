@@ -37,10 +37,10 @@ from tf2_msgs.msg import TFMessage
 from harvest_view_planning.msg import TargetVisibility, ViewAction
 from harvest_view_planning.srv import ResetScene, StartEpisode, StartEpisodeResponse
 
-from ..config import ConfigError, fields_of
+from ..world.config import ConfigError, fields_of
 from ..errors import HvpError
-from ..recording import check_episode_name, free_bag_path, publish_bag
-from ..viewpoints import split_of
+from ..common.recording import check_episode_name, free_bag_path, publish_bag
+from ..world.viewpoints import split_of
 from .bags import TOPICS, metadata_msg
 from .params import private_params
 

@@ -1,6 +1,6 @@
 """sim_node: the project's stand-in for Gazebo.
 
-Owns a :class:`~harvest_view_planning.sim.Simulator` and drives it in simulated time: each loop
+Owns a :class:`~harvest_view_planning.world.sim.Simulator` and drives it in simulated time: each loop
 iteration advances physics by ``physics_dt_s``, publishes ``/clock``, ``/joint_states`` and, at
 ``camera_rate_hz`` of simulated time, the colour and aligned depth images with their
 camera_info, the target's visibility ground truth, a tf frame and a marker for the target.
@@ -44,12 +44,12 @@ from visualization_msgs.msg import Marker
 from harvest_view_planning.msg import TargetVisibility
 from harvest_view_planning.srv import ResetScene, ResetSceneResponse
 
-from ..camera import intrinsics
-from ..config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
+from ..world.camera import intrinsics
+from ..world.config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
 from ..errors import HvpError, SceneError
-from ..lograte import ReasonLog, reason_key
-from ..robot import CAMERA_FRAME
-from ..sim import Simulator
+from ..common.lograte import ReasonLog, reason_key
+from ..arm.robot import CAMERA_FRAME
+from ..world.sim import Simulator
 from . import conversions as conv
 from .params import private_params, section
 

@@ -1,6 +1,6 @@
 """teleop: the keyboard control panel for human demonstrations (like teleop_twist_keyboard).
 
-Each key goes through the core :class:`~harvest_view_planning.teleop.Teleop` (key map in its
+Each key goes through the core :class:`~harvest_view_planning.planners.teleop.Teleop` (key map in its
 docstring). A move or stop is published as a ViewAction on ``view_planner/action`` (stamped
 now, in ``frame_id``, ``duration_s`` long, source "teleop"); ik_node turns it into arm motion.
 Enter calls ``<recorder_ns>/stop`` and Backspace/z ``<recorder_ns>/discard`` (std_srvs/Trigger)
@@ -27,10 +27,10 @@ from std_srvs.srv import Trigger
 
 from harvest_view_planning.msg import TargetVisibility, ViewAction
 
-from ..config import fields_of, from_dict
+from ..world.config import fields_of, from_dict
 from ..errors import ConfigError, HvpError
-from ..robot import CAMERA_FRAME
-from ..teleop import QUIT_KEY, Teleop, TeleopConfig, TeleopEvent, help_text
+from ..arm.robot import CAMERA_FRAME
+from ..planners.teleop import QUIT_KEY, Teleop, TeleopConfig, TeleopEvent, help_text
 from . import conversions as conv
 from .params import private_params
 

@@ -1,0 +1,73 @@
+"""Noticing a dead executor: every command sent is due an answer within a deadline.
+
+ik_node answers each ViewAction with one IkStatus (executed, refused or dropped). A planner or a
+supervisor that sees commands go out and no answers come back knows ik_node is gone (killed,
+crashed, hung) and must not read the episode as an ordinary planner failure.
+
+The deadline is wall-clock time, not ROS time: an answer's latency is ik_node's processing time,
+which the simulator's pace does not change. Under ``real_time_factor:=0`` simulated time can run
+several times faster than the wall clock, so a deadline in simulated seconds would trip whenever
+a loaded machine delays ik_node for a fraction of a wall second; and a stalled /clock would never
+trip it at all.
+
+:class:`AnswerWatch` arms only once the executor has answered in this episode: the first command
+after a (re)connection can be lost while the subscriber connects, which is not a fault. Once armed,
+an unanswered command older than ``timeout_s`` is one, and so is the executor's answer topic
+losing its last publisher (the node's connection closed).
+"""
+from __future__ import annotations
+
+from ..errors import ConfigError
+
+
+class AnswerWatch:
+    """Commands sent and answers received in one episode; says when the executor is overdue.
+
+    Args:
+        timeout_s: wall seconds a command may wait for its answer once armed; 0 = never a fault.
+        peer: what answers, for the messages (``"ik_node"``).
+        topic: where the answers come from, for the messages.
+    """
+
+    def __init__(self, timeout_s: float = 1.0, peer: str = "ik_node", topic: str = "view_planner/ik_status"):
+        if not timeout_s >= 0:
+            raise ConfigError(f"timeout_s must be >= 0 (0 = not watched), got {timeout_s!r}")
+        self.timeout_s = float(timeout_s)
+        self.peer, self.topic = peer, topic
+        self.start()
+
+    def start(self) -> None:
+        """A new episode: forget the previous one's commands and answers."""
+        self._pending: dict[int, float] = {}  # step -> wall time it was sent
+        self.armed = False  # the peer answered in this episode
+        self._had_peer = False  # the answer topic had a publisher during this episode
+        self._peer_count = 0
+
+    def sent(self, step: int, now_s: float) -> None:
+        self._pending.setdefault(int(step), now_s)
+
+    def answered(self, step: int) -> None:
+        """An answer to ``step`` arrived (answers to earlier steps are implied: they come in order)."""
+        self.armed = True
+        for s in [s for s in self._pending if s <= int(step)]:
+            del self._pending[s]
+
+    def peers(self, count: int) -> None:
+        """How many publishers the answer topic has now."""
+        if count > 0:
+            self._had_peer = True
+        self._peer_count = count
+
+    def fault(self, now_s: float) -> str | None:
+        """Why the peer counts as gone, or None while it is alive (or not watched)."""
+        if self.timeout_s == 0:
+            return None
+        if self._had_peer and self._peer_count == 0:
+            return f"{self.peer} is gone: nothing publishes {self.topic} any more"
+        if self.armed and self._pending:
+            step, t = min(self._pending.items(), key=lambda kv: kv[1])
+            waited = now_s - t
+            if waited > self.timeout_s:
+                return (f"{self.peer} did not answer step {step} within {self.timeout_s:.1f} s "
+                        f"(waited {waited:.1f} s of wall time on {self.topic})")
+        return None

@@ -1,0 +1,287 @@
+"""The scripted expert: privileged ground truth, small smooth motions, as a careful person.
+
+From the current camera pose it searches nearby poses on spheres around the target (every
+candidate re-aimed at the target), cheapest first by camera travel and rotation, and keeps the
+first one that gives an ideal view, stays ideal a little further along the same direction (so
+that the final view is not on a knife's edge), and is reachable with small joint motion. It
+then orbits there along a smooth path (cosine-ramped trapezoid) at 10 Hz, every waypoint aimed at the target, with
+the peak speed inside the motion limits, and sends closed-loop twists towards the next
+waypoint. At the end of the path it holds still (zero action). An action the arm refused, or a
+path that ends without an ideal view, triggers a new search from where the camera is.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..common.geometry import axis_angle_to_matrix, invert_transform, look_at, rotation_angle, se3_log
+from ..arm.motion import MotionLimits
+from ..arm.robot import BASE_FRAME
+
+
+@dataclass
+class ExpertConfig:
+    max_cone_deg: float = 45.0  # first search: candidate directions within this angle of the current one
+    wide_cone_deg: float = 100.0  # second, coarser search, when the first finds nothing
+    ring_step_deg: float = 5.0
+    azimuths: int = 16
+    radius_offsets_m: tuple[float, ...] = (0.0, -0.04, 0.04)
+    min_radius_m: float = 0.18
+    max_radius_m: float = 0.50
+    overshoot: float = 1.3  # the candidate this much further along must be ideal too
+    rotation_weight_m_per_rad: float = 0.05
+    max_joint_travel_rad: float = 2.5  # largest joint change to the goal (orbits of 50 deg need ~2 rad)
+    speed_fraction: float = 0.95  # of the motion limits, on the profile's plateau
+    ramp_s: float = 0.3  # smooth (cosine) acceleration and deceleration at each end of the path
+    max_replans: int = 3
+    # > 0: end the path deeper inside the ideal region than the first ideal candidate, this
+    # fraction further along the same orbit (kept only when that pose is ideal and reachable too),
+    # so that a learner that stops a little short still ends in an ideal view.
+    goal_depth: float = 0.0
+    # False: paths start at their plateau speed (a takeover from a moving policy: the first
+    # labels then say "go on", not "brake and start again from rest")
+    ramp_up: bool = True
+
+    def __post_init__(self):
+        if not 0 < self.max_cone_deg <= self.wide_cone_deg <= 120:
+            raise ConfigError(f"expert cones must satisfy 0 < max_cone_deg <= wide_cone_deg <= 120, got "
+                              f"{self.max_cone_deg}, {self.wide_cone_deg}")
+        if self.azimuths < 4 or self.ring_step_deg <= 0:
+            raise ConfigError(f"expert azimuths must be >= 4 and ring_step_deg > 0, got {self.azimuths}, {self.ring_step_deg}")
+        if not 0 <= self.goal_depth <= 1:
+            raise ConfigError(f"goal_depth must be in [0, 1], got {self.goal_depth}")
+        if not 0 < self.speed_fraction <= 1:
+            raise ConfigError(f"speed_fraction must be in (0, 1], got {self.speed_fraction}")
+        self.radius_offsets_m = tuple(float(v) for v in self.radius_offsets_m)
+
+
+def smooth_trapezoid(duration_s: float, ramp_s: float, t: np.ndarray, ramp_up: bool = True) -> np.ndarray:
+    """Path parameter in [0, 1] at times ``t``: velocity rises along a half cosine for
+    ``ramp_s``, holds, and falls the same way (continuous acceleration, zero speed at both
+    ends). Its plateau rate is 1 / (duration_s - ramp_s). Without ``ramp_up`` the path starts
+    at its plateau speed (a camera already moving: a takeover from the policy) and only the
+    end is ramped; the plateau rate is then 1 / (duration_s - ramp_s / 2)."""
+    ramp = min(ramp_s, duration_s / 2)
+    up_ramp = ramp if ramp_up else 0.0
+    v = 1.0 / (duration_s - ramp / 2 - up_ramp / 2)  # plateau rate, so that the area is 1
+    t = np.clip(np.asarray(t, float), 0.0, duration_s)
+    out = np.empty_like(t)
+    up = t < up_ramp
+    down = t > duration_s - ramp
+    mid = ~(up | down)
+    # Ramp: v * (1 - cos(pi t / ramp)) / 2, integrated.
+    if up_ramp > 0:
+        out[up] = v * (t[up] / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t[up] / ramp))
+    out[mid] = v * (up_ramp / 2 + (t[mid] - up_ramp))
+    tr = duration_s - t[down]
+    out[down] = 1.0 - v * (tr / 2 - ramp / (2 * np.pi) * np.sin(np.pi * tr / ramp))
+    return np.clip(out, 0.0, 1.0)
+
+
+def slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    cos = float(np.clip(a @ b, -1.0, 1.0))
+    ang = np.arccos(cos)
+    if ang < 1e-9:
+        return a.copy()
+    return (np.sin((1 - s) * ang) * a + np.sin(s * ang) * b) / np.sin(ang)
+
+
+def path_schedule(travel_m: float, turn_rad: float, limits: MotionLimits, speed_fraction: float, ramp_s: float,
+                  dt: float, ramp_up: bool = True) -> np.ndarray:
+    """Path parameters in (0, 1], one per control step, for a move of ``travel_m`` and
+    ``turn_rad`` on a smooth trapezoid whose plateau is ``speed_fraction`` of the limits
+    (``ramp_up`` false: starting at the plateau speed)."""
+    plateau = max(travel_m / (limits.max_linear_speed_mps * speed_fraction),
+                  turn_rad / (limits.max_angular_speed_rad_s * speed_fraction))
+    duration = max(plateau + (ramp_s if ramp_up else ramp_s / 2), 2 * dt)
+    n = int(np.ceil(duration / dt - 1e-9))
+    return smooth_trapezoid(n * dt, ramp_s, dt * np.arange(1, n + 1), ramp_up)
+
+
+def trackable(kinematics, path, joints: np.ndarray, limits: MotionLimits) -> bool:
+    """Every waypoint of ``path`` (base_link -> camera poses) solvable by ``kinematics`` from the
+    previous one, starting at ``joints``, within the per-step swing bound with a margin (0.8 of
+    ``limits.max_joint_step_rad``), as the MotionExecutor will demand."""
+    q = np.asarray(joints, float)
+    bound = 0.8 * limits.max_joint_step_rad
+    for wp in path:
+        res = kinematics.ik(wp, q, max_joint_step_rad=bound)
+        if not res.success:
+            return False
+        q = res.joints
+    return True
+
+
+@dataclass
+class ExpertPlan:
+    start_step: int
+    waypoints: list[np.ndarray]  # world -> camera poses, one per step after start_step
+    goal: np.ndarray
+    evaluated: int  # candidates whose visibility was rendered
+
+
+class ScriptedExpert:
+    name = "expert"
+
+    def __init__(self, config: ExpertConfig | None = None, limits: MotionLimits | None = None,
+                 control_rate_hz: float = 10.0):
+        self.config = config or ExpertConfig()
+        self.limits = limits or MotionLimits()
+        self.dt = 1.0 / control_rate_hz
+        self.sim = None
+        self.plan: ExpertPlan | None = None
+        self.replans = 0
+        self.failed = False
+        self.evaluated = 0
+
+    # ------------------------------------------------------------------ Planner API
+    def reset(self, sim, reset) -> None:
+        self.sim = sim
+        self.replans = 0
+        self.failed = False
+        self.evaluated = 0
+        self.plan = self._search(0)
+
+    def act(self, obs) -> np.ndarray:
+        if self.failed:
+            return np.zeros(6)
+        if self.plan is None or not obs.last_action_ok:
+            self._replan(obs.step)
+            if self.plan is None:
+                return np.zeros(6)
+        k = obs.step - self.plan.start_step
+        if k >= len(self.plan.waypoints):
+            if self.sim.visibility().ideal_view:
+                return np.zeros(6)
+            self._replan(obs.step)  # the path ended short of an ideal view
+            if self.plan is None:
+                return np.zeros(6)
+            k = 0
+        current = self.sim.camera_pose_world()
+        return se3_log(invert_transform(current) @ self.plan.waypoints[k]) / self.dt
+
+    def done(self) -> bool:
+        if self.failed:
+            return True
+        return self.plan is not None and self.sim is not None and self.sim.visibility().ideal_view and \
+            self._at_end()
+
+    def plan_from_here(self, step: int, ramp_up: bool) -> ExpertPlan | None:
+        """A fresh search from the camera's current pose (DAgger labelling): the plan, or None
+        when no candidate qualifies. Does not count as a replan and never marks the expert as
+        failed."""
+        saved, failed = self.config, self.failed
+        self.config = replace(saved, ramp_up=ramp_up)
+        try:
+            return self._search(step)
+        finally:
+            self.config, self.failed = saved, failed
+
+    # ------------------------------------------------------------------ internals
+    def _at_end(self) -> bool:
+        return self.plan is not None and np.linalg.norm(self.sim.camera_pose_world()[:3, 3] - self.plan.goal[:3, 3]) < 1e-3
+
+    def _replan(self, step: int) -> None:
+        self.replans += 1
+        if self.replans > self.config.max_replans:
+            self.failed = True
+            self.plan = None
+            return
+        self.plan = self._search(step)
+
+    def _search(self, step: int) -> ExpertPlan | None:
+        plan = self._search_cone(step, self.config.max_cone_deg, self.config.radius_offsets_m)
+        if plan is None:
+            wide = self.config.radius_offsets_m + (-0.08, 0.08)
+            plan = self._search_cone(step, self.config.wide_cone_deg, wide, coarse=True)
+        if plan is None:
+            self.failed = True
+        return plan
+
+    def _candidates(self, d0: np.ndarray, r0: float, cone_deg: float, offsets,
+                    coarse: bool = False) -> list[tuple[float, np.ndarray, float, float, np.ndarray]]:
+        cfg = self.config
+        ring_step = cfg.ring_step_deg * (2 if coarse else 1)
+        n_az = max(4, cfg.azimuths * 3 // 4) if coarse else cfg.azimuths
+        ref = np.cross(d0, [0.0, 0.0, 1.0])
+        if np.linalg.norm(ref) < 1e-6:
+            ref = np.cross(d0, [1.0, 0.0, 0.0])
+        ref /= np.linalg.norm(ref)
+        out = []
+        alphas = np.arange(0.0, cone_deg + 1e-9, ring_step)
+        for alpha in alphas:
+            azs = [0.0] if alpha == 0 else np.linspace(0, 2 * np.pi, n_az, endpoint=False)
+            for az in azs:
+                axis = axis_angle_to_matrix(d0, az) @ ref
+                rot = axis_angle_to_matrix(axis, np.radians(alpha))
+                d = rot @ d0
+                for dr in offsets:
+                    r = float(np.clip(r0 + dr, cfg.min_radius_m, cfg.max_radius_m))
+                    if alpha == 0 and abs(r - r0) < 1e-6:
+                        continue
+                    a = np.radians(alpha)
+                    cost = r0 * a + abs(r - r0) + cfg.rotation_weight_m_per_rad * a
+                    out.append((cost, d, r, alpha, axis))
+        out.sort(key=lambda c: c[0])
+        return out
+
+    def _search_cone(self, step: int, cone_deg: float, offsets, coarse: bool = False) -> ExpertPlan | None:
+        sim = self.sim
+        world = sim.world
+        target = world.scene.target_position
+        start = sim.camera_pose_world()
+        d0 = start[:3, 3] - target
+        r0 = float(np.linalg.norm(d0))
+        d0 /= r0
+        t_bw = invert_transform(world.robot.fk(np.zeros(6), BASE_FRAME, base="world"))
+        cfg = self.config
+        evaluated = 0
+        for cost, d, r, alpha, axis in self._candidates(d0, r0, cone_deg, offsets, coarse):
+            pose = look_at(target + r * d, target)
+            evaluated += 1
+            if not world.visibility(pose).ideal_view:
+                continue
+            # Robustness: a little further along the same direction must be ideal too.
+            d_more = axis_angle_to_matrix(axis, np.radians(alpha * (cfg.overshoot - 1.0) + 1.0)) @ d
+            r_more = r + (r - r0) * (cfg.overshoot - 1.0)
+            evaluated += 1
+            if not world.visibility(look_at(target + r_more * d_more, target)).ideal_view:
+                continue
+            if cfg.goal_depth > 0:
+                d_deep = axis_angle_to_matrix(axis, np.radians(alpha * cfg.goal_depth)) @ d
+                r_deep = r + (r - r0) * cfg.goal_depth
+                pose_deep = look_at(target + r_deep * d_deep, target)
+                evaluated += 1
+                if world.visibility(pose_deep).ideal_view and self._reachable(pose_deep, t_bw):
+                    pose, d, r = pose_deep, d_deep, r_deep
+            if not self._reachable(pose, t_bw):
+                continue
+            path = self._path(start, target, d0, r0, d, r)
+            if not trackable(self.sim.kinematics, (t_bw @ wp for wp in path), self.sim.joints, self.limits):
+                continue  # passes too near a singularity: some step would swing the arm
+            self.evaluated += evaluated
+            return ExpertPlan(step, path, pose, evaluated)
+        self.evaluated += evaluated
+        return None
+
+    def _reachable(self, pose: np.ndarray, t_bw: np.ndarray) -> bool:
+        ik = self.sim.kinematics.ik(t_bw @ pose, self.sim.joints)
+        return bool(ik.success and np.max(np.abs(ik.joints - self.sim.joints)) <= self.config.max_joint_travel_rad)
+
+    def _path(self, start: np.ndarray, target: np.ndarray, d0, r0, d1, r1) -> list[np.ndarray]:
+        """Orbit from the start to (d1, r1), re-aimed at the target all along, on a smooth
+        trapezoidal schedule whose plateau speed is inside the motion limits."""
+        goal = look_at(target + r1 * d1, target)
+        # Path length of the camera centre (arc + radial) and of its rotation; the orbit's
+        # chord overestimates neither by much at these angles.
+        travel = max(r0, r1) * np.arccos(np.clip(d0 @ d1, -1, 1)) + abs(r1 - r0)
+        turn = rotation_angle(start[:3, :3].T @ goal[:3, :3])
+        s_k = path_schedule(travel, turn, self.limits, self.config.speed_fraction, self.config.ramp_s, self.dt,
+                            self.config.ramp_up)
+        poses = []
+        for s in s_k:
+            pos = target + (r0 + s * (r1 - r0)) * slerp(d0, d1, float(s))
+            poses.append(look_at(pos, target))
+        return poses

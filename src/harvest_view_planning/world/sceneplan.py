@@ -1,0 +1,45 @@
+"""Which scenes a run visits: one plan shared by collection, evaluation, the demo and tune-stop.
+
+Episode i of a plan uses scene ``scene_seed(split, seed + i)``, the crop given (or the nine in
+turn with ``all``), the occlusion level given (or light, medium, heavy in turn with ``mixed``),
+the disturbance given, and initial viewpoint ``i`` (wrapped modulo the scene's count).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .config import OCCLUSION_LEVELS, SceneConfig
+from .crops import CROP_NAMES
+from ..errors import SceneError
+from .viewpoints import scene_seed
+
+
+@dataclass(frozen=True)
+class ScenePlan:
+    count: int
+    seed: int = 0
+    crop: str = "pepper"  # or "all"
+    occlusion: str = "mixed"  # or a level
+    split: str = "train"
+    disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
+
+    def __post_init__(self):
+        if self.count < 1:
+            raise SceneError(f"a scene plan needs at least one episode, got {self.count}")
+        if self.crop != "all" and self.crop not in CROP_NAMES:
+            raise SceneError(f"unknown crop {self.crop!r}; choose all or one of {', '.join(CROP_NAMES)}")
+        if self.occlusion != "mixed" and self.occlusion not in OCCLUSION_LEVELS:
+            raise SceneError(f"unknown occlusion {self.occlusion!r}; choose mixed or one of {', '.join(OCCLUSION_LEVELS)}")
+        from .disturbance import DISTURBANCES
+        if self.disturbance not in DISTURBANCES:
+            raise SceneError(f"unknown disturbance {self.disturbance!r}; choose one of {', '.join(DISTURBANCES)}")
+
+    def episode(self, i: int) -> tuple[int, SceneConfig, int]:
+        """(scene seed, scene config, initial viewpoint index) of episode ``i``."""
+        crop = CROP_NAMES[i % len(CROP_NAMES)] if self.crop == "all" else self.crop
+        occ = OCCLUSION_LEVELS[i % 3] if self.occlusion == "mixed" else self.occlusion
+        return scene_seed(self.split, self.seed + i), SceneConfig(crop=crop, occlusion=occ,
+                                                                  disturbance=self.disturbance), i
+
+    def seeds(self) -> list[int]:
+        return [self.episode(i)[0] for i in range(self.count)]
