@@ -131,4 +131,7 @@ MUTATIONS = [
              (("src/harvest_view_planning/experiments/dagger.py", "if dist > self.replan_m or turn > self.replan_rad or j == len(self.path) - 1:",
                "if j == len(self.path) - 1:"),),
              ("test/unit/test_dagger.py::test_labels_from_states_the_policy_drove_off_to_still_lead_to_the_ideal_view",)),
+    Mutation("dagger_noise_off", "hvp collect --dagger --noise runs the policy without its noise",
+             (("src/harvest_view_planning/experiments/dagger.py", "if self.noise.active and np.any(twist):", "if False:"),),
+             ("test/unit/test_dagger.py::test_noise_perturbs_the_executed_commands_seeded_never_the_labels",)),
 ]

@@ -29,9 +29,10 @@ class _DriftThenFollow:
         return False
 
 
-def _run(sim, n, drift, max_steps=60):
+def _run(sim, n, drift, max_steps=60, **labeller_kw):
     ref = []
-    labeller = DaggerLabeller(_DriftThenFollow(ref, n, drift), ScriptedExpert(ExpertConfig(goal_depth=0.3)))
+    labeller = DaggerLabeller(_DriftThenFollow(ref, n, drift), ScriptedExpert(ExpertConfig(goal_depth=0.3)),
+                              **labeller_kw)
     ref.append(labeller)
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=max_steps, stop_on_success=False))
     return labeller, runner.run(labeller, 7, SCENE, 0)
@@ -56,6 +57,23 @@ def test_labels_from_states_the_policy_drove_off_to_still_lead_to_the_ideal_view
     # while drifting, the executed commands were the drift and the labels were not
     np.testing.assert_allclose(ep.command[:10], np.tile(drift, (10, 1)), atol=1e-9)
     assert np.all(np.linalg.norm(labels[:10] - drift, axis=1) > 0.02)
+
+
+def test_noise_perturbs_the_executed_commands_seeded_never_the_labels(sim):
+    """--dagger --noise: the policy's commands are perturbed (seeded by the scene: the same
+    twice), its drift is what it sent plus the noise, and the labels stay the expert's own,
+    within the speed limits."""
+    drift = np.array([0.0, 0.04, 0.0, 0.0, 0.0, 0.0])
+    runs = [_run(sim, 8, drift, max_steps=80, noise=2.0, seed=3) for _ in range(2)]
+    (labeller, ep), (_, again) = runs
+    np.testing.assert_array_equal(ep.command, again.command)
+    off = np.linalg.norm(ep.command[:8] - drift, axis=1)
+    assert np.all(off > 0) and off.mean() > 0.005  # perturbed, by about the noise's std
+    plain_labeller, plain = _run(sim, 8, drift, max_steps=80)
+    np.testing.assert_allclose(plain.command[:8], np.tile(drift, (8, 1)), atol=1e-12)
+    labels = [lab for lab in labeller.labels if lab is not None]
+    assert len(labels) >= 8 and all(np.linalg.norm(lab[:3]) <= 0.1 + 1e-9 for lab in labels)
+    assert not any(np.allclose(lab, c) for lab, c in zip(labels, ep.command))  # executed is not learned
 
 
 def test_an_ideal_view_off_the_experts_path_is_labelled_hold_still_without_a_new_search(sim):

@@ -25,6 +25,7 @@ from ..world.config import SceneConfig
 from ..episodes.dataset import write_episode
 from ..errors import HvpError, SceneError
 from ..world.sceneplan import ScenePlan
+from .noise import CommandNoise
 
 
 @dataclass
@@ -62,37 +63,32 @@ class CollectSpec:
 
 
 class NoisyExpert:
-    """The expert with DART noise on its commands: ``act`` returns the expert's twist plus an
-    Ornstein-Uhlenbeck perturbation (correlation ``rho`` per step), seeded per episode by
-    ``(seed, scene seed)``; every episode draws its own scale in [0, ``scale``]. No noise while
-    the expert holds still (so its stop is kept). ``labels`` holds the clean commands, scaled to
-    the motion limits as the executor scales them, one per step."""
+    """The expert with DART noise on its commands: ``act`` returns the expert's twist plus a
+    :class:`~.noise.CommandNoise` perturbation, seeded per episode by ``(seed, scene seed)``;
+    every episode draws its own scale in [0, ``scale``]. No noise while the expert holds still
+    (so its stop is kept). ``labels`` holds the clean commands, scaled to the motion limits as
+    the executor scales them, one per step."""
 
     name = "expert"
-    LINEAR_STD_MPS = 0.025
-    ANGULAR_STD_RAD_S = 0.125
 
     def __init__(self, expert, scale: float, seed: int = 0, rho: float = 0.8):
-        self.expert, self.scale, self.seed, self.rho = expert, float(scale), int(seed), float(rho)
+        self.expert = expert
+        self.noise = CommandNoise(scale, seed, salt=7, rho=rho)
         self.labels: list[np.ndarray] = []
 
     def reset(self, sim, reset) -> None:
         self.expert.reset(sim, reset)
-        self.rng = np.random.default_rng([self.seed, int(reset.scene.seed), 7])
-        self.episode_scale = self.scale * float(self.rng.uniform(0.0, 1.0))
-        self.state = np.zeros(6)
+        self.noise.reset(reset.scene.seed)
         self.labels = []
 
     def act(self, obs) -> np.ndarray:
         from ..arm.motion import clamp_twist
         clean = np.asarray(self.expert.act(obs), dtype=float)
         self.labels.append(clamp_twist(clean, self.expert.limits))
-        if not np.any(clean) or self.episode_scale == 0:
-            self.state[:] = 0.0
+        if not np.any(clean) or not self.noise.active:
+            self.noise.hold()
             return clean
-        std = np.array([self.LINEAR_STD_MPS] * 3 + [self.ANGULAR_STD_RAD_S] * 3) * self.episode_scale
-        self.state = self.rho * self.state + np.sqrt(1 - self.rho ** 2) * std * self.rng.standard_normal(6)
-        return clean + self.state
+        return self.noise.perturb(clean)
 
     def done(self) -> bool:
         return self.expert.done()

@@ -35,6 +35,7 @@ import numpy as np
 from ..episodes.dataset import write_episode
 from ..common.geometry import invert_transform, rotation_angle, se3_log
 from ..arm.motion import clamp_twist
+from .noise import CommandNoise
 
 
 class DaggerLabeller:
@@ -42,14 +43,12 @@ class DaggerLabeller:
     ``expert``'s label of every state in ``labels`` (None where it found no path)."""
 
     name = "act-dagger"
-    LINEAR_STD_MPS = 0.025
-    ANGULAR_STD_RAD_S = 0.125
 
     def __init__(self, policy, expert, replan_m: float = 0.015, replan_rad: float = 0.15, hold_steps: int = 3,
                  lookahead: int = 4, noise: float = 0.0, seed: int = 0, rho: float = 0.8):
         self.policy, self.expert = policy, expert
         self.replan_m, self.replan_rad, self.hold_steps = float(replan_m), float(replan_rad), int(hold_steps)
-        self.noise, self.seed, self.rho = float(noise), int(seed), float(rho)
+        self.noise = CommandNoise(noise, seed, salt=11, rho=rho)
         self.lookahead = int(lookahead)
         self.labels: list[np.ndarray | None] = []
         self.searches = 0
@@ -58,9 +57,7 @@ class DaggerLabeller:
         self.sim = sim
         self.policy.reset(sim, reset)
         self.expert.sim = sim
-        self.rng = np.random.default_rng([self.seed, int(reset.scene.seed), 11])
-        self.episode_scale = self.noise * float(self.rng.uniform(0.0, 1.0))
-        self.ou = np.zeros(6)
+        self.noise.reset(reset.scene.seed)
         self.labels = []
         self.searches = 0
         self.held = 0
@@ -107,10 +104,8 @@ class DaggerLabeller:
         if self.done():
             return np.zeros(6)
         twist = np.asarray(self.policy.act(obs), dtype=float)
-        if self.episode_scale > 0 and np.any(twist):
-            std = np.array([self.LINEAR_STD_MPS] * 3 + [self.ANGULAR_STD_RAD_S] * 3) * self.episode_scale
-            self.ou = self.rho * self.ou + np.sqrt(1 - self.rho ** 2) * std * self.rng.standard_normal(6)
-            twist = twist + self.ou
+        if self.noise.active and np.any(twist):
+            twist = self.noise.perturb(twist)
         return twist
 
     def done(self) -> bool:
