@@ -10,6 +10,7 @@ import numpy as np
 
 from .world.crops import CROP_NAMES
 from .errors import HvpError
+from .common.parallel import add_worker_arguments
 from .common.jsonio import info, print_json
 
 
@@ -353,16 +354,19 @@ def cmd_report(args) -> int:
 
 
 def cmd_study(args) -> int:
+    from .common.parallel import check_workers
     from .experiments import study
+    check_workers(args.workers, args.ray_address)
+    pool = {"workers": args.workers, "address": args.ray_address}
     if args.study == "curve":
         try:
             demos = [int(v) for v in args.demos.split(",") if v.strip()]
         except ValueError:
             raise HvpError(f"--demos must be comma-separated integers, got {args.demos!r}") from None
-        result = study.run_curve(args.out, args.crop, demos, args.steps, args.scenes or 100, args.seed)
+        result = study.run_curve(args.out, args.crop, demos, args.steps, args.scenes or 100, args.seed, **pool)
     else:
         crops = CROP_NAMES if args.crops == "all" else [c.strip() for c in args.crops.split(",") if c.strip()]
-        result = study.run_crops(args.out, crops, args.demos, args.steps, args.scenes or 50, args.seed)
+        result = study.run_crops(args.out, crops, args.demos, args.steps, args.scenes or 50, args.seed, **pool)
     if args.json:
         print_json(result)
     else:
@@ -390,15 +394,6 @@ def cmd_bench(args) -> int:
 
 
 JSON_HELP = "print the result as one JSON object on stdout (progress and messages stay on stderr)"
-
-
-def add_workers_args(q) -> None:
-    q.add_argument("--workers", type=int, default=1,
-                   help="play the episodes on N Ray workers, each with its own simulator (default 1: in this "
-                        "process, Ray not started); the same files and rows as one process")
-    q.add_argument("--ray-address", metavar="ADDR", default=None,
-                   help="run the workers on the Ray cluster at ADDR (host:port, or auto for the one `ray start` "
-                        "began on this machine) instead of a private local Ray instance")
 
 
 def package_version() -> str:
@@ -495,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .world.disturbance import DISTURBANCES
     c.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="demonstrate on plants that move (sway, offset, sway+offset; see hvp evaluate)")
-    add_workers_args(c)
+    add_worker_arguments(c)
     c.add_argument("--json", action="store_true", help=JSON_HELP)
     c.set_defaults(func=cmd_collect)
 
@@ -583,7 +578,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--ros: published image width (default 128, the in-process size, so that both paths see "
                         "the same pixels; 640 for RealSense-sized frames the planners resize)")
     e.add_argument("--height", type=int, default=96, help="--ros: published image height (default 96)")
-    add_workers_args(e)
+    add_worker_arguments(e)
     e.add_argument("--json", action="store_true", help=JSON_HELP)
     e.set_defaults(func=cmd_evaluate)
 
@@ -642,6 +637,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="training steps (default 6000, as every published checkpoint here)")
         q.add_argument("--scenes", type=int, default=None, help="test scenes per evaluation (default 100 curve, 50 crops)")
         q.add_argument("--seed", type=int, default=0, help="first train scene and first test scene offset")
+        add_worker_arguments(q)
         q.add_argument("--json", action="store_true", help=JSON_HELP)
     st.set_defaults(func=cmd_study)
 

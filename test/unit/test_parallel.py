@@ -127,6 +127,38 @@ def test_collection_on_workers_writes_the_in_process_files(cluster, tmp_path):
     assert results(one) == results(two)
 
 
+def test_detector_confidence_on_workers_gives_the_in_process_table(cluster, tmp_path):
+    """hvp detect confidence --workers 2: each worker loads the detector, scores both ends of its
+    episodes; the rows, the table and the example views are those of one process."""
+    from harvest_view_planning.detector.confidence import ConfidenceSpec, run_confidence
+    spec = dict(planner="random", scenes=3, max_steps=8, crop="pepper", examples=2)
+    one = run_confidence(ConfidenceSpec(**spec, out=tmp_path / "one"), progress=False)
+    two = run_confidence(ConfidenceSpec(**spec, out=tmp_path / "two"), progress=False, workers=2,
+                         address=cluster.address)
+    assert one["workers"] == 1 and two["workers"] == 2
+    assert rows_of(tmp_path / "one") == rows_of(tmp_path / "two")
+    assert len(rows_of(tmp_path / "one")) == 3 and "final_confidence" in rows_of(tmp_path / "one")[0]
+    assert (tmp_path / "one" / "summary.md").read_text() == (tmp_path / "two" / "summary.md").read_text()
+    assert (tmp_path / "two" / "examples.png").is_file()
+
+
+def test_a_study_on_workers_gives_the_in_process_demonstrations_and_table(cluster, tmp_path):
+    """hvp study crops --workers 2: the collection and the evaluation on workers, training in the
+    driver; the same demonstrations, the same evaluation rows. Both trainings on one torch
+    thread: building a policy sets one (make_planner), and a thread count of its own would
+    train to other last digits."""
+    import torch
+
+    from harvest_view_planning.experiments.study import run_crops
+    torch.set_num_threads(1)
+    kw = dict(crops=("tomato",), demos=2, steps=3, scenes=2, seed=0)
+    run_crops(tmp_path / "one", **kw)
+    run_crops(tmp_path / "two", **kw, workers=2, address=cluster.address)
+    assert_same_hdf5(hdf5_contents(tmp_path / "one" / "tomato" / "demos"), hdf5_contents(tmp_path / "two" / "tomato" / "demos"))
+    assert rows_of(tmp_path / "one" / "tomato" / "eval") == rows_of(tmp_path / "two" / "tomato" / "eval")
+    assert json.loads((tmp_path / "two" / "tomato" / "eval" / "summary.json").read_text())["workers"] == 2
+
+
 def test_a_killed_worker_has_its_episode_retried_on_another(cluster, in_process, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(evaluate_module, "EvalJob", DyingEvalJob)
     summary = evaluate(EvalSpec(**EVAL, out=tmp_path), workers=2, address=cluster.address)

@@ -54,6 +54,17 @@ class Outcome:
         return [{**r, "seed": int(seed_of(r["episode"]))} for r in self.retried]
 
 
+def add_worker_arguments(parser) -> None:
+    """``--workers N`` and ``--ray-address ADDR`` on an argparse (sub)parser: every command
+    that plays episodes takes them the same way."""
+    parser.add_argument("--workers", type=int, default=1,
+                        help="play the episodes on N Ray workers, each with its own simulator (default 1: in this "
+                             "process, Ray not started); the same files and rows as one process")
+    parser.add_argument("--ray-address", metavar="ADDR", default=None,
+                        help="run the workers on the Ray cluster at ADDR (host:port, or auto for the one `ray start` "
+                             "began on this machine) instead of a private local Ray instance")
+
+
 def check_workers(workers: int, address: str | None) -> None:
     if workers < 1:
         raise HvpError(f"--workers must be >= 1, got {workers}")

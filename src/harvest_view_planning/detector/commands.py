@@ -67,7 +67,9 @@ def cmd_detect_confidence(args) -> int:
                           seed=args.seed, crop=args.crop, occlusion=args.occlusion, density=args.density,
                           max_steps=args.max_steps, min_score=args.min_score, out=Path(args.out) if args.out else None,
                           yolo=args.yolo, yolo_imgsz=args.yolo_imgsz)
-    summary = run_confidence(spec)
+    from ..common.parallel import check_workers
+    check_workers(args.workers, args.ray_address)
+    summary = run_confidence(spec, workers=args.workers, address=args.ray_address)
     files = summary.get("files", {})
     _out(args, summary, [markdown_table(summary)] + ([f"wrote {', '.join(files.values())}"] if files else []))
     return 0
@@ -104,6 +106,7 @@ def cmd_detect_image(args) -> int:
 def add_detect_parser(sub) -> None:
     """Add ``detect`` and its subcommands to ``hvp``'s subparsers."""
     from ..world.config import OCCLUSION_LEVELS
+    from ..common.parallel import add_worker_arguments
     g = sub.add_parser("detect", help="the fruit detector: data, training, confidence before/after planning")
     gs = g.add_subparsers(dest="detect_command", required=True)
 
@@ -141,6 +144,7 @@ def add_detect_parser(sub) -> None:
     c.add_argument("--max-steps", type=int, default=50)
     c.add_argument("--min-score", type=float, default=0.05, help="ignore detections scoring below this")
     c.add_argument("--out", default=None, help="folder for episodes.csv, summary.json/.md and the PNGs")
+    add_worker_arguments(c)
     c.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     c.set_defaults(func=cmd_detect_confidence)
 

@@ -69,41 +69,63 @@ def view_confidence(world, t_world_cam: np.ndarray, detector, width: int, height
             "confidence": 0.0 if idx is None else float(dets[idx].score)}
 
 
-def run_confidence(spec: ConfidenceSpec, progress: bool = True) -> dict:
-    """Run the episodes, score both ends of each; writes the report into ``spec.out`` if set."""
-    import torch
+class ConfidenceHook:
+    """Scores both ends of each evaluation episode (an ``EpisodeHook`` of ``hvp evaluate``): each
+    worker loads the detector once; an episode gives its row (evaluate's columns and the
+    confidence ones) and its two views (for examples.png)."""
 
-    from ..experiments.evaluate import EvalSpec, episode_row, evaluate, training_seeds
-    from .model import open_detector
-    torch.set_num_threads(1)
-    detector = open_detector(spec.model, spec.yolo, spec.yolo_imgsz)
-    seeds, checkpoint = training_seeds(spec.planner, spec.checkpoint)
-    rows, shots = [], []
+    def __init__(self, spec: ConfidenceSpec):
+        self.spec = spec
+        self.results: list[dict] = []
 
-    def on_episode(ep, sim) -> None:
+    def open(self):
+        import torch
+
+        from .model import open_detector
+        torch.set_num_threads(1)
+        return open_detector(self.spec.model, self.spec.yolo, self.spec.yolo_imgsz)
+
+    def __call__(self, detector, ep, sim) -> dict:
+        from ..experiments.evaluate import episode_row
         cam = sim.config.camera
-        row = episode_row(ep)
-        views = {}
+        row, views = episode_row(ep), {}
         for which, q in (("initial", ep.joints[0]), ("final", ep.joints[-1])):
             v = view_confidence(sim.world, sim.world.camera_pose_world(q), detector, cam.width, cam.height, cam.vfov_deg,
-                                spec.min_score)
+                                self.spec.min_score)
             views[which] = v
             row[f"{which}_confidence"] = v["confidence"]
             row[f"{which}_iou"] = round(v["iou"], 4)
             row[f"{which}_detections"] = len(v["detections"])
-        rows.append(row)
-        # One episode per crop when crops alternate, else the first ones.
-        if len(shots) < spec.examples and (spec.crop != "all" or row["crop"] not in {s[0]["crop"] for s in shots}):
-            shots.append((row, views))
+        return {"row": row, "views": views}
 
+    def gather(self, results: list) -> None:
+        self.results = results
+
+
+def run_confidence(spec: ConfidenceSpec, progress: bool = True, workers: int = 1, address: str | None = None) -> dict:
+    """Run the episodes (on ``workers`` Ray workers, or the cluster at ``address``), score both
+    ends of each; writes the report into ``spec.out`` if set. The same table whatever
+    ``workers`` is."""
+    from ..experiments.evaluate import EvalSpec, evaluate, training_seeds
+    from .model import open_detector
+    detector = open_detector(spec.model, spec.yolo, spec.yolo_imgsz)  # a bad model file fails here, before any episode
+    seeds, checkpoint = training_seeds(spec.planner, spec.checkpoint)
     eval_spec = EvalSpec(planner=spec.planner, checkpoint=checkpoint, scenes=spec.scenes, seed=spec.seed,
                          crop=spec.crop, occlusion=spec.occlusion, density=spec.density, max_steps=spec.max_steps,
                          training_seeds=seeds)
-    evaluation = evaluate(eval_spec, progress=progress, on_episode=on_episode)
+    hook = ConfidenceHook(spec)
+    evaluation = evaluate(eval_spec, progress=progress, hook=hook, workers=workers, address=address)
+    rows, shots = [], []
+    for result in hook.results:
+        row = result["row"]
+        rows.append(row)
+        # One episode per crop when crops alternate, else the first ones.
+        if len(shots) < spec.examples and (spec.crop != "all" or row["crop"] not in {s[0]["crop"] for s in shots}):
+            shots.append((row, result["views"]))
     summary = {"planner": spec.planner, "checkpoint": checkpoint, "detector": str(detector.path),
                "episodes": len(rows), "success_rate": evaluation["success_rate"],
                "min_score": spec.min_score, "match_iou": MATCH_IOU, "detected_at": DETECTED_AT,
-               "image_size": list(_camera_size()),
+               "image_size": list(_camera_size()), "workers": evaluation["workers"],
                **summarise_confidence(rows)}
     if spec.out:
         summary["files"] = write_report(Path(spec.out), rows, summary, shots)

@@ -21,6 +21,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -193,8 +194,8 @@ class EvalJob:
     simulator, the planner and the runner once and plays the episodes it is handed by index.
     ``planner`` and ``on_episode`` (see :func:`evaluate`) exist in-process only."""
 
-    def __init__(self, spec: EvalSpec, planner=None, on_episode=None):
-        self.spec, self.planner, self.on_episode = spec, planner, on_episode
+    def __init__(self, spec: EvalSpec, planner=None, on_episode=None, hook=None):
+        self.spec, self.planner, self.on_episode, self.hook = spec, planner, on_episode, hook
 
     def open(self):
         from ..episodes.episode import EpisodeRunner, RunnerConfig
@@ -208,10 +209,10 @@ class EvalJob:
             from ..episodes.ablation import AblatedPlanner
             acting = AblatedPlanner(planner, spec.ablation)
         t_bw = np.linalg.inv(runner.sim.robot.fk(np.zeros(6), "base_link", base="world"))  # world -> base_link
-        return runner, planner, acting, t_bw
+        return runner, planner, acting, t_bw, (self.hook.open() if self.hook is not None else None)
 
     def run(self, state, i: int) -> dict:
-        runner, planner, acting, t_bw = state
+        runner, planner, acting, t_bw, hook_state = state
         sim = runner.sim
         seed, scene_cfg, vp = self.spec.scene_plan.episode(i)
         seek = getattr(planner, "seek", None)  # a planner whose episodes draw from a counter
@@ -221,8 +222,11 @@ class EvalJob:
         if self.on_episode is not None:
             self.on_episode(ep, sim)
         # For the report's pictures: the camera's path and (ground truth) the fruit, in base_link.
-        return {"row": episode_row(ep), "camera": ep.camera_pose[:, :3, 3].astype(np.float32),
-                "target": (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]}
+        out = {"row": episode_row(ep), "camera": ep.camera_pose[:, :3, 3].astype(np.float32),
+               "target": (t_bw @ np.append(sim.world.scene.target_position, 1.0))[:3]}
+        if self.hook is not None:
+            out["extra"] = self.hook(hook_state, ep, sim)
+        return out
 
     def close(self, state) -> None:
         state[0].sim.close()
@@ -238,10 +242,26 @@ def eval_density(spec: EvalSpec) -> int:
     return spec.density or SimConfig().viewpoints.test_density
 
 
+class EpisodeHook(Protocol):
+    """More work on each evaluation episode while its scene is still built, wherever it runs
+    (in this process or on a Ray worker: the hook is pickled to each). ``hvp detect
+    confidence`` is one: it renders the first and last view and runs the detector on them."""
+
+    def open(self) -> Any:
+        """In each worker, once (a detector to load)."""
+
+    def __call__(self, state: Any, episode, sim) -> Any:
+        """Episode ``episode`` just ended in ``sim``: a picklable result for :meth:`gather`."""
+
+    def gather(self, results: list) -> None:
+        """In the driver: every episode's result, in episode order."""
+
+
 def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=None, workers: int = 1,
-             address: str | None = None) -> dict:
+             address: str | None = None, hook: EpisodeHook | None = None) -> dict:
     """Run ``spec``'s episodes; ``on_episode(episode, sim)``, if given, is called after each one
-    while its scene is still built (``hvp detect confidence`` renders its first and last view).
+    while its scene is still built, in-process only; ``hook`` (an :class:`EpisodeHook`) does the
+    same on Ray workers too and gathers what it returns.
     ``planner``: an already built planner standing for ``spec.planner`` (``hvp tune-stop`` passes
     the policy with its stop off and a recorder around it); by default
     :func:`~harvest_view_planning.planners.factory.make_planner` builds it from the spec.
@@ -258,7 +278,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
     density = eval_density(spec)
     if planner is None:
         planner = build_planner(spec)  # here for the summary's settings; each Ray worker builds its own
-    job = EvalJob(spec, None if uses_ray(workers, address) else planner, on_episode)
+    job = EvalJob(spec, None if uses_ray(workers, address) else planner, on_episode, hook)
 
     def reached(rows):
         return {"reached": f"{sum(r['row']['success'] for r in rows)}/{len(rows)}",
@@ -268,6 +288,8 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
                            postfix=reached)
     done = outcome.in_order()
     rows = [r["row"] for r in done]
+    if hook is not None:
+        hook.gather([r["extra"] for r in done])
     trajectories = {}
     for r in done:
         trajectories[f"camera_{r['row']['seed']}"] = r["camera"]

@@ -28,14 +28,14 @@ def _say(msg: str) -> None:
     print(f"[study] {msg}", file=sys.stderr, flush=True)
 
 
-def _collect(out: Path, crop: str, episodes: int, seed: int) -> None:
+def _collect(out: Path, crop: str, episodes: int, seed: int, workers: dict) -> None:
     from .collect import CollectSpec, collect
     have = len(episode_files(out)) if out.is_dir() else 0
     if have >= episodes:
         _say(f"{out}: {have} demonstrations already there")
         return
     _say(f"collecting {episodes} {crop} demonstrations into {out}")
-    collect(CollectSpec(episodes=episodes, seed=seed, crop=crop, out=out), progress=True)
+    collect(CollectSpec(episodes=episodes, seed=seed, crop=crop, out=out), progress=True, **workers)
 
 
 def _train(data: Path, out: Path, steps: int | None, seed: int, max_episodes: int | None) -> Path:
@@ -49,7 +49,7 @@ def _train(data: Path, out: Path, steps: int | None, seed: int, max_episodes: in
     return ckpt
 
 
-def _evaluate(ckpt: Path, out: Path, crop: str, scenes: int, seed: int, extra: dict) -> dict:
+def _evaluate(ckpt: Path, out: Path, crop: str, scenes: int, seed: int, extra: dict, workers: dict) -> dict:
     summary_path = out / "summary.json"
     if summary_path.is_file():
         summary = json.loads(summary_path.read_text())
@@ -60,23 +60,26 @@ def _evaluate(ckpt: Path, out: Path, crop: str, scenes: int, seed: int, extra: d
     seen, _ = training_seeds("act", str(ckpt))
     _say(f"evaluating {ckpt} on {scenes} unseen {crop} scenes -> {out}")
     summary = evaluate(EvalSpec(planner="act", checkpoint=str(ckpt), scenes=scenes, seed=seed, crop=crop, out=out,
-                                training_seeds=seen))
+                                training_seeds=seen), **workers)
     summary.update(extra)
     summary_path.write_text(dumps(summary, indent=2) + "\n")
     return summary
 
 
 def run_curve(out: str | Path, crop: str = "pepper", demos=(10, 25, 50, 100), steps: int | None = None,
-              scenes: int = 100, seed: int = 0) -> dict:
+              scenes: int = 100, seed: int = 0, workers: int = 1, address: str | None = None) -> dict:
+    """``workers``/``address``: the collection and every evaluation on Ray workers (training
+    stays one process: ``torchrun`` scales it); the same tables whatever they are."""
     out = Path(out)
+    pool = {"workers": workers, "address": address}
     demos = sorted({int(n) for n in demos})
     if not demos or demos[0] < 2:
         raise HvpError(f"demonstration counts must be >= 2 (a train and a validation episode), got {demos}")
-    _collect(out / "demos", crop, demos[-1], seed)
+    _collect(out / "demos", crop, demos[-1], seed, pool)
     results = {}
     for n in demos:
         ckpt = _train(out / "demos", out / f"train_{n}", steps, seed, n)
-        results[n] = _evaluate(ckpt, out / f"eval_{n}", crop, scenes, seed, {"demos": n})
+        results[n] = _evaluate(ckpt, out / f"eval_{n}", crop, scenes, seed, {"demos": n}, pool)
     from .report import curve_table, load_run, plot_curve
     points = [(n, load_run(out / f"eval_{n}")) for n in demos]
     plot_curve(points, out / "curve.png")
@@ -87,16 +90,18 @@ def run_curve(out: str | Path, crop: str = "pepper", demos=(10, 25, 50, 100), st
 
 
 def run_crops(out: str | Path, crops=CROP_NAMES, demos: int = 50, steps: int | None = None, scenes: int = 50,
-              seed: int = 0) -> dict:
+              seed: int = 0, workers: int = 1, address: str | None = None) -> dict:
+    """``workers``/``address`` as :func:`run_curve`."""
     out = Path(out)
+    pool = {"workers": workers, "address": address}
     for c in crops:
         if c not in CROP_NAMES:
             raise HvpError(f"unknown crop {c!r}; choose from {', '.join(CROP_NAMES)}")
     results = {}
     for c in crops:
-        _collect(out / c / "demos", c, demos, seed)
+        _collect(out / c / "demos", c, demos, seed, pool)
         ckpt = _train(out / c / "demos", out / c / "train", steps, seed, demos)
-        results[c] = _evaluate(ckpt, out / c / "eval", c, scenes, seed, {"demos": demos})
+        results[c] = _evaluate(ckpt, out / c / "eval", c, scenes, seed, {"demos": demos}, pool)
     from .report import crop_table, load_run, plot_crops
     runs = {c: load_run(out / c / "eval") for c in crops}
     (out / "crops.md").write_text(crop_table(runs))
