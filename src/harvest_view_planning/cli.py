@@ -157,32 +157,26 @@ def cmd_collect(args) -> int:
     workers = {"workers": args.workers, "address": args.ray_address}
     if args.ros and uses_ray(args.workers, args.ray_address):
         raise HvpError("--ros drives one live graph: no --workers or --ray-address")
-    if args.dagger:
+    if args.dagger or args.recovery:
+        name = "--dagger" if args.dagger else "--recovery"
         if args.ros or args.bags:
-            raise HvpError("--dagger runs in-process and writes HDF5 only (no --ros, no --bags)")
-        from .experiments.dagger import collect_dagger
-        summary = collect_dagger(spec, args.dagger, **workers)
+            raise HvpError(f"{name} runs in-process and writes HDF5 only (no --ros, no --bags)")
+        if args.dagger:
+            from .experiments.dagger import collect_dagger
+            summary = collect_dagger(spec, args.dagger, **workers)
+            line = (f"{summary['written']} DAgger episodes ({summary['states']} states labelled by the expert, "
+                    f"{summary['expert_searches']} searches; the policy reached the ideal view in "
+                    f"{summary['policy_reached']} of {summary['episodes']})")
+        else:
+            from .experiments.recovery import collect_recovery
+            summary = collect_recovery(spec, args.recovery, **workers)
+            line = (f"{summary['written']} recovery demonstrations of {summary['episodes']} episodes "
+                    f"({summary['policy_solved_before_takeover']} solved by the policy before the takeover)")
         if args.json:
             print_json(summary)
         else:
             say_retried(summary)
-            info(f"{summary['written']} DAgger episodes ({summary['states']} states labelled by the expert, "
-                 f"{summary['expert_searches']} searches; the policy reached the ideal view in "
-                 f"{summary['policy_reached']} of {summary['episodes']}); wrote {summary['out']} in "
-                 f"{summary['wall_time_s']} s")
-        return 0
-    if args.recovery:
-        if args.ros or args.bags:
-            raise HvpError("--recovery runs in-process and writes HDF5 only (no --ros, no --bags)")
-        from .experiments.recovery import collect_recovery
-        summary = collect_recovery(spec, args.recovery, **workers)
-        if args.json:
-            print_json(summary)
-        else:
-            say_retried(summary)
-            info(f"{summary['written']} recovery demonstrations of {summary['episodes']} episodes "
-                 f"({summary['policy_solved_before_takeover']} solved by the policy before the takeover); "
-                 f"wrote {summary['out']} in {summary['wall_time_s']} s")
+            info(f"{line}; wrote {summary['out']} in {summary['wall_time_s']} s")
         return 0
     if args.ros:
         if args.disturbance != "none" or args.noise or args.goal_depth:

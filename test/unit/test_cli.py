@@ -95,3 +95,14 @@ def test_ctrl_c_ends_a_long_command_without_a_traceback_and_keeps_finished_files
     assert proc.returncode == 130, err[-2000:]
     assert "Traceback" not in err and "interrupted" in err
     assert len(load_dataset(out)) >= 1
+
+
+@pytest.mark.parametrize("flag", ["--dagger", "--recovery"])
+def test_collect_with_the_policy_driving_refuses_bags_and_ros(flag, tmp_path, capsys):
+    def refused(args, why):
+        assert main(["collect", *args, "--episodes", "1", "--out", str(tmp_path)]) == 1
+        assert why in capsys.readouterr().err
+    for extra in ("--bags", "--ros"):
+        refused([flag, "models/act_pepper.pt", extra], f"{flag} runs in-process and writes HDF5 only")
+    refused(["--dagger", "a.pt", "--recovery", "b.pt"], "choose one of --recovery and --dagger")
+    assert not any(tmp_path.iterdir())  # nothing written
