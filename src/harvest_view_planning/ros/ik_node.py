@@ -18,8 +18,12 @@ stops start-up with a message naming the missing frame.
 Actions run back to back in time: one that arrives while the queued motion is under way starts
 where and when that motion ends, so a stream of actions integrates exactly and a burst cannot
 make the camera faster than the limits; one that would wait more than ``queue/max_queue_s`` is
-refused as dropped. Every ViewAction received gets an IkStatus (the subscriber queue is
-unbounded, so none is lost silently). Refusals are logged once per reason, then counted.
+refused as dropped. joint_states are checked against the queued motion: an arm behind it on
+its path and moving as planned (a trajectory that reached the controller late) shifts the queue
+later, up to ``queue/max_lag_s``; one that left it (stopped, moved by someone else, a reset)
+drops the queue, and the next action starts from the measured pose (logged). Every ViewAction
+received gets an IkStatus (the subscriber queue is unbounded, so none is lost silently).
+Refusals are logged once per reason, then counted.
 """
 from __future__ import annotations
 
