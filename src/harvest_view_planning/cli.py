@@ -160,7 +160,7 @@ def cmd_collect(args) -> int:
     if args.dagger or args.recovery:
         name = "--dagger" if args.dagger else "--recovery"
         if args.ros or args.bags:
-            raise HvpError(f"{name} runs in-process and writes HDF5 only (no --ros, no --bags)")
+            raise HvpError(f"{name} runs its episodes here or on --workers and writes HDF5 only (no --ros, no --bags)")
         if args.dagger:
             from .experiments.dagger import collect_dagger
             summary = collect_dagger(spec, args.dagger, **workers)

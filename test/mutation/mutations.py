@@ -34,6 +34,12 @@ MUTATIONS = [
     Mutation("lag_shift_off", "an arm running a late trajectory counts as stopped: the queue is dropped, the composed pose lost",
              ((MOTION, "        if lag is not None:\n", "        if False:\n"),),
              (f"{T_MOTION}::test_an_arm_running_a_late_trajectory_shifts_the_plan_and_keeps_the_composed_end",)),
+    Mutation("lag_velocity_unchecked", "a stopped or braking arm on the path read as a late one: the queue shifted, "
+             "the stopped arm then given less time than planned for the rest",
+             ((MOTION, "            if np.any(np.abs(velocities - v) > self.VELOCITY_TOLERANCE * np.abs(v) + self.REST_RAD_S):\n"
+                       "                continue\n", "            pass\n"),),
+             (f"{T_MOTION}::test_a_braking_arm_is_stopped_not_late",
+              f"{T_MOTION}::test_a_path_that_doubles_back_is_matched_on_the_leg_the_arm_is_on")),
     Mutation("clamp_off", "the command's speed is never clamped",
              ((MOTION, "scale = _speed_scale(v, w, lim)", "scale = 1.0"),),
              (f"{T_MOTION}::test_overspeed_is_clamped_keeping_the_direction",)),

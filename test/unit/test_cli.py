@@ -103,6 +103,6 @@ def test_collect_with_the_policy_driving_refuses_bags_and_ros(flag, tmp_path, ca
         assert main(["collect", *args, "--episodes", "1", "--out", str(tmp_path)]) == 1
         assert why in capsys.readouterr().err
     for extra in ("--bags", "--ros"):
-        refused([flag, "models/act_pepper.pt", extra], f"{flag} runs in-process and writes HDF5 only")
+        refused([flag, "models/act_pepper.pt", extra], f"{flag} runs its episodes here or on --workers and writes HDF5 only")
     refused(["--dagger", "a.pt", "--recovery", "b.pt"], "choose one of --recovery and --dagger")
     assert not any(tmp_path.iterdir())  # nothing written

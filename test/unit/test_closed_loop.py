@@ -148,6 +148,14 @@ def test_dart_noise_moves_the_camera_off_the_label_and_is_seeded(sim):
     assert np.all(np.linalg.norm(lab[:, :3], axis=1) <= 0.1 + 1e-9)  # labels obey the speed limit
 
 
+def test_hvp_collect_noise_records_each_episodes_noise_scale(tmp_path):
+    from harvest_view_planning.episodes.dataset import load_dataset
+    from harvest_view_planning.experiments.collect import CollectSpec, collect
+    collect(CollectSpec(episodes=1, seed=0, crop="pepper", noise=1.5, goal_depth=0.3, out=tmp_path), progress=False)
+    (ep,) = load_dataset(tmp_path)
+    assert ep.metadata["dart_noise"] == 1.5 and 0 < ep.metadata["dart_episode_scale"] <= 1.5
+
+
 def test_deeper_goals_end_further_inside_the_ideal_region(sim):
     seed, cfg = 3, SceneConfig(crop="pepper", occlusion="heavy")
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))

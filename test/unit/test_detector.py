@@ -203,3 +203,17 @@ def test_hvp_detect_image_json(tmp_path, capsys):
     assert (tmp_path / "annotated.png").is_file()
     assert main(["detect", "image", str(tmp_path / "missing.png")]) == 1
     assert "no image file" in capsys.readouterr().err
+
+
+def test_examples_are_one_episode_per_crop_in_turn_or_the_first_ones():
+    """Only these episodes carry their images back from the workers (examples.png)."""
+    from harvest_view_planning.detector.confidence import example_seeds
+    from harvest_view_planning.experiments.evaluate import EvalSpec
+    plan = EvalSpec(planner="expert", scenes=27, crop="all").scene_plan
+    seeds = example_seeds(plan, 27, 6, one_per_crop=True)
+    crops = {plan.episode(i)[0]: plan.episode(i)[1].crop for i in range(27)}
+    assert len(seeds) == 6 and len({crops[s] for s in seeds}) == 6
+    firsts = [s for i, s in enumerate(crops) if crops[s] not in [crops[t] for t in list(crops)[:i]]]
+    assert seeds == firsts[:6]
+    one = EvalSpec(planner="expert", scenes=10, crop="pepper").scene_plan
+    assert example_seeds(one, 10, 3, one_per_crop=False) == [one.episode(i)[0] for i in range(3)]

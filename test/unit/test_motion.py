@@ -384,3 +384,43 @@ def test_an_arm_late_to_start_starts_as_from_rest(executor):
     assert np.any(queue.expected(0.09 + lead + 0.01) != HOME)
     assert queue.lag_s == pytest.approx(0.09)
     np.testing.assert_allclose(queue._end_pose, end_pose)
+
+
+def test_a_braking_arm_is_stopped_not_late(executor):
+    """Stopped on the path with a little velocity left (a driver's filtered velocities, a
+    protective stop braking): not moving as the plan moves there, so the queue is dropped, never
+    shifted (a shift would give the stopped arm less time than planned for the rest)."""
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    for now in (0.0, 0.05, 0.1):
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+    braking = queue.velocity(0.15) * 0.0
+    braking[np.argmax(np.abs(queue.velocity(0.15)))] = 0.02 * np.sign(queue.velocity(0.15)).max()
+    assert "left the queued motion" in queue.check_tracking(queue.expected(0.15), 0.2, braking, now_s=0.2)
+
+
+def test_a_path_that_doubles_back_is_matched_on_the_leg_the_arm_is_on(executor):
+    """Forward then back: an arm late on the forward leg is near a point of the return leg
+    too; the match must move as the arm moves (forward), never the return leg's."""
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME))  # forward 0.05-0.15 s
+    queue.submit(cmd([0, 0, -0.1, 0, 0, 0]), 0.05, HOME, fk(HOME))  # back 0.15-0.25 s
+    # The arm 0.11875 s late on the forward leg (between two points of the 2.5 ms look-back grid),
+    # where the plan returns 0.02 s ago (on the grid: the closer point by position alone).
+    t_arm, stamp = 0.100625, 0.219375
+    forward = queue.velocity(t_arm)
+    np.testing.assert_allclose(queue.expected(stamp - 0.02), queue.expected(t_arm), atol=queue.config.max_tracking_error_rad)
+    assert np.dot(forward, queue.velocity(stamp - 0.02)) < 0  # the return leg there runs the other way
+    assert queue.check_tracking(queue.expected(t_arm), stamp, forward, now_s=stamp) == ""
+    assert queue.lag_s == pytest.approx(0.11875, abs=0.0015)
+
+
+def test_the_lag_budget_is_per_motion_from_rest(executor):
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    assert queue.check_tracking(HOME, 0.08, np.zeros(6), now_s=0.09) == "" and queue.lag_s > 0
+    later = 5.0  # the motion long over: the next one starts from rest with the whole budget
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, fk(HOME)).success
+    assert queue.lag_s == 0.0

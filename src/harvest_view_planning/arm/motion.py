@@ -357,8 +357,9 @@ class MotionQueue:
                        now_s: float | None = None) -> str:
         """Drop the queue if ``joints`` (measured at ``stamp_s``) are off the plan; returns the
         reason when it did, '' otherwise. With the measured ``velocities``, an arm on the planned
-        path but behind it (moving where the plan moves, at rest where it holds) shifts the
-        queue later instead (``max_lag_s`` in all); at rest, so that its motion starts no sooner
+        path but behind it (each joint moving as the plan moves it there, within
+        ``VELOCITY_TOLERANCE``; at rest where it holds) shifts the queue later instead
+        (``max_lag_s`` in all); at rest, so that its motion starts no sooner
         than ``start_lead_s`` after ``now_s``, as a motion from rest would."""
         want = self.expected(stamp_s)
         if want is None or not self._points:
@@ -380,30 +381,37 @@ class MotionQueue:
 
     #: joints slower than this (rad/s) are at rest, for telling a late arm from a stopped one
     REST_RAD_S = 0.01
+    #: a late arm moves as the plan moves where it is: each joint within this fraction of the
+    #: planned velocity (plus REST_RAD_S), in the same direction
+    VELOCITY_TOLERANCE = 0.3
 
     def _lag_behind(self, joints: np.ndarray, stamp_s: float, velocities: np.ndarray | None, now_s: float,
                     resolution_s: float = 0.0025) -> float | None:
         """How far to shift the plan later for an arm that is on its path but late, or None
-        when it is not (off the path, at rest where the plan moves: stopped, velocities
-        unknown, or more than what is left of ``max_lag_s`` behind). The match is the closest
-        plan point in the look back (of equally close ones the latest)."""
+        when it is not (off the path, not moving as the plan moves where it would be: stopped,
+        braking, on another leg of a path that doubles back; velocities unknown; or more than
+        what is left of ``max_lag_s`` behind). The match is the closest plan point in the look
+        back that also moves as the arm moves (of equally close ones the latest)."""
         budget = self.config.max_lag_s - self.lag_s
         if velocities is None or budget <= 0:
             return None
-        best, best_err = None, np.inf
+        velocities = np.asarray(velocities, float)
+        tol = self.config.max_tracking_error_rad
+        best, best_err, planned = None, np.inf, None
         for lag in np.arange(resolution_s, budget + 1e-12, resolution_s):
             want = self.expected(stamp_s - lag)
             if want is None:
                 break
             err = float(np.max(np.abs(joints - want)))
-            if err < best_err - 1e-12:
-                best, best_err = float(lag), err
-        if best is None or best_err > self.config.max_tracking_error_rad:
+            if err > tol or err >= best_err - 1e-12:
+                continue
+            v = self.velocity(stamp_s - lag)
+            if np.any(np.abs(velocities - v) > self.VELOCITY_TOLERANCE * np.abs(v) + self.REST_RAD_S):
+                continue
+            best, best_err, planned = float(lag), err, v
+        if best is None:
             return None
-        at_rest = float(np.max(np.abs(velocities))) < self.REST_RAD_S
-        plan_at_rest = float(np.max(np.abs(self.velocity(stamp_s - best)))) < self.REST_RAD_S
-        if at_rest != plan_at_rest:
-            return None  # stopped on the path (or moving through a hold): not a late trajectory
+        at_rest = float(np.max(np.abs(planned))) < self.REST_RAD_S
         if at_rest:  # its motion has not started: it starts as one from rest would
             starts = min((t for (t, q), (t1, q1) in zip(self._points[:-1], self._points[1:])
                           if t >= stamp_s - best and np.any(q1 != q)), default=None)
@@ -438,6 +446,7 @@ class MotionQueue:
         if not plan.success:
             return plan
         if not self.busy(now_s):  # from rest: hold until the start
+            self.lag_s = 0.0
             self._points = [(now_s, start_q.copy())] + ([(start_s, start_q.copy())] if start_s > now_s else [])
         elif start_s > self.end_s:  # arrived after (or just before) the end: hold until the start
             self._points.append((start_s, start_q.copy()))

@@ -74,8 +74,9 @@ class ConfidenceHook:
     worker loads the detector once; an episode gives its row (evaluate's columns and the
     confidence ones) and its two views (for examples.png)."""
 
-    def __init__(self, spec: ConfidenceSpec):
+    def __init__(self, spec: ConfidenceSpec, shot_seeds=()):
         self.spec = spec
+        self.shot_seeds = set(shot_seeds)  # the episodes examples.png shows: only theirs carry the images back
         self.results: list[dict] = []
 
     def open(self):
@@ -96,10 +97,24 @@ class ConfidenceHook:
             row[f"{which}_confidence"] = v["confidence"]
             row[f"{which}_iou"] = round(v["iou"], 4)
             row[f"{which}_detections"] = len(v["detections"])
-        return {"row": row, "views": views}
+        return {"row": row, "views": views if int(row["seed"]) in self.shot_seeds else None}
 
     def gather(self, results: list) -> None:
         self.results = results
+
+
+def example_seeds(plan, scenes: int, examples: int, one_per_crop: bool) -> list[int]:
+    """The scene seeds examples.png shows: the first ``examples`` episodes, or with crops in
+    turn the first episode of each crop (up to ``examples``)."""
+    seeds, crops = [], set()
+    for i in range(scenes):
+        seed, scene, _ = plan.episode(i)
+        if len(seeds) >= examples:
+            break
+        if not one_per_crop or scene.crop not in crops:
+            seeds.append(int(seed))
+            crops.add(scene.crop)
+    return seeds
 
 
 def run_confidence(spec: ConfidenceSpec, progress: bool = True, workers: int = 1, address: str | None = None) -> dict:
@@ -113,15 +128,10 @@ def run_confidence(spec: ConfidenceSpec, progress: bool = True, workers: int = 1
     eval_spec = EvalSpec(planner=spec.planner, checkpoint=checkpoint, scenes=spec.scenes, seed=spec.seed,
                          crop=spec.crop, occlusion=spec.occlusion, density=spec.density, max_steps=spec.max_steps,
                          training_seeds=seeds)
-    hook = ConfidenceHook(spec)
+    hook = ConfidenceHook(spec, example_seeds(eval_spec.scene_plan, spec.scenes, spec.examples, spec.crop == "all"))
     evaluation = evaluate(eval_spec, progress=progress, hook=hook, workers=workers, address=address)
-    rows, shots = [], []
-    for result in hook.results:
-        row = result["row"]
-        rows.append(row)
-        # One episode per crop when crops alternate, else the first ones.
-        if len(shots) < spec.examples and (spec.crop != "all" or row["crop"] not in {s[0]["crop"] for s in shots}):
-            shots.append((row, result["views"]))
+    rows = [r["row"] for r in hook.results]
+    shots = [(r["row"], r["views"]) for r in hook.results if r["views"] is not None]
     summary = {"planner": spec.planner, "checkpoint": checkpoint, "detector": str(detector.path),
                "episodes": len(rows), "success_rate": evaluation["success_rate"],
                "min_score": spec.min_score, "match_iou": MATCH_IOU, "detected_at": DETECTED_AT,

@@ -127,7 +127,7 @@ class CollectJob:
                         wrap_viewpoint=True, extra_metadata=extra)
         if noisy is None:
             return ep, None
-        ep.metadata["dart_episode_scale"] = noisy.episode_scale
+        ep.metadata["dart_episode_scale"] = noisy.noise.episode_scale
         return ep, noisy.episode_labels(ep.length)
 
     def close(self, state) -> None:

@@ -163,7 +163,7 @@ class DaggerJob:
         if keep >= 2:
             if keep < ep.length:
                 ep = ep.rows(slice(0, keep), steps=keep - 1, truncated_unlabelled=True)
-            ep.metadata["dagger_episode_scale"] = labeller.episode_scale
+            ep.metadata["dagger_episode_scale"] = labeller.noise.episode_scale
             # training keeps successful episodes, and these: every labelled state is a
             # demonstration of what to do from it, whatever the policy then did
             ep.metadata["expert_labels_every_step"] = True

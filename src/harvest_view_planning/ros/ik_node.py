@@ -101,9 +101,10 @@ class IkNode:
         self.tf_buffer = tf_buffer
         self.log = ReasonLog(config.log_period_s)
         self._lock = threading.Lock()
-        self._joints: np.ndarray | None = None
-        self._joints_stamp_s = 0.0
-        self._joint_velocities = None
+        # The last joint_states as one tuple (positions, stamp s, velocities or None), replaced
+        # whole: a reader never pairs one message's positions with another's velocities, and
+        # the callback never waits for a lock (stale joints would hide a stopped arm).
+        self._measured: tuple[np.ndarray, float, np.ndarray | None] | None = None
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
         # One IkStatus per action, bursts included: room for a second of them at 1 kHz.
         self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=1000)
@@ -125,8 +126,11 @@ class IkNode:
         if not np.all(np.isfinite(joints)):
             self._warn("joint_states nan", f"joint_states with NaN or infinite positions ignored: {joints.tolist()}")
             return
-        self._joints, self._joints_stamp_s = joints, msg.header.stamp.to_sec()
-        self._joint_velocities = conv.arm_joint_velocities(msg)
+        self._measured = (joints, msg.header.stamp.to_sec(), conv.arm_joint_velocities(msg))
+
+    @property
+    def _joints(self) -> np.ndarray | None:
+        return None if self._measured is None else self._measured[0]
 
     def _camera_pose_from_tf(self) -> np.ndarray | None:
         try:
@@ -148,18 +152,20 @@ class IkNode:
 
     def _plan(self, cmd: ViewCommand, now: float) -> MotionPlan:
         q = self.queue
-        if self._joints is None:
+        measured = self._measured
+        if measured is None:
             return MotionPlan(False, "no joint_states yet", np.zeros(6), False, code="no_joints")
+        joints, stamp_s, velocities = measured
         if q.busy(now):
-            resync = q.check_tracking(self._joints, self._joints_stamp_s, self._joint_velocities, now_s=now)
+            resync = q.check_tracking(joints, stamp_s, velocities, now_s=now)
             if resync:
                 self._warn("resync", resync)
         if q.busy(now):
-            return q.submit(cmd, now, self._joints)  # composes onto the queued motion's end
+            return q.submit(cmd, now, joints)  # composes onto the queued motion's end
         pose = self._camera_pose_from_tf()
         if pose is None:
             return MotionPlan(False, "no camera tf yet", np.zeros(6), False, code="no_tf")
-        return q.submit(cmd, now, self._joints, pose)
+        return q.submit(cmd, now, joints, pose)
 
     def _await_clock(self, stamp_s: float) -> None:
         """Wait until this node's clock reaches ``stamp_s`` if that is at most ``await_clock_s``
