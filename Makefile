@@ -81,18 +81,20 @@ bench-scaling: setup
 mutation: setup
 	./env.sh python test/mutation/run.py
 
-# Remake models/act_pepper.pt (about 80 minutes on 2 CPU cores, one thread): 400 expert
-# demonstrations with DART noise and deeper goals, half of them on plants that move (~11 min each
-# when the machine is not shared), 8000 training steps (49 min measured on a shared machine), then
-# the stop rule chosen on the val split (hvp tune-stop --checkpoint runs/train_grid/policy_last.pt
-# --scenes 100) set in the checkpoint (weights unchanged). Deterministic for a given machine and
-# library versions.
+# Remake models/act_pepper.pt (about 2 h on 2 CPU cores): 800 expert demonstrations with DART
+# noise and deeper goals, half of them on plants that move (four collections of 200, ~11-20 min
+# each on one core), 10000 training steps on torch's default two threads (35 min on an idle
+# machine), then the stop rule chosen on the val split (hvp tune-stop --checkpoint
+# runs/train_800_s1/policy_last.pt --scenes 100) set in the checkpoint (weights unchanged).
+# Deterministic for a given machine, thread count and library versions.
 model: setup
 	./env.sh hvp collect --episodes 200 --seed 0 --crop pepper --noise 1.5 --goal-depth 0.3 --out data/pepper_dart200
 	./env.sh hvp collect --episodes 200 --seed 200 --crop pepper --noise 1.5 --goal-depth 0.3 --disturbance sway+offset --out data/pepper_dart_moving200
-	OMP_NUM_THREADS=1 ./env.sh hvp train --data data/pepper_dart200 --data data/pepper_dart_moving200 --config config/experiments/act_closed_loop_grid.yaml --out runs/train_grid --seed 0
-	./env.sh scripts/ship_checkpoint runs/train_grid/policy_last.pt models/act_pepper.pt done_threshold=0.8 done_patience=3 done_max_twist=0.0
-	cp runs/train_grid/metrics.json models/act_pepper.metrics.json
+	./env.sh hvp collect --episodes 200 --seed 600 --crop pepper --noise 1.5 --goal-depth 0.3 --out data/pepper_dart_s600
+	./env.sh hvp collect --episodes 200 --seed 800 --crop pepper --noise 1.5 --goal-depth 0.3 --disturbance sway+offset --out data/pepper_dart_moving_s800
+	OMP_NUM_THREADS=2 ./env.sh hvp train --data data/pepper_dart200 --data data/pepper_dart_moving200 --data data/pepper_dart_s600 --data data/pepper_dart_moving_s800 --config config/experiments/act_800.yaml --out runs/train_800_s1 --seed 1
+	./env.sh scripts/ship_checkpoint runs/train_800_s1/policy_last.pt models/act_pepper.pt done_threshold=0.8 done_patience=4 done_max_twist=0.0
+	cp runs/train_800_s1/metrics.json models/act_pepper.metrics.json
 
 clean:
 	rm -rf $(WS) $(STAMP) out

@@ -16,6 +16,7 @@ max_depth_m: 3.0              # depth is clipped to [0, max_depth_m] and scaled 
 
 # --- Network: a ResNet-18 layout (BasicBlock, [2, 2, 2, 2]) of base width backbone_width
 backbone_width: 16            # torchvision's resnet18 is 64 (11 M parameters, 44 MB)
+backbone_stride: 32           # 32 (ResNet's: a 3x4 map of 96x128 images) or 16 (layer4 keeps the size: 6x8)
 hidden_dim: 128               # transformer width
 n_heads: 4
 n_encoder_layers: 2           # transformer encoder over [z, dp, image tokens]

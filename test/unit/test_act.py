@@ -173,6 +173,23 @@ def test_every_decoder_layer_is_used():
     assert not torch.allclose(before, after)
 
 
+@pytest.mark.parametrize("height, width", [(96, 128), (48, 64), (50, 70)])
+def test_a_stride_16_backbone_gives_four_times_the_image_tokens(height, width):
+    from harvest_view_planning.act.model import ResNetBackbone, feature_map_size
+    for stride in (32, 16):
+        fmap = ResNetBackbone(4, 4, stride).eval()(torch.rand(1, 4, height, width))
+        assert tuple(fmap.shape[-2:]) == feature_map_size(height, width, stride)
+    h32, w32 = feature_map_size(96, 128, 32)
+    assert (h32, w32) == (3, 4) and feature_map_size(96, 128, 16) == (2 * h32, 2 * w32)
+    model = ACT(tiny(backbone_stride=16, done_head=True, done_head_input="grid", image_height=height,
+                     image_width=width)).eval()
+    with torch.no_grad():
+        pred, done = model.forward_inference_with_done(torch.rand(2, 4, height, width), torch.zeros(2, 6))
+    assert pred.shape == (2, 5, 6) and done.shape == (2,)
+    with pytest.raises(ConfigError, match="backbone_stride"):
+        ACTConfig(backbone_stride=8)
+
+
 def test_default_model_is_a_few_mb():
     model = ACT(ACTConfig())
     n = sum(p.numel() for p in model.parameters())

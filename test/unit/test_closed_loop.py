@@ -349,17 +349,19 @@ def test_the_ablation_table_gives_the_closed_loop_gain_on_shared_scenes(tmp_path
     from harvest_view_planning.experiments.evaluate import summarise, write_results
     from harvest_view_planning.experiments.report import ablation_table, load_run
 
-    def run(name, ablation, outcomes):
+    def run(name, ablation, outcomes, stops):
         rows = [dict(seed=900000 + i, crop="pepper", success=ok, time_s=1.0 if ok else float("nan"), steps=10,
                      path_length_m=0.1, joint_travel_rad=1.0, ik_failures=0, wall_time_per_step_s=0.004,
-                     stopped=False, stopped_at_ideal=False, time_to_stop_s=float("nan"))
-                for i, ok in enumerate(outcomes)]
+                     stopped=stop, stopped_at_ideal=stop, time_to_stop_s=1.0 if stop else float("nan"))
+                for i, (ok, stop) in enumerate(zip(outcomes, stops))]
         write_results(tmp_path / name, rows, {"planner": "act", "checkpoint": "models/x.pt", "split": "val",
                                               "ablation": ablation, "temporal_ensemble": False, **summarise(rows)})
         return load_run(tmp_path / name)
-    table = ablation_table([run("live", None, [True] * 8 + [False] * 2),
-                            run("frozen", "frozen-image", [True] * 5 + [False] * 5)])
+    table = ablation_table([run("live", None, [True] * 8 + [False] * 2, [True] * 7 + [False] * 3),
+                            run("frozen", "frozen-image", [True] * 5 + [False] * 5, [True] + [False] * 9)])
     assert "+30 points (10 scenes)" in table and "8/10 = 80%" in table and "5/10 = 50%" in table
+    row = table.splitlines()[-1].split("|")
+    assert row[-2].strip() == "+60 points (10 scenes)"  # stopped at ideal: 7 live, 1 frozen
 
 
 def test_with_a_twist_bound_the_done_head_stops_only_a_policy_that_wants_to_hold():

@@ -47,6 +47,7 @@ class ACTConfig:
 
     # Network
     backbone_width: int = 16  # base width of the ResNet-18 layout (torchvision: 64)
+    backbone_stride: int = 32  # 32 (ResNet's) or 16: layer4 keeps the size, 4x the image tokens
     hidden_dim: int = 128
     n_heads: int = 4
     n_encoder_layers: int = 2
@@ -115,6 +116,7 @@ class ACTConfig:
                              ("done_patience", 1, 10000), ("augment_shift_px", 0, 64)):
             v = getattr(self, name)
             require(_is_int(v) and lo <= v <= hi, f"act.{name} must be an integer in {lo}..{hi}, got {v!r}")
+        require(self.backbone_stride in (16, 32), f"act.backbone_stride must be 16 or 32, got {self.backbone_stride!r}")
         require(self.image_channels == 4,
                f"act.image_channels must be 4 (RGB + depth, the dataset's layout), got {self.image_channels!r}")
         require(self.hidden_dim % self.n_heads == 0,

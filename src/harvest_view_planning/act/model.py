@@ -51,24 +51,28 @@ def sine_positions_2d(height: int, width: int, dim: int, temperature: float = 10
 
 
 # --------------------------------------------------------------------------- backbone
-def feature_map_size(height: int, width: int) -> tuple[int, int]:
-    """(h, w) of :class:`ResNetBackbone`'s output for an input of ``height`` x ``width``."""
+def feature_map_size(height: int, width: int, stride: int = 32) -> tuple[int, int]:
+    """(h, w) of :class:`ResNetBackbone`'s output (total ``stride`` 32 or 16) for an input of
+    ``height`` x ``width``."""
     def down(n: int, k: int, s: int, p: int) -> int:
         return (n + 2 * p - k) // s + 1
     out = []
     for n in (height, width):
         n = down(down(n, 7, 2, 3), 3, 2, 1)  # stem conv, max pool
-        for _ in range(3):  # layer2..4, 3x3 stride 2 (the 1x1 shortcut gives the same size)
-            n = down(n, 3, 2, 1)
+        for _ in range(3 if stride == 32 else 2):  # layer2..4 (layer4 keeps the size at 16), 3x3 stride 2
+            n = down(n, 3, 2, 1)  # (the 1x1 shortcut gives the same size)
         out.append(n)
     return out[0], out[1]
 
 
 class ResNetBackbone(nn.Module):
     """ResNet-18 layout (BasicBlock x [2, 2, 2, 2], widths w, 2w, 4w, 8w), stride 32, no pooling
-    head. ``width=64`` is torchvision's resnet18 trunk."""
+    head. ``width=64`` is torchvision's resnet18 trunk. ``stride=16``: layer4 keeps its input's
+    size, so the map has four times the cells (6 x 8 instead of 3 x 4 for 96 x 128 images)."""
 
-    def __init__(self, in_channels: int = 4, width: int = 16):
+    def __init__(self, in_channels: int = 4, width: int = 16, stride: int = 32):
+        if stride not in (16, 32):
+            raise ValueError(f"backbone stride must be 16 or 32, got {stride!r}")
         super().__init__()
         self.conv1 = nn.Conv2d(in_channels, width, kernel_size=7, stride=2, padding=3, bias=False)
         self.bn1 = nn.BatchNorm2d(width)
@@ -78,7 +82,7 @@ class ResNetBackbone(nn.Module):
         self.layer1 = self._make_layer(width, 2, stride=1)
         self.layer2 = self._make_layer(2 * width, 2, stride=2)
         self.layer3 = self._make_layer(4 * width, 2, stride=2)
-        self.layer4 = self._make_layer(8 * width, 2, stride=2)
+        self.layer4 = self._make_layer(8 * width, 2, stride=2 if stride == 32 else 1)
         self.out_channels = 8 * width
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
@@ -212,7 +216,7 @@ class ACT(nn.Module):
         self.vae_latent_proj = nn.Linear(d, 2 * c.latent_dim)
         self.register_buffer("vae_pos", sine_positions_1d(c.chunk_size + 2, d)[None], persistent=False)  # (1, k+2, D)
         # Decoder
-        self.backbone = ResNetBackbone(c.image_channels, c.backbone_width)
+        self.backbone = ResNetBackbone(c.image_channels, c.backbone_width, c.backbone_stride)
         self.image_proj = nn.Conv2d(self.backbone.out_channels, d, kernel_size=1)
         self.state_proj = nn.Linear(STATE_DIM, d)
         self.latent_proj = nn.Linear(c.latent_dim, d)
@@ -223,7 +227,7 @@ class ACT(nn.Module):
         self.head = nn.Sequential(nn.Linear(d, d), nn.ReLU(inplace=True), nn.Linear(d, ACTION_DIM))
         # P(ideal view) from the image features only (no z, no Δp): what the image shows, pooled
         # over the map or cell by cell (done_head_input)
-        self.feature_size = feature_map_size(c.image_height, c.image_width)
+        self.feature_size = feature_map_size(c.image_height, c.image_width, c.backbone_stride)
         done_in = self.backbone.out_channels * (1 if c.done_head_input == "pool" else
                                                 self.feature_size[0] * self.feature_size[1])
         self.done_head = (nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))

@@ -365,6 +365,18 @@ def plot_crops(runs: dict[str, EvalRun], path: Path) -> Path:
     return _save(fig, path)
 
 
+def _gain(live: EvalRun | None, frozen: EvalRun | None, column: str) -> str:
+    """Live minus frozen-first-frame share of ``column`` over the scenes both runs share."""
+    if not (live and frozen):
+        return "n/a"
+    a = {r["seed"]: bool(r[column]) for r in live.rows}
+    b = {r["seed"]: bool(r[column]) for r in frozen.rows}
+    shared = sorted(set(a) & set(b))
+    if not shared:
+        return "n/a"
+    return f"{100 * (sum(a[x] for x in shared) - sum(b[x] for x in shared)) / len(shared):+.0f} points ({len(shared)} scenes)"
+
+
 def ablation_table(runs: list[EvalRun]) -> str:
     """One row per policy (checkpoint, how it acts) and scene set: success with the live stream
     and under each ablation, and the closed-loop gain (live minus frozen first frame), computed
@@ -377,8 +389,9 @@ def ablation_table(runs: list[EvalRun]) -> str:
                s.get("disturbance", "none"))
         groups.setdefault(key, {})[s.get("ablation") or "live"] = run
     modes = ("live", "frozen-image", "blank-image", "zero-dp")
-    lines = ["| policy | scenes | " + " | ".join(modes) + " | closed-loop gain (live − frozen) | stopped at ideal (live) |",
-             "| --- | --- | " + " | ".join("---" for _ in modes) + " | ---: | --- |"]
+    lines = ["| policy | scenes | " + " | ".join(modes) + " | closed-loop gain (live − frozen) | stopped at ideal (live) "
+             "| stopped at ideal (frozen) | closed-loop gain, stopped at ideal |",
+             "| --- | --- | " + " | ".join("---" for _ in modes) + " | ---: | --- | --- | ---: |"]
     for (_, _, split, _), by_mode in groups.items():
         any_run = next(iter(by_mode.values()))
         name = run_label(any_run).removesuffix(f", {any_run.summary.get('ablation')}")
@@ -387,18 +400,13 @@ def ablation_table(runs: list[EvalRun]) -> str:
             r = by_mode.get(mode)
             cells.append("" if r is None else f"{r.summary['successes']}/{r.summary['episodes']} = "
                                               f"{r.summary['success_rate']:.0%}")
-        gain = "n/a"
         live, frozen = by_mode.get("live"), by_mode.get("frozen-image")
-        if live and frozen:
-            a = {r["seed"]: r["success"] for r in live.rows}
-            b = {r["seed"]: r["success"] for r in frozen.rows}
-            shared = sorted(set(a) & set(b))
-            if shared:
-                gain = f"{100 * (sum(a[x] for x in shared) - sum(b[x] for x in shared)) / len(shared):+.0f} points " \
-                       f"({len(shared)} scenes)"
+        gain, stop_gain = _gain(live, frozen, "success"), _gain(live, frozen, "stopped_at_ideal")
         counts = sorted({r.summary["episodes"] for r in by_mode.values()})
         stopped = _stopped(live.summary) if live else ""
-        lines.append(f"| {name} | {split}, {'/'.join(map(str, counts))} | " + " | ".join(cells) + f" | {gain} | {stopped} |")
+        stopped_frozen = _stopped(frozen.summary) if frozen else ""
+        lines.append(f"| {name} | {split}, {'/'.join(map(str, counts))} | " + " | ".join(cells)
+                     + f" | {gain} | {stopped} | {stopped_frozen} | {stop_gain} |")
     return "\n".join(lines) + "\n"
 
 
@@ -449,8 +457,10 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
                   "(`hvp evaluate --ablate`): *frozen-image* repeats the episode's first frame (Δp live), "
                   "*blank-image* gives a grey image and 0.3 m depth, *zero-dp* forces the pose change to zero. "
                   "The closed-loop gain is success with the live stream minus success with the frozen first frame, "
-                  "over the scenes both runs share: near zero means the policy plans from its first frame and does "
-                  "not use the stream.\n\n", ablation_table(loaded_ab), "\nMade by:\n\n", commands(loaded_ab)]
+                  "over the scenes both runs share: near zero means the policy plans its motion from its first frame "
+                  "and does not use the stream to move. The last column is the same difference for *stopped at "
+                  "ideal* (the planner's own stop, in an ideal view: what ends an episode on a real arm); it shows "
+                  "whether the policy reads from the stream when it is done.\n\n", ablation_table(loaded_ab), "\nMade by:\n\n", commands(loaded_ab)]
     if curve:
         points = []
         for folder in curve:
