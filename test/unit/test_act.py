@@ -213,6 +213,40 @@ def test_loss_on_a_hand_computed_case():
     assert zero["loss"] == 0.0
 
 
+def test_the_visible_fraction_loss_is_a_soft_cross_entropy_over_known_fractions():
+    pred, target, is_pad = torch.zeros(3, 1, 2), torch.zeros(3, 1, 2), torch.zeros(3, 1, dtype=torch.bool)
+    z = torch.zeros(3, 2)
+    logit = torch.tensor([0.0, 2.0, 5.0])
+    seen = torch.tensor([0.5, 0.9, float("nan")])  # the third sample's fraction is unknown
+    loss, parts = act_loss(pred, target, is_pad, z, z, 10.0, visible_logit=logit, visible_target=seen,
+                           visible_weight=2.0)
+    def soft(x, y):  # -(y log s(x) + (1 - y) log(1 - s(x)))
+        sx = 1 / (1 + math.exp(-x))
+        return -(y * math.log(sx) + (1 - y) * math.log(1 - sx))
+    expected = (soft(0.0, 0.5) + soft(2.0, 0.9)) / 2
+    assert parts["visible"] == pytest.approx(expected, rel=1e-5) and float(loss) == pytest.approx(2 * expected, rel=1e-5)
+
+
+def test_a_visible_fraction_head_trains_on_the_datasets_fractions_and_stays_out_of_inference(tmp_path):
+    episodes = load_dataset(write_dataset(tmp_path, [4, 6]))
+    cfg = tiny(visible_weight=1.0, done_head=True)
+    data = ChunkDataset(episodes, cfg)
+    np.testing.assert_allclose(data.visible[:4], np.linspace(0.2, 1.0, 4), rtol=1e-6)
+    torch.manual_seed(0)
+    stats = compute_stats(np.concatenate([e.delta_pose for e in episodes]), np.concatenate([e.action for e in episodes]))
+    policy = ACTPolicy(cfg, stats)
+    loss, parts = policy(data.batch(np.arange(len(data))))
+    assert "visible" in parts and parts["loss"] > parts["l1"]
+    loss.backward()
+    assert policy.model.visible_head[0].weight.grad.abs().sum() > 0  # the head is trained ...
+    plain = ACTPolicy(tiny(done_head=True), stats)
+    plain.model.load_state_dict({k: v for k, v in policy.model.state_dict().items() if not k.startswith("visible_head.")})
+    image, dp = data.batch(np.arange(2))["image"], torch.zeros(2, 6)
+    policy.eval(), plain.eval()
+    for a, b in zip(policy.predict_with_done(image, dp), plain.predict_with_done(image, dp)):
+        torch.testing.assert_close(a, b)  # ... and changes nothing the planner sees
+
+
 def test_policy_loss_ignores_padded_targets_and_sums_its_parts(tiny_policy, tmp_path):
     data = ChunkDataset(load_dataset(write_dataset(tmp_path, [3, 4])), tiny_policy.config)
     batch = data.batch(np.arange(len(data)))

@@ -75,6 +75,10 @@ class ACTConfig:
     # What the done head reads: "pool" (the backbone map averaged over the image: what is there) or
     # "grid" (the whole map, cell by cell: also where, e.g. a leaf edge over the fruit at the centre)
     done_head_input: str = "pool"
+    # > 0: an auxiliary head regresses the target's visible fraction (ground truth, training only)
+    # from the same image features as the done head, with this weight on its soft cross-entropy:
+    # a graded signal near the ideal view's 0.95 that a binary label lacks. Not used at inference.
+    visible_weight: float = 0.0
     # False: DAgger episodes (hvp collect --dagger: the policy's own states, labelled by the
     # expert) train the done head only, on what the image shows in the states the policy reaches;
     # their action labels are masked out, so the motion is learnt from demonstrations alone
@@ -126,7 +130,7 @@ class ACTConfig:
         for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose", "dagger_action_labels"):
             require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
-                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "done_weight", "done_threshold", "done_min_visible", "done_max_twist",
+                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "done_weight", "done_threshold", "done_min_visible", "done_max_twist", "visible_weight",
                      "delta_pose_dropout", "delta_pose_noise", "augment_colour", "augment_depth_noise_m"):
             require(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
         require(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
@@ -141,6 +145,7 @@ class ACTConfig:
         require(self.stop_threshold >= 0, f"act.stop_threshold must be >= 0, got {self.stop_threshold!r}")
         require(0 < self.refusal_backoff <= 1, f"act.refusal_backoff must be in (0, 1], got {self.refusal_backoff!r}")
         require(self.done_weight >= 0, f"act.done_weight must be >= 0, got {self.done_weight!r}")
+        require(self.visible_weight >= 0, f"act.visible_weight must be >= 0, got {self.visible_weight!r}")
         require(self.done_max_twist >= 0, f"act.done_max_twist must be >= 0, got {self.done_max_twist!r}")
         require(0 <= self.done_min_visible <= 1, f"act.done_min_visible must be in [0, 1], got {self.done_min_visible!r}")
         require(self.done_head_input in ("pool", "grid"),

@@ -232,6 +232,9 @@ class ACT(nn.Module):
                                                 self.feature_size[0] * self.feature_size[1])
         self.done_head = (nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
                           if c.done_head else None)
+        # The target's visible fraction from the same features (training only: an auxiliary loss)
+        self.visible_head = (nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
+                             if c.visible_weight > 0 else None)
         # A buffer, not a cache filled lazily: a tensor first made under inference_mode could
         # not be used for training afterwards.
         self.register_buffer("image_pos", sine_positions_2d(*self.feature_size, d)[None], persistent=False)  # (1, h*w, D)
@@ -302,15 +305,24 @@ class ACT(nn.Module):
 
     def decode_with_done(self, image: Tensor, delta_pose: Tensor, z: Tensor) -> tuple[Tensor, Tensor | None]:
         """:meth:`decode` plus the done head's logit (B,), or None without a done head."""
+        return self.decode_heads(image, delta_pose, z, visible=False)[:2]
+
+    def decode_heads(self, image: Tensor, delta_pose: Tensor, z: Tensor,
+                     visible: bool = True) -> tuple[Tensor, Tensor | None, Tensor | None]:
+        """:meth:`decode_with_done` plus the visible-fraction head's logit (B,) (None without
+        one, or with ``visible`` false)."""
         b = image.shape[0]
         # Plain NCHW: a channels-last view (e.g. an HWC array's transpose) sends small convs to
         # kernels that corrupted the heap in backward (torch 2.14.1 CPU, widths 4 and 8).
         image = image.contiguous()
         fmap = self.backbone(image)  # (B, 8w, h, w)
-        done = None
-        if self.done_head is not None:
+        done = seen = None
+        if self.done_head is not None or (visible and self.visible_head is not None):
             pooled = fmap.mean(dim=(2, 3)) if self.config.done_head_input == "pool" else fmap.flatten(1)
-            done = self.done_head(pooled)[:, 0]  # (B,)
+            if self.done_head is not None:
+                done = self.done_head(pooled)[:, 0]  # (B,)
+            if visible and self.visible_head is not None:
+                seen = self.visible_head(pooled)[:, 0]  # (B,)
         feat = self.image_proj(fmap)  # (B, D, h, w)
         h, w = feat.shape[-2:]
         img_tokens = feat.flatten(2).transpose(1, 2)  # (B, h*w, D)
@@ -321,7 +333,7 @@ class ACT(nn.Module):
         memory = self.encoder(tokens, pos)  # (B, 2 + h*w, D)
         queries = self.query_pos.expand(b, -1, -1)  # (B, k, D)
         out = self.decoder(torch.zeros_like(queries), queries, memory, pos)  # (B, k, D)
-        return self.head(out), done  # (B, k, 6), (B,) or None
+        return self.head(out), done, seen  # (B, k, 6), (B,) or None, (B,) or None
 
     forward = decode  # nn.Module's call: explicit z, no mode switch
 
@@ -332,10 +344,15 @@ class ACT(nn.Module):
         Returns:
             pred (B, k, 6), mu (B, latent_dim), logvar (B, latent_dim), done logit (B,) or None.
         """
+        return self.forward_train_heads(image, delta_pose, actions, is_pad)[:4]
+
+    def forward_train_heads(self, image: Tensor, delta_pose: Tensor, actions: Tensor,
+                            is_pad: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None, Tensor | None]:
+        """:meth:`forward_train` plus the visible-fraction logit (B,) or None."""
         mu, logvar = self.encode_latent(delta_pose, actions, is_pad)
         z = mu + torch.exp(0.5 * logvar) * torch.randn_like(mu)  # (B, latent)
-        pred, done = self.decode_with_done(image, delta_pose, z)
-        return pred, mu, logvar, done
+        pred, done, seen = self.decode_heads(image, delta_pose, z)
+        return pred, mu, logvar, done, seen
 
     def forward_inference(self, image: Tensor, delta_pose: Tensor) -> Tensor:
         """Inference pass: z = 0 (the prior's mean). Returns (B, k, 6)."""

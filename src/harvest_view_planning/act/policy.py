@@ -106,7 +106,8 @@ def _check_delta_pose(delta_pose) -> np.ndarray:
 # --------------------------------------------------------------------------- loss
 def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: Tensor,
              kl_weight: float, done_logit: Tensor | None = None, done_target: Tensor | None = None,
-             done_weight: float = 0.0) -> tuple[Tensor, dict[str, float]]:
+             done_weight: float = 0.0, visible_logit: Tensor | None = None,
+             visible_target: Tensor | None = None, visible_weight: float = 0.0) -> tuple[Tensor, dict[str, float]]:
     """L1 over the real (unpadded) chunk entries + ``kl_weight`` * KL(q(z) || N(0, I)).
 
     Args:
@@ -115,7 +116,9 @@ def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: T
         mu, logvar: (B, L) posterior of z.
     Returns:
         loss (scalar tensor) and {"l1", "kl", "loss"} as floats (and "done", the done head's
-        binary cross-entropy, when ``done_logit`` is given). L1 is the mean over real entries;
+        binary cross-entropy, when ``done_logit`` is given; "visible", the visible-fraction head's
+        soft cross-entropy over the samples whose fraction is known, when ``visible_logit`` is
+        given: the target is the fraction itself, in [0, 1]). L1 is the mean over real entries;
         KL is summed over z's dimensions and averaged over the batch.
     """
     valid = (~is_pad.bool()).to(pred.dtype)[..., None]  # (B, k, 1)
@@ -128,6 +131,13 @@ def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: T
         bce = nn.functional.binary_cross_entropy_with_logits(done_logit, done_target.to(done_logit.dtype))
         loss = loss + done_weight * bce
         parts["done"] = float(bce.detach())
+    if visible_logit is not None and visible_target is not None:
+        target = visible_target.to(visible_logit.dtype)
+        known = torch.isfinite(target)  # episodes recorded without the ground truth: NaN
+        soft = nn.functional.binary_cross_entropy_with_logits(visible_logit[known], target[known], reduction="sum")
+        soft = soft / known.sum().clamp_min(1)
+        loss = loss + visible_weight * soft
+        parts["visible"] = float(soft.detach())
     parts["loss"] = float(loss.detach())
     return loss, parts
 
@@ -202,17 +212,18 @@ class ACTPolicy(nn.Module):
 
         Args:
             batch: ``image`` (B, 4, H, W), ``delta_pose`` (B, 6), ``action`` (B, k, 6),
-                ``action_is_pad`` (B, k) bool; with a done head also ``done`` (B,) (1 = the
+                ``action_is_pad`` (B, k) bool; ``visible`` (B,) (the target's visible fraction,
+                NaN where unknown) for the visible-fraction head; with a done head also ``done`` (B,) (1 = the
                 view of this sample is ideal).
         Returns:
-            loss and its parts {"loss", "l1", "kl"} (and "done").
+            loss and its parts {"loss", "l1", "kl"} (and "done", "visible").
         """
         dp = self._norm_delta_pose(self._delta_pose_input(batch["delta_pose"]))  # (B, 6)
         target = self._norm_action(batch["action"])  # (B, k, 6)
         is_pad = batch["action_is_pad"]  # (B, k)
-        pred, mu, logvar, done = self.model.forward_train(batch["image"], dp, target, is_pad)  # (B, k, 6), (B, L) x2, (B,)
+        pred, mu, logvar, done, seen = self.model.forward_train_heads(batch["image"], dp, target, is_pad)  # (B, k, 6), (B, L) x2, (B,) x2
         return act_loss(pred, target, is_pad, mu, logvar, self.config.kl_weight, done, batch.get("done"),
-                        self.config.done_weight)
+                        self.config.done_weight, seen, batch.get("visible"), self.config.visible_weight)
 
     def _delta_pose_input(self, dp: Tensor) -> Tensor:
         """Δp as the network sees it: zero when the config does not use it."""

@@ -60,14 +60,15 @@ class ChunkDataset:
         end; is_pad (N, k) bool, True there (and everywhere in a DAgger episode when
         ``dagger_action_labels`` is off: it then trains the done head only); done (N,) float32, 1 where the observed view is
         ideal (ground truth; 0 for episodes recorded without it) and, with ``done_min_visible``,
-        at least that visible; episode (N,) and step (N,) indices.
+        at least that visible; visible (N,) float32, the target's visible fraction (NaN for
+        episodes recorded without it); episode (N,) and step (N,) indices.
     """
 
     def __init__(self, episodes: list[EpisodeData], config: ACTConfig):
         self.config = config
         k = config.chunk_size
         cw, ch = config.image_width, config.image_height
-        images, dps, actions, pads, ep_idx, steps, dones = [], [], [], [], [], [], []
+        images, dps, actions, pads, ep_idx, steps, dones, seens = [], [], [], [], [], [], [], []
         for i, ep in enumerate(episodes):
             t_len = ep.length
             imgs = ep.images
@@ -93,6 +94,8 @@ class ChunkDataset:
             if config.done_min_visible > 0 and ep.visible_fraction is not None:
                 done &= ep.visible_fraction >= config.done_min_visible  # a stricter label: stop well inside
             dones.append(done.astype(np.float32))
+            seens.append(np.full(t_len, np.nan, np.float32) if ep.visible_fraction is None
+                         else np.asarray(ep.visible_fraction, np.float32))
         empty = len(episodes) == 0
         self.images = np.zeros((0, ch, cw, 4), np.uint16) if empty else np.concatenate(images)
         self.delta_pose = np.zeros((0, 6), np.float32) if empty else np.concatenate(dps)
@@ -101,6 +104,7 @@ class ChunkDataset:
         self.episode = np.zeros(0, int) if empty else np.concatenate(ep_idx)
         self.step = np.zeros(0, int) if empty else np.concatenate(steps)
         self.done = np.zeros(0, np.float32) if empty else np.concatenate(dones)
+        self.visible = np.zeros(0, np.float32) if empty else np.concatenate(seens)
 
     def __len__(self) -> int:
         return len(self.delta_pose)
@@ -122,6 +126,7 @@ class ChunkDataset:
             "action": torch.from_numpy(self.action[idx]).to(device),  # (B, k, 6)
             "action_is_pad": torch.from_numpy(self.is_pad[idx]).to(device),  # (B, k)
             "done": torch.from_numpy(self.done[idx]).to(device),  # (B,)
+            "visible": torch.from_numpy(self.visible[idx]).to(device),  # (B,), NaN where unknown
         }
 
 
@@ -264,7 +269,7 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
     was_training = policy.training
     policy.eval()
     devices = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
-    sums = {"l1": 0.0, "kl": 0.0, "l1_infer": 0.0, "done": 0.0}
+    sums = {"l1": 0.0, "kl": 0.0, "l1_infer": 0.0, "done": 0.0, "visible": 0.0}
     n_valid, n = 0.0, 0
     with torch.random.fork_rng(devices=devices), torch.no_grad():
         torch.manual_seed(seed)
@@ -277,6 +282,7 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
             sums["l1_infer"] += policy.inference_l1(batch) * valid
             sums["kl"] += parts["kl"] * len(idx)
             sums["done"] += parts.get("done", 0.0) * len(idx)
+            sums["visible"] += parts.get("visible", 0.0) * len(idx)
             n_valid += valid
             n += len(idx)
     policy.train(was_training)
@@ -285,6 +291,9 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
     if policy.config.done_head:
         out["done"] = sums["done"] / n
         out["loss"] += policy.config.done_weight * out["done"]
+    if policy.config.visible_weight > 0:
+        out["visible"] = sums["visible"] / n
+        out["loss"] += policy.config.visible_weight * out["visible"]
     return out
 
 
@@ -407,7 +416,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     counts = {"loaded": len(loaded), "successful": len(episodes), "train": len(train_eps), "val": len(val_eps)}
     del loaded, episodes, train_eps, val_eps  # the samples hold their own copy of the images
 
-    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "done": [], "val": []}
+    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "done": [], "visible": [], "val": []}
     best = {"loss": float("inf"), "step": None}
     with _deterministic():
         torch.manual_seed(config.seed)
@@ -453,6 +462,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             for key in ("loss", "l1", "kl"):
                 history[key].append(parts[key])
             history["done"].append(parts.get("done", float("nan")))
+            history["visible"].append(parts.get("visible", float("nan")))
             if lead and len(val_set) and (step % config.val_every == 0 or step == config.steps):
                 val = evaluate(policy, val_set, config.batch_size, config.seed + 1, dev)
                 history["val"].append({"step": step, **val})
@@ -477,7 +487,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
                                                                     **split_info})
 
     tail = max(1, min(50, len(history["l1"]) // 10 or 1))
-    final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done")}
+    final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done", "visible")}
     title = (f"ACT: {counts['train']} train / {counts['val']} val episodes, {config.steps} steps"
              + (f", best val {best['loss']:.4f} at step {best['step']}" if best["step"] is not None else ""))
     plot_path = plot_losses(out_dir / LOSS_PLOT_NAME, history, title)
