@@ -208,3 +208,23 @@ def test_the_scaling_benchmark_replaces_its_own_section_only(tmp_path):
     text = md.read_text()
     assert text.startswith("# Benchmarks\n\nother text\n") and text.count(SCALING_BEGIN) == 1
     assert "## Scaling out" in text and "**1.7x**" in text and "**1.5x**" not in text
+
+
+@pytest.mark.parametrize("kind", ["dagger", "recovery"])
+def test_dagger_and_recovery_collections_on_workers_write_the_in_process_files(cluster, tmp_path, kind):
+    """hvp collect --dagger / --recovery (the shipped policy drives, the expert labels or takes
+    over) on two workers: the same episode files as in one process."""
+    from harvest_view_planning.act.shipped import shipped_checkpoint
+    from harvest_view_planning.experiments.dagger import collect_dagger
+    from harvest_view_planning.experiments.recovery import collect_recovery
+    fn = {"dagger": collect_dagger, "recovery": collect_recovery}[kind]
+    spec = dict(episodes=2, seed=400, max_steps=12, goal_depth=0.3)
+    one = fn(CollectSpec(**spec, out=tmp_path / "one"), str(shipped_checkpoint()), progress=False)
+    two = fn(CollectSpec(**spec, out=tmp_path / "two"), str(shipped_checkpoint()), progress=False, workers=2,
+             address=cluster.address)
+    written = hdf5_contents(tmp_path / "two")
+    assert len(written) >= 1, two  # something to compare
+    assert_same_hdf5(hdf5_contents(tmp_path / "one"), written)
+    def results(summary):
+        return json.dumps({k: v for k, v in summary.items() if k not in ("out", "wall_time_s", "workers")}, sort_keys=True)
+    assert results(one) == results(two) and two["workers"] == 2
