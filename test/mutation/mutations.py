@@ -140,4 +140,13 @@ MUTATIONS = [
     Mutation("dagger_noise_off", "hvp collect --dagger --noise runs the policy without its noise",
              (("src/harvest_view_planning/experiments/dagger.py", "if self.noise.active and np.any(twist):", "if False:"),),
              ("test/unit/test_dagger.py::test_noise_perturbs_the_executed_commands_seeded_never_the_labels",)),
+    # ----------------------------------------------------------------- report figures
+    Mutation("stop_gain_reads_reached", "the closed-loop gain on stopped at ideal computed from reached instead",
+             (("src/harvest_view_planning/experiments/report.py", '_gain(live, frozen, "stopped_at_ideal")',
+               '_gain(live, frozen, "success")'),),
+             ("test/unit/test_closed_loop.py::test_the_ablation_table_gives_the_closed_loop_gain_on_shared_scenes",)),
+    Mutation("visible_loss_keeps_unknown", "samples without a known visible fraction (NaN) enter its loss",
+             (("src/harvest_view_planning/act/policy.py", "known = torch.isfinite(target)",
+               "known = torch.ones_like(target, dtype=torch.bool)"),),
+             ("test/unit/test_act.py::test_the_visible_fraction_loss_is_a_soft_cross_entropy_over_known_fractions",)),
 ]
