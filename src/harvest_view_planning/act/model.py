@@ -230,11 +230,11 @@ class ACT(nn.Module):
         self.feature_size = feature_map_size(c.image_height, c.image_width, c.backbone_stride)
         done_in = self.backbone.out_channels * (1 if c.done_head_input == "pool" else
                                                 self.feature_size[0] * self.feature_size[1])
-        self.done_head = (nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
-                          if c.done_head else None)
+        def image_head() -> nn.Module:  # one logit from the image features
+            return nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
+        self.done_head = image_head() if c.done_head else None
         # The target's visible fraction from the same features (training only: an auxiliary loss)
-        self.visible_head = (nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
-                             if c.visible_weight > 0 else None)
+        self.visible_head = image_head() if c.visible_weight > 0 else None
         # A buffer, not a cache filled lazily: a tensor first made under inference_mode could
         # not be used for training afterwards.
         self.register_buffer("image_pos", sine_positions_2d(*self.feature_size, d)[None], persistent=False)  # (1, h*w, D)
