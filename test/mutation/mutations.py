@@ -40,6 +40,17 @@ MUTATIONS = [
                        "                continue\n", "            pass\n"),),
              (f"{T_MOTION}::test_a_braking_arm_is_stopped_not_late",
               f"{T_MOTION}::test_a_path_that_doubles_back_is_matched_on_the_leg_the_arm_is_on")),
+    Mutation("reanchor_off", "a trajectory sent after slow planning keeps its motion's old start: the controller "
+             "gets motion already under way and the next trajectory asks the arm to catch up",
+             ((MOTION, "            if delta > MIN_HOLD_S:\n", "            if False:\n"),),
+             (f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[ci-first-plan-70ms]",
+              f"{T_MOTION}::test_a_trajectory_sent_after_slow_planning_starts_its_new_motion_a_lead_later")),
+    Mutation("settling_off", "a motion from rest starts from joints measured before the last motion ended or while "
+             "the arm still moved",
+             ((MOTION, "        if joints_stamp_s is None:\n            return None\n        last_end",
+               "        if True:\n            return None\n        last_end"),),
+             (f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[transit-250ms]",
+              f"{T_MOTION}::test_a_motion_from_rest_waits_for_a_measurement_of_the_arm_at_rest")),
     Mutation("clamp_off", "the command's speed is never clamped",
              ((MOTION, "scale = _speed_scale(v, w, lim)", "scale = 1.0"),),
              (f"{T_MOTION}::test_overspeed_is_clamped_keeping_the_direction",)),

@@ -84,9 +84,13 @@ class FuzzTest(unittest.TestCase):
         rospy.Subscriber("view_planner/state", PlannerState, cls.states.append, queue_size=None)
         cls.vis = []
         rospy.Subscriber("sim/target_visibility", TargetVisibility, cls.vis.append, queue_size=None)
-        cls.trajs = []  # (sim time received s, header stamp s) of every trajectory to sim_node: says why, if too fast
+        # (sim time received s, header stamp s, [(time_from_start, joints)]) of every trajectory to
+        # sim_node: says why, if too fast (and goes to fuzz_debug.json when a row fails)
+        cls.trajs = []
         rospy.Subscriber("arm_controller/command", JointTrajectory,
-                         lambda m: cls.trajs.append((rospy.Time.now().to_sec(), m.header.stamp.to_sec())), queue_size=None)
+                         lambda m: cls.trajs.append((rospy.Time.now().to_sec(), m.header.stamp.to_sec(),
+                                                     [(p.time_from_start.to_sec(), list(p.positions)) for p in m.points])),
+                         queue_size=None)
         # A burst must reach its subscribers whole: the publisher's own queue must not drop it.
         cls.pub_action = rospy.Publisher("view_planner/action", ViewAction, queue_size=5000)
         cls.pub_traj = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=50)
@@ -185,7 +189,7 @@ class FuzzTest(unittest.TestCase):
         if self.peak_at is None:
             return ""
         ta, tb = self.peak_at
-        near = [f"stamped {st:.3f} s, received here {rx - st:.3f} s later" for rx, st in self.trajs if ta - 0.1 <= rx <= tb]
+        near = [f"stamped {st:.3f} s, received here {rx - st:.3f} s later" for rx, st, _ in self.trajs if ta - 0.1 <= rx <= tb]
         return (f" between joint_states {ta:.3f}-{tb:.3f} s; trajectories in the 0.1 s before "
                 f"(ik_node's start_lead_s {QueueConfig().start_lead_s} s): {'; '.join(near[:4]) or 'none'}")
 
@@ -247,13 +251,18 @@ class FuzzTest(unittest.TestCase):
         self.assertEqual(sorted(s.step for s in statuses), list(range(n)), "an action without its IkStatus")
         ok = [s for s in statuses if s.success]
         dropped = [s for s in statuses if s.reason.startswith("motion queue full")]
-        other = sorted({s.reason for s in statuses if not s.success} - {s.reason for s in dropped})
+        # A graph too loaded to keep the plan (a trajectory late past max_lag_s) drops the queue;
+        # until the arm is measured at rest again, actions are refused rather than started from
+        # joints the arm has left.
+        settling = [s for s in statuses if s.reason.startswith("waiting for the arm to settle")]
+        other = sorted({s.reason for s in statuses if not s.success} - {s.reason for s in dropped + settling})
         self.assertGreater(len(ok), 0, "nothing of the burst ran")
-        self.assertEqual(len(ok) + len(dropped), n, f"other refusals: {other[:3]}")
+        self.assertEqual(len(ok) + len(dropped) + len(settling), n, f"other refusals: {other[:3]}")
         self.assertEqual(max(s.dropped for s in statuses) - dropped_before, len(dropped), "drops not counted")
         self.expect_logged(row, "/ik_node", f"ViewActions from {source} arrive faster")
         return (f"{sent_hz:.0f} Hz sent: {len(ok)} run back to back, {len(dropped)} dropped and counted "
-                f"(IkStatus.dropped); camera peak {v:.4f} m/s, {w:.4f} rad/s")
+                f"(IkStatus.dropped)" + (f", {len(settling)} refused while the arm settled" if settling else "")
+                + f"; camera peak {v:.4f} m/s, {w:.4f} rad/s")
 
     # ------------------------------------------------------------------ sim_node
     def traj_msg(self, points, names=ARM_JOINTS):
@@ -490,6 +499,13 @@ class FuzzTest(unittest.TestCase):
         rospy.loginfo("fuzz table:\n%s", table)
         if os.environ.get("ROS_LOG_DIR"):
             Path(os.environ["ROS_LOG_DIR"], "fuzz_table.md").write_text(table + "\n")
+            if not all(r.handled for r in rows):  # the raw timeline, to tell what made it fail
+                Path(os.environ["ROS_LOG_DIR"], "fuzz_debug.json").write_text(json.dumps({
+                    "trajectories": [{"received_s": rx, "stamp_s": st, "points": pts} for rx, st, pts in self.trajs],
+                    "joint_states": [[t, q.tolist(), v.tolist()] for t, q, v in self.joint_log],
+                    "ik_status": [[s.header.stamp.to_sec(), s.source, s.step, s.success, s.reason,
+                                   s.trajectory_duration_s] for s in self.statuses],
+                    "rosout": [[n, t] for n, t in self.log if n == "/ik_node"]}))
         self.assertEqual([f"{r.input}: {r.problem}" for r in rows if not r.handled], [], "\n" + table)
 
     def run_case(self, row, case):

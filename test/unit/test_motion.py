@@ -424,3 +424,127 @@ def test_the_lag_budget_is_per_motion_from_rest(executor):
     later = 5.0  # the motion long over: the next one starts from rest with the whole budget
     assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, fk(HOME)).success
     assert queue.lag_s == 0.0
+
+
+def run_late_stream(executor, rate_hz, twist, n, late_s, stale_s, velocities=True, plan_s=0.0, dt=0.001):
+    """As :func:`run_stream`, with the delays of a loaded graph (ik_node and sim_node on two
+    busy cores): planning an accepted action takes ``plan_s`` (IK at four waypoints; a number,
+    or a function of how many were accepted before), during which later actions wait in turn; its trajectory, stamped when planning began, reaches the
+    follower ``late_s`` after planning ends. The queue sees the joints (and their velocities,
+    unless ``velocities`` is False) as measured ``stale_s`` before it plans, as ik_node does
+    with a joint_states callback behind. Returns the joints every step and the plans."""
+    queue = MotionQueue(executor)
+    follower = TrajectoryFollower(HOME, JOINT)
+    log, pending, plans = [(0.0, HOME.copy(), np.zeros(6))], [], []
+    t, sent, period, free_at = 0.0, 0, 1.0 / rate_hz, 0.0
+    while t < n * period + 1.5:
+        while pending and pending[0][0] <= t + 1e-12:
+            _, stamp, points = pending.pop(0)
+            follower.set_trajectory([TrajectoryPoint(tt, qq) for tt, qq in points], elapsed_s=t - stamp)
+        while sent < n and t + 1e-9 >= sent * period and t + 1e-9 >= free_at:
+            stamp, q, v = ([e for e in log if e[0] <= t - stale_s + 1e-12] or log[:1])[-1]
+            plan = queue.submit(cmd(twist, step=sent), t, q, executor.kin.fk(q), joints_stamp_s=stamp,
+                                velocities=v if velocities else None)
+            plans.append(plan)
+            sent += 1
+            if plan.success:  # sent, stamped when planning is over (as ik_node does)
+                took = plan_s(sum(p.success for p in plans) - 1) if callable(plan_s) else plan_s
+                pending.append((t + took + late_s, t + took, queue.trajectory(t + took)))
+                free_at = t + took
+        before = follower.positions.copy()
+        follower.step(dt)
+        t += dt
+        log.append((t, follower.positions.copy(), (follower.positions - before) / dt))
+    return np.array([q for _, q, _ in log]), plans
+
+
+def first_plan_slow(k):
+    return 0.07 if k == 0 else 0.0
+
+
+@pytest.mark.parametrize("plan_s, late_s, stale_s, velocities", [
+    # The fuzz tier's CI failure: the first plan took 70 ms and its trajectory, stamped before
+    # planning, reached the controller 20 ms into its motion; the second, on time, asked the still
+    # arm to catch up (0.30 m/s here over 10 ms, 0.15 m/s in CI over 20 ms) -- fixed by stamping
+    # when sent and shifting motion not yet sent (MotionQueue.trajectory).
+    (first_plan_slow, 0.0, 0.02, True), (first_plan_slow, 0.0, 0.02, False), (0.07, 0.0, 0.03, False),
+    # Trajectories late in transit, stale joints: the queue dropped, a motion from rest from joints
+    # the arm had left (up to 0.104 m/s) -- fixed by waiting for the arm to settle.
+    (0.0, 0.07, 0.05, True), (0.0, 0.25, 0.02, True), (0.0, 0.25, 0.05, False),
+    (0.0, 0.0, 0.06, True), (0.02, 0.12, 0.0, True),
+], ids=["ci-first-plan-70ms", "ci-first-plan-70ms-no-velocities", "every-plan-70ms", "transit-70ms-stale-50ms",
+        "transit-250ms", "transit-250ms-no-velocities", "stale-60ms", "plan-20ms-transit-120ms"])
+def test_camera_speed_holds_with_late_trajectories_and_stale_joints(executor, plan_s, late_s, stale_s, velocities):
+    """A 1 kHz burst through a loaded graph: slow planning, trajectories late to the controller,
+    joint_states late to the queue. The camera never exceeds the limits (from the follower's
+    joints every 10 ms): no trajectory asks the arm to catch up with motion it was never sent in
+    time, and no motion starts from joints the arm has already left (refused as 'settling')."""
+    joints, plans = run_late_stream(executor, 1000, [0.3, 0.2, 1.0, 0.5, 1.0, 2.0], 400, late_s, stale_s, velocities,
+                                    plan_s=plan_s)
+    v, w, qd = camera_speeds(executor, joints, 0.001, every=10)
+    assert v <= LIN * 1.001 and w <= ANG * 1.001, (v, w)
+    assert np.all(qd <= JOINT + 1e-9), qd
+    codes = {p.code for p in plans if not p.success}
+    assert codes <= {"queue_full", "settling"}, codes
+    assert sum(p.success for p in plans) >= 3, "nothing of the burst ran"
+
+
+def test_a_trajectory_sent_after_slow_planning_starts_its_new_motion_a_lead_later(executor):
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME))  # from rest: motion due at 0.05
+    assert plan.success
+    traj = queue.trajectory(0.07)  # sent 70 ms later
+    lead = queue.config.start_lead_s
+    moving = [t for (t, q), (t1, q1) in zip(traj[:-1], traj[1:]) if np.any(q1 != q)]
+    assert moving[0] == pytest.approx(lead) and np.all(traj[0][1] == HOME)
+    assert queue.end_s == pytest.approx(0.07 + lead + plan.trajectory_duration_s, abs=1e-9)
+    # Sent already: the next action composes onto its end and the sent part is not moved again.
+    sent_end = queue.end_s
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.08, HOME).success
+    before = [t for t, _ in queue._points if t <= sent_end + 1e-9]
+    queue.trajectory(0.08)
+    assert [t for t, _ in queue._points][:len(before)] == pytest.approx(before)
+    # A second action planned so slowly that the sent motion ends before the trajectory can
+    # arrive: the arm holds at its end until the new motion starts a lead after sending.
+    end_sent = queue.end_s
+    late = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), end_sent - 0.06, HOME)
+    assert late.success
+    queue.trajectory(end_sent + 0.01)
+    pts = queue._points
+    starts = [t for (t, q), (t1, q1) in zip(pts[:-1], pts[1:]) if t > end_sent - 1e-9 and np.any(q1 != q)]
+    assert starts[0] == pytest.approx(end_sent + 0.01 + lead)
+
+
+def test_a_motion_from_rest_waits_for_a_measurement_of_the_arm_at_rest(executor):
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME), joints_stamp_s=0.0, velocities=np.zeros(6)).success
+    end = queue.end_s
+    later = end + queue.config.settle_s + 0.01  # the queue idle
+    # The newest joint_states predates the motion's end: where the arm is now is unknown.
+    stale = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, fk(HOME), joints_stamp_s=end - 0.01, velocities=np.zeros(6))
+    assert not stale.success and stale.code == "settling" and "newest joint_states" in stale.reason
+    # Measured after the end but still moving (a trajectory that ran late): not from there either.
+    moving = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, fk(HOME), joints_stamp_s=later,
+                          velocities=np.array([0, 0, 0.05, 0, 0, 0]))
+    assert not moving.success and moving.code == "settling" and "0.050 rad/s" in moving.reason
+    q_end = queue.expected(end)
+    ok = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, q_end, fk(q_end), joints_stamp_s=later, velocities=np.zeros(6))
+    assert ok.success, ok.reason
+    # Without a stamp (the in-process callers, which pass the true joints) nothing is refused.
+    assert MotionQueue(executor).submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+
+
+def test_after_a_resync_the_dropped_motion_is_given_max_lag_s_to_end(executor):
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    for now in (0.0, 0.05, 0.1):
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+    end = queue.end_s
+    assert "left the queued motion" in queue.check_tracking(queue.expected(0.15), 0.2, None, now_s=0.2)
+    until = end + queue.config.max_lag_s
+    early = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.2, HOME, fk(HOME), joints_stamp_s=until - 0.01, velocities=np.zeros(6))
+    assert not early.success and early.code == "settling"
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), until + 0.01, HOME, fk(HOME), joints_stamp_s=until,
+                        velocities=np.zeros(6)).success

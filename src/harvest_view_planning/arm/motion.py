@@ -321,6 +321,10 @@ class MotionQueue:
         self.dropped = 0  # actions refused because the queue was full
         self.resyncs = 0  # times the queue was dropped because the arm left the plan
         self.lag_s = 0.0  # how far the queued motion has been shifted later (the arm behind schedule)
+        # A dropped motion may still be running on the controller (late, so up to max_lag_s past
+        # its end): a motion from rest starts only from a measurement after that.
+        self._dropped_until_s = -np.inf
+        self._sent_until_s = -np.inf  # the last queued time a trajectory has carried to the controller
 
     @property
     def end_s(self) -> float:
@@ -332,6 +336,7 @@ class MotionQueue:
 
     def clear(self) -> None:
         self._points, self._end_pose, self.lag_s = [], None, 0.0
+        self._sent_until_s = -np.inf
 
     def expected(self, t_s: float) -> np.ndarray | None:
         """Joints the plan puts the arm at at time ``t_s`` (joint-linear between waypoints, as a
@@ -374,6 +379,7 @@ class MotionQueue:
             self._points = [(t + lag, q) for t, q in self._points]
             self.lag_s += lag
             return ""
+        self._dropped_until_s = self.end_s + self.config.max_lag_s
         self.clear()
         self.resyncs += 1
         return (f"the arm left the queued motion (joints off by {err:.4f} rad > "
@@ -419,13 +425,46 @@ class MotionQueue:
                 best = max(best, now_s + self.config.start_lead_s - starts)
         return best if best <= budget else None
 
+    def from_rest_refusal(self, joints_stamp_s: float | None, velocities: np.ndarray | None) -> MotionPlan | None:
+        """Why a motion from rest must not start from this measurement, or None when it may.
+
+        A motion from rest is planned from the measured joints; its trajectory asks the
+        controller to be there ``start_lead_s`` from now. Measured while the arm still moves
+        (a dropped motion still running on the controller, a trajectory that ran late past the
+        queue's end, someone else moving the arm), or before the last motion sent can have
+        ended, those joints are behind the arm: the controller would bring it back to them, in
+        a hair of time, faster than any limit (the fuzz tier's 1 kHz burst: a resync from a
+        joint_states 20 ms stale sent the camera back at 0.15 m/s against 0.1 m/s). Such an
+        action is refused; the next one after the arm is measured at rest starts normally."""
+        if joints_stamp_s is None:
+            return None
+        last_end = max(self.end_s, self._dropped_until_s)
+        if joints_stamp_s < last_end:
+            return MotionPlan(False, f"waiting for the arm to settle: the last motion sent may run until "
+                              f"{last_end:.3f} s and the newest joint_states is from {joints_stamp_s:.3f} s",
+                              np.zeros(6), False, code="settling")
+        if velocities is not None:
+            v = np.abs(np.asarray(velocities, float))
+            if v.size and float(np.max(v)) > self.REST_RAD_S:
+                return MotionPlan(False, f"waiting for the arm to settle: it moves ({float(np.max(v)):.3f} rad/s) "
+                                  "with no motion of this node queued; a new motion starts only from rest",
+                                  np.zeros(6), False, code="settling")
+        return None
+
     def submit(self, cmd: ViewCommand, now_s: float, joints: np.ndarray, camera_pose: np.ndarray | None = None,
-               joints_stamp_s: float | None = None) -> MotionPlan:
+               joints_stamp_s: float | None = None, velocities: np.ndarray | None = None) -> MotionPlan:
         """Plan ``cmd`` behind the queued motion (or from ``joints``/``camera_pose``, measured,
-        when idle) and queue it. Never raises for a bad command: success=False with the reason."""
+        when idle) and queue it. Never raises for a bad command: success=False with the reason.
+
+        With ``joints_stamp_s`` (and ``velocities``) a motion from rest starts only from a
+        measurement of the arm at rest after the last motion sent (:meth:`from_rest_refusal`)."""
         if self.busy(now_s) and joints_stamp_s is not None:
-            self.check_tracking(joints, joints_stamp_s)
+            self.check_tracking(joints, joints_stamp_s, velocities, now_s=now_s)
         cfg = self.config
+        if not self.busy(now_s):
+            refusal = self.from_rest_refusal(joints_stamp_s, velocities)
+            if refusal is not None:
+                return refusal
         if self.busy(now_s):
             start_s = max(now_s + cfg.start_lead_s, self.end_s)
             if start_s - self.end_s < MIN_HOLD_S:
@@ -447,6 +486,7 @@ class MotionQueue:
             return plan
         if not self.busy(now_s):  # from rest: hold until the start
             self.lag_s = 0.0
+            self._sent_until_s = -np.inf
             self._points = [(now_s, start_q.copy())] + ([(start_s, start_q.copy())] if start_s > now_s else [])
         elif start_s > self.end_s:  # arrived after (or just before) the end: hold until the start
             self._points.append((start_s, start_q.copy()))
@@ -464,5 +504,29 @@ class MotionQueue:
         del self._points[:k]
 
     def trajectory(self, now_s: float) -> list[tuple[float, np.ndarray]]:
-        """(time from now, joints) of the waypoints still ahead: the trajectory to send now."""
+        """(time from now, joints) of the waypoints still ahead: the trajectory to send now,
+        stamped ``now_s``, the time it is sent (after planning, not before).
+
+        Queued motion that no trajectory has carried yet and that would start sooner than
+        ``start_lead_s`` from now is first shifted later, the arm holding where the motion
+        already sent ends: planning that took longer than the lead (IK under load) must not hand
+        the controller a motion already under way, which it would run to catch up. In CI a
+        from-rest start planned in 70 ms reached the controller 20 ms into its motion; the next
+        trajectory, on time, then asked the still arm to be 3 mm along in 5 ms (the camera at
+        0.15 m/s over a joint_states period against 0.1 m/s)."""
+        self._reanchor(now_s)
+        if self._points:
+            self._sent_until_s = self.end_s
         return [(t - now_s, q) for t, q in self._points if t > now_s]
+
+    def _reanchor(self, now_s: float) -> None:
+        """Shift the motion not yet sent so that it starts ``start_lead_s`` after ``now_s`` or later."""
+        pts = self._points
+        earliest = now_s + self.config.start_lead_s
+        for k in range(1, len(pts)):
+            if pts[k][0] <= self._sent_until_s or not np.any(pts[k][1] != pts[k - 1][1]):
+                continue  # already sent, or a hold
+            delta = earliest - pts[k - 1][0]  # the first new motion starts at pts[k - 1]
+            if delta > MIN_HOLD_S:
+                self._points = pts[:k] + [(earliest, pts[k - 1][1].copy())] + [(t + delta, q) for t, q in pts[k:]]
+            return

@@ -101,10 +101,12 @@ class IkNode:
         self.tf_buffer = tf_buffer
         self.log = ReasonLog(config.log_period_s)
         self._lock = threading.Lock()
-        # The last joint_states as one tuple (positions, stamp s, velocities or None), replaced
-        # whole: a reader never pairs one message's positions with another's velocities, and
-        # the callback never waits for a lock (stale joints would hide a stopped arm).
-        self._measured: tuple[np.ndarray, float, np.ndarray | None] | None = None
+        # The last joint_states as one tuple (positions, stamp s, velocities or None, velocities
+        # for the rest check: measured, or from the last two joint_states when the driver
+        # publishes none), replaced whole: a reader never pairs one message's positions with
+        # another's velocities, and the callback never waits for a lock (stale joints would
+        # hide a stopped arm).
+        self._measured: tuple[np.ndarray, float, np.ndarray | None, np.ndarray | None] | None = None
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
         # One IkStatus per action, bursts included: room for a second of them at 1 kHz.
         self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=1000)
@@ -126,7 +128,14 @@ class IkNode:
         if not np.all(np.isfinite(joints)):
             self._warn("joint_states nan", f"joint_states with NaN or infinite positions ignored: {joints.tolist()}")
             return
-        self._measured = (joints, msg.header.stamp.to_sec(), conv.arm_joint_velocities(msg))
+        stamp, velocities = msg.header.stamp.to_sec(), conv.arm_joint_velocities(msg)
+        previous = self._measured
+        # A driver without velocities: whether the arm is at rest (for a motion from rest) comes
+        # from the last two positions; the tracking check still sees None (any departure drops).
+        rest_v = velocities
+        if velocities is None and previous is not None and stamp > previous[1]:
+            rest_v = (joints - previous[0]) / (stamp - previous[1])
+        self._measured = (joints, stamp, velocities, rest_v)
 
     @property
     def _joints(self) -> np.ndarray | None:
@@ -155,17 +164,20 @@ class IkNode:
         measured = self._measured
         if measured is None:
             return MotionPlan(False, "no joint_states yet", np.zeros(6), False, code="no_joints")
-        joints, stamp_s, velocities = measured
+        joints, stamp_s, velocities, rest_v = measured
         if q.busy(now):
             resync = q.check_tracking(joints, stamp_s, velocities, now_s=now)
             if resync:
                 self._warn("resync", resync)
         if q.busy(now):
             return q.submit(cmd, now, joints)  # composes onto the queued motion's end
+        refusal = q.from_rest_refusal(stamp_s, rest_v)  # before tf: the arm must be at rest first
+        if refusal is not None:
+            return refusal
         pose = self._camera_pose_from_tf()
         if pose is None:
             return MotionPlan(False, "no camera tf yet", np.zeros(6), False, code="no_tf")
-        return q.submit(cmd, now, joints, pose)
+        return q.submit(cmd, now, joints, pose, joints_stamp_s=stamp_s, velocities=rest_v)
 
     def _await_clock(self, stamp_s: float) -> None:
         """Wait until this node's clock reaches ``stamp_s`` if that is at most ``await_clock_s``
@@ -182,17 +194,19 @@ class IkNode:
         if cmd.stamp_s > 0:
             self._await_clock(cmd.stamp_s)
         with self._lock:
-            now_stamp = rospy.Time.now()
-            now = now_stamp.to_sec()
+            now = rospy.Time.now().to_sec()
             plan = self._plan(cmd, now)
             if plan.success:
                 traj = JointTrajectory()
-                # Stamped now: a controller (sim_node's too) counts time_from_start from the stamp.
-                traj.header = conv.header(now_stamp, "")
+                # Stamped when sent, after planning (which under load takes longer than
+                # start_lead_s): a controller (sim_node's too) counts time_from_start from the
+                # stamp, and the queue shifts motion that would already be under way.
+                sent = rospy.Time.now()
+                traj.header = conv.header(sent, "")
                 traj.joint_names = list(ARM_JOINTS)
                 traj.points = [JointTrajectoryPoint(positions=[float(v) for v in q],
                                                     time_from_start=rospy.Duration.from_sec(t))
-                               for t, q in self.queue.trajectory(now)]
+                               for t, q in self.queue.trajectory(sent.to_sec())]
                 self.pub_cmd.publish(traj)
             elif plan.code == "queue_full":
                 self._warn(("queue_full", cmd.source),
