@@ -45,6 +45,10 @@ MUTATIONS = [
              ((MOTION, "            if delta > MIN_HOLD_S:\n", "            if False:\n"),),
              (f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[ci-first-plan-70ms]",
               f"{T_MOTION}::test_a_trajectory_sent_after_slow_planning_starts_its_new_motion_a_lead_later")),
+    Mutation("sent_not_shifted", "after a lag shift the motion already sent counts as new: a hold is inserted in the "
+             "middle of a motion under way",
+             ((MOTION, "            self._sent_until_s += lag  # what was sent is the same motion, later\n", ""),),
+             (f"{T_MOTION}::test_a_lag_shift_moves_what_was_sent_with_it",)),
     Mutation("settling_off", "a motion from rest starts from joints measured before the last motion ended or while "
              "the arm still moved",
              ((MOTION, "        if joints_stamp_s is None:\n            return None\n        last_end",

@@ -548,3 +548,23 @@ def test_after_a_resync_the_dropped_motion_is_given_max_lag_s_to_end(executor):
     assert not early.success and early.code == "settling"
     assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), until + 0.01, HOME, fk(HOME), joints_stamp_s=until,
                         velocities=np.zeros(6)).success
+
+
+def test_a_lag_shift_moves_what_was_sent_with_it(executor):
+    """After the plan shifts later for a late arm, the motion sent before is still 'sent': the
+    next trajectory carries it unchanged (no hold inserted in the middle of a motion under way)."""
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    twist = np.array([0.02, 0, 0.08, 0, 0.2, 0])
+    for now in (0.0, 0.05, 0.1):
+        assert queue.submit(cmd(twist), now, HOME, fk(HOME)).success
+        queue.trajectory(now)
+    # Near the end of the queued motion, the arm 40 ms behind: the last pieces, shifted past
+    # where the sent motion ended, start sooner than a lead from now.
+    stamp = queue.end_s - 0.05
+    late, late_v = queue.expected(stamp - 0.04), queue.velocity(stamp - 0.04)
+    assert queue.check_tracking(late, stamp, late_v, now_s=stamp + 0.01) == "" and queue.lag_s > 0.03
+    shifted = list(queue._points)
+    queue.trajectory(stamp + 0.01)
+    assert len(queue._points) == len(shifted)
+    assert [t for t, _ in queue._points] == pytest.approx([t for t, _ in shifted])

@@ -377,6 +377,7 @@ class MotionQueue:
         lag = self._lag_behind(joints, stamp_s, velocities, stamp_s if now_s is None else now_s)
         if lag is not None:
             self._points = [(t + lag, q) for t, q in self._points]
+            self._sent_until_s += lag  # what was sent is the same motion, later
             self.lag_s += lag
             return ""
         self._dropped_until_s = self.end_s + self.config.max_lag_s
