@@ -2,7 +2,7 @@
 <!--
   The view-planning demo: the simulated cell (sim.launch: sim_node + robot_state_publisher),
   ik_node, planner_node with the shipped ACT checkpoint, and demo_node, which runs `episodes`
-  test-split episodes (the scenes, viewpoints and density of `hvp evaluate`), judges each by the
+  test-split (or split:=val) episodes (the scenes, viewpoints and density of `hvp evaluate`), judges each by the
   simulator's ground truth (sim/target_visibility), and writes into out_dir: before/after
   pictures per episode, trajectories.png, episodes.csv and summary.json. The launch ends when
   demo_node is done (or at once when a node cannot start, e.g. a missing checkpoint).
@@ -20,7 +20,8 @@
 -->
 <launch>
   <arg name="episodes" default="3" doc="number of episodes"/>
-  <arg name="seed" default="0" doc="first test scene offset: episode i uses scene 1000000 + seed + first_episode + i (as hvp evaluate's seed)"/>
+  <arg name="split" default="test" doc="test (scenes from 1000000, the reported ones) or val (from 900000, the tuning split; hvp evaluate --ros --split val)"/>
+  <arg name="seed" default="0" doc="first scene offset: episode i uses scene 1000000 (val: 900000) + seed + first_episode + i (as hvp evaluate's seed)"/>
   <arg name="first_episode" default="0" doc="start at this episode of the plan (episode k of hvp evaluate with the same seed = first_episode k)"/>
   <arg name="crop" default="pepper" doc="pepper, tomato, apple, orange, lemon, banana, strawberry, peach, eggplant, or all (the nine in turn)"/>
   <arg name="occlusion" default="mixed" doc="light, medium, heavy, or mixed (in turn, as hvp evaluate)"/>
@@ -42,7 +43,7 @@
   <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph, demo_node included, stays up until Ctrl-C, e.g. for a rostest)"/>
 
   <include file="$(find harvest_view_planning)/launch/sim.launch">
-    <arg name="seed" value="$(eval 1000000 + int(arg('seed')) + int(arg('first_episode')))"/>
+    <arg name="seed" value="$(eval (900000 if arg('split') == 'val' else 1000000) + int(arg('seed')) + int(arg('first_episode')))"/>
     <arg name="crop" value="$(eval 'pepper' if arg('crop') == 'all' else arg('crop'))"/>
     <arg name="width" value="$(arg width)"/>
     <arg name="height" value="$(arg height)"/>
@@ -64,6 +65,7 @@
 
   <node name="demo_node" pkg="harvest_view_planning" type="demo_node" output="screen" required="$(arg end_when_done)">
     <param name="episodes" value="$(arg episodes)"/>
+    <param name="split" value="$(arg split)"/>
     <param name="seed" value="$(arg seed)"/>
     <param name="first_episode" value="$(arg first_episode)"/>
     <param name="crop" value="$(arg crop)"/>

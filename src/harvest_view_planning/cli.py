@@ -261,10 +261,10 @@ def cmd_evaluate(args) -> int:
     if args.ros and uses_ray(args.workers, args.ray_address):
         raise HvpError("--ros drives one live graph: no --workers or --ray-address")
     if args.ros:
-        if (args.ablate or args.split != "test" or args.disturbance != "none" or args.done_threshold is not None
+        if (args.ablate or args.disturbance != "none" or args.done_threshold is not None
                 or args.done_patience is not None or args.done_max_twist is not None
                 or args.refusal_backoff is not None):
-            raise HvpError("--ablate, --split, --disturbance and the stop-rule overrides are in-process only "
+            raise HvpError("--ablate, --disturbance and the stop-rule overrides are in-process only "
                            "(hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
             raise HvpError("--temporal-ensemble is in-process only: planner_node runs the checkpoint's own setting")

@@ -62,3 +62,17 @@ def test_rvp_reaches_the_ideal_view_in_process_and_through_ros(tmp_path):
     assert a["success"] and b["success"], (a, b)
     summary = json.loads((tmp_path / "ros" / "summary.json").read_text())
     assert summary["ros"] and summary["planner"] == "rvp"
+
+
+def test_the_ros_path_runs_the_validation_scenes_with_split_val(tmp_path):
+    """``hvp evaluate --ros --split val``: demo.launch's split:=val, scenes from 900000, so the ROS
+    path can be tuned and checked without touching the test scenes."""
+    import json
+
+    from harvest_view_planning.cli import main
+    assert main(["evaluate", "--planner", "random", "--scenes", "1", "--split", "val", "--ros", "--json",
+                 "--out", str(tmp_path / "ros")]) == 0
+    from harvest_view_planning.experiments.report import load_run
+    assert load_run(tmp_path / "ros").rows[0]["seed"] == 900000
+    summary = json.loads((tmp_path / "ros" / "summary.json").read_text())
+    assert summary["ros"] and summary["plan"]["split"] == "val"

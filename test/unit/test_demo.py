@@ -22,10 +22,14 @@ def test_the_plan_is_hvp_evaluates():
     assert demo.episode_plan(1) == evaluate_plan.episode(4)
     seed, cfg, vp = DemoSpec().episode_plan(0)
     assert (seed, cfg.occlusion, vp) == (1000000, "light", 0)
+    # split:=val (hvp evaluate --ros --split val): the validation scenes, in hvp evaluate's order.
+    val = EvalSpec(scenes=10, seed=0, split="val").scene_plan
+    assert DemoSpec(episodes=2, first_episode=3, split="val").episode_plan(1) == val.episode(4)
+    assert DemoSpec(split="val").episode_plan(0)[0] == 900000
 
 
 @pytest.mark.parametrize("bad", [dict(episodes=0), dict(first_episode=-1), dict(max_steps=0), dict(crop="kiwi"),
-                                 dict(occlusion="dense"), dict(density=-1)])
+                                 dict(occlusion="dense"), dict(density=-1), dict(split="train")])
 def test_bad_specs_are_refused(bad):
     with pytest.raises(HvpError):
         DemoSpec(**bad)

@@ -35,15 +35,18 @@ from ..errors import ConfigError
 @dataclass
 class DemoSpec:
     episodes: int = 3
-    seed: int = 0  # first test scene offset: scene 1000000 + seed + i, as hvp evaluate --seed
+    seed: int = 0  # first scene offset: scene 1000000 (test; val: 900000) + seed + i, as hvp evaluate --seed
     first_episode: int = 0  # start at this episode of the plan (episode i of hvp evaluate = first_episode i)
     crop: str = "pepper"
     occlusion: str = "mixed"
     density: int = 0  # 0 = the test density of the sim config (72)
     max_steps: int = 50
     planner: str = "act"
+    split: str = "test"  # test: the reported scenes; val: the tuning split (hvp evaluate --ros --split val)
 
     def __post_init__(self):
+        if self.split not in ("test", "val"):
+            raise ConfigError(f"split must be test or val (train scenes are seen in training), got {self.split!r}")
         if self.episodes < 1:
             raise ConfigError(f"episodes must be >= 1, got {self.episodes}")
         if self.first_episode < 0:
@@ -53,7 +56,7 @@ class DemoSpec:
         if self.density < 0:
             raise ConfigError(f"density must be >= 0 (0 = the test density), got {self.density}")
         self._plan = ScenePlan(self.first_episode + self.episodes, self.seed, self.crop, self.occlusion,
-                               split="test")  # validates crop and occlusion
+                               split=self.split)  # validates crop and occlusion
 
     def episode_plan(self, i: int) -> tuple[int, SceneConfig, int]:
         """(scene seed, scene config, viewpoint index before wrapping) of the demo's episode ``i``."""

@@ -414,7 +414,8 @@ class DemoNode:
         summary = {"planner": rows[0]["planner"], "checkpoint": self.config.checkpoint or None,
                    "density": self.density, "run_on": self._run_on, **summarise(rows), "wall_time_s": round(time.perf_counter() - t0, 1),
                    "ros": True, "out": str(self.out),
-                   "plan": {"seed": self.spec.seed, "first_episode": self.spec.first_episode, "crop": self.spec.crop,
+                   "plan": {"split": self.spec.split, "seed": self.spec.seed, "first_episode": self.spec.first_episode,
+                            "crop": self.spec.crop,
                             "occlusion": self.spec.occlusion, "max_steps": self.spec.max_steps},
                    "stop_reasons": [t.stop_reason for t in traces]}
         csv_path, json_path = write_results(self.out, rows, summary)

@@ -105,7 +105,8 @@ def evaluate_ros(spec: EvalSpec, width: int = 128, height: int = 96) -> tuple[di
     refuse_training_scenes(spec.scene_plan, spec.training_seeds)
     out = Path(spec.out or "out/evaluate_ros")
     rvp = spec.planner == "rvp"
-    launch_args = {"episodes": spec.scenes, "seed": spec.seed, "crop": spec.crop, "occlusion": spec.occlusion,
+    launch_args = {"episodes": spec.scenes, "split": spec.split, "seed": spec.seed, "crop": spec.crop,
+                   "occlusion": spec.occlusion,
                    "density": spec.density or 0, "planner": spec.planner,
                    "max_steps": RVP_MAX_CONTROL_STEPS if rvp else spec.max_steps, "max_views": spec.max_steps,
                    "checkpoint": str(Path(spec.checkpoint).resolve()) if spec.checkpoint else "",
