@@ -85,3 +85,18 @@ def test_the_expert_through_the_harness_succeeds_on_three_scenes(tmp_path):
     traj = np.load(tmp_path / "trajectories.npz")
     assert traj[f"camera_{TEST_SEED_OFFSET}"].shape[1] == 3
     assert (tmp_path / "summary.md").read_text().startswith("| planner |")
+
+
+def test_every_crop_meets_every_occlusion_level_with_crop_all():
+    """--crop all --occlusion mixed: each of the nine crops gets light, medium and heavy scenes
+    in equal numbers (crop and level in turn together gave each crop a single level)."""
+    from collections import Counter
+
+    from harvest_view_planning.world.crops import CROP_NAMES
+    plan = EvalSpec(scenes=27 * 2, crop="all").scene_plan
+    pairs = Counter((plan.episode(i)[1].crop, plan.episode(i)[1].occlusion) for i in range(54))
+    assert set(pairs) == {(c, o) for c in CROP_NAMES for o in ("light", "medium", "heavy")}
+    assert set(pairs.values()) == {2}
+    # one crop: the levels in turn as before (the pepper figures' plan is unchanged)
+    one = EvalSpec(scenes=6, crop="pepper").scene_plan
+    assert [one.episode(i)[1].occlusion for i in range(6)] == ["light", "medium", "heavy"] * 2

@@ -36,8 +36,12 @@ class ScenePlan:
 
     def episode(self, i: int) -> tuple[int, SceneConfig, int]:
         """(scene seed, scene config, initial viewpoint index) of episode ``i``."""
-        crop = CROP_NAMES[i % len(CROP_NAMES)] if self.crop == "all" else self.crop
-        occ = OCCLUSION_LEVELS[i % 3] if self.occlusion == "mixed" else self.occlusion
+        n = len(CROP_NAMES)
+        crop = CROP_NAMES[i % n] if self.crop == "all" else self.crop
+        # mixed occlusion in turn; with every crop in turn, per round of the nine crops, so that
+        # each crop meets every level (i % 3 alone gave crop k only level k % 3: 9 is a multiple of 3)
+        turn = i // n if self.crop == "all" else i
+        occ = OCCLUSION_LEVELS[turn % 3] if self.occlusion == "mixed" else self.occlusion
         return scene_seed(self.split, self.seed + i), SceneConfig(crop=crop, occlusion=occ,
                                                                   disturbance=self.disturbance), i
 
