@@ -164,4 +164,7 @@ MUTATIONS = [
              (("src/harvest_view_planning/act/policy.py", "known = torch.isfinite(target)",
                "known = torch.ones_like(target, dtype=torch.bool)"),),
              ("test/unit/test_act.py::test_the_visible_fraction_loss_is_a_soft_cross_entropy_over_known_fractions",)),
+    Mutation("crop_occlusion_confounded", "with --crop all each crop meets one occlusion level only (crop k: level k % 3)",
+             (("src/harvest_view_planning/world/sceneplan.py", 'turn = i // n if self.crop == "all" else i', "turn = i"),),
+             ("test/unit/test_evaluate.py::test_every_crop_meets_every_occlusion_level_with_crop_all",)),
 ]
