@@ -132,8 +132,9 @@ def table_one(runs: list[EvalRun]) -> str:
         control, rate = CONTROL.get(run.planner, ("?", "?"))
         lo, hi = s["success_rate_ci95"]
         scenes = s.get("scenes", {})
-        where = (f"{s['episodes']} unseen {scenes.get('crop', '')} ({s.get('split', 'test')} seeds from "
-                 f"{scenes.get('first_seed', '?')})")
+        crop = scenes.get('crop', '')
+        where = (f"{s['episodes']} unseen {'scenes of the nine crops' if crop == 'all' else crop} "
+                 f"({s.get('split', 'test')} seeds from {scenes.get('first_seed', '?')})")
         lines.append(f"| {run_label(run)} | {control} | {rate} | "
                      f"{_fmt(s['mean_time_s'], '.2f', ' s')} (median {_fmt(s['median_time_s'], '.2f', ' s')}) | "
                      f"{s['successes']}/{s['episodes']} = {s['success_rate']:.0%} (95 % CI {lo:.0%}–{hi:.0%}) | "
