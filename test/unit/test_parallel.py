@@ -177,25 +177,18 @@ def test_ctrl_c_stops_the_workers_and_keeps_what_finished(tmp_path):
     out = tmp_path / "eval"
     cmd = [sys.executable, str(ROOT / "scripts" / "hvp"), "evaluate", "--planner", "random", "--scenes", "40",
            "--max-steps", "8", "--out", str(out), "--workers", "2"]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, start_new_session=True)
+    # SIGINT as a terminal leaves it: a test runner started in the background by a shell without
+    # job control (`make test &`) ignores SIGINT, its children inherit that, and Python then
+    # installs no KeyboardInterrupt handler (the run went on to 40/40 after the Ctrl-C).
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = b""
     while b"1/40" not in seen:  # tqdm's count: an episode has finished
         chunk = proc.stderr.read1(4096)
         assert chunk, seen.decode(errors="replace")[-2000:]
         seen += chunk
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole foreground group
-    # Once in CI (session 9) the run went on to 40/40 after the Ctrl-C, cause not found: a Ctrl-C
-    # the run has not ended on within 10 s (its clean-up takes a few) is pressed again, as a user
-    # would, at most 12 times.
-    for _ in range(12):
-        try:
-            _, err = proc.communicate(timeout=10)
-            break
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGINT)
-    else:
-        proc.kill()
-        _, err = proc.communicate()
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, (seen + err).decode(errors="replace")[-2000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] and 1 <= summary["episodes"] < 40
