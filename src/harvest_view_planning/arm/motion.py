@@ -434,9 +434,10 @@ class MotionQueue:
         (a dropped motion still running on the controller, a trajectory that ran late past the
         queue's end, someone else moving the arm), or before the last motion sent can have
         ended, those joints are behind the arm: the controller would bring it back to them, in
-        a hair of time, faster than any limit (the fuzz tier's 1 kHz burst: a resync from a
-        joint_states 20 ms stale sent the camera back at 0.15 m/s against 0.1 m/s). Such an
-        action is refused; the next one after the arm is measured at rest starts normally."""
+        a hair of time, faster than the limits (replayed in test_motion: trajectories 0.25 s
+        late in transit and joints 20 ms stale dropped the queue, and the restart from them
+        moved the camera at 0.104 m/s against 0.1 m/s). Such an action is refused; the next one
+        after the arm is measured at rest starts normally."""
         if joints_stamp_s is None:
             return None
         last_end = max(self.end_s, self._dropped_until_s)

@@ -171,13 +171,15 @@ class IkNode:
                 self._warn("resync", resync)
         if q.busy(now):
             return q.submit(cmd, now, joints)  # composes onto the queued motion's end
-        refusal = q.from_rest_refusal(stamp_s, rest_v)  # before tf: the arm must be at rest first
+        # The from-rest check of MotionQueue.submit, done here before the tf lookup (which may
+        # wait): under the lock nothing changes between it and the submit below.
+        refusal = q.from_rest_refusal(stamp_s, rest_v)
         if refusal is not None:
             return refusal
         pose = self._camera_pose_from_tf()
         if pose is None:
             return MotionPlan(False, "no camera tf yet", np.zeros(6), False, code="no_tf")
-        return q.submit(cmd, now, joints, pose, joints_stamp_s=stamp_s, velocities=rest_v)
+        return q.submit(cmd, now, joints, pose)
 
     def _await_clock(self, stamp_s: float) -> None:
         """Wait until this node's clock reaches ``stamp_s`` if that is at most ``await_clock_s``
