@@ -332,6 +332,33 @@ def test_fine_tuning_from_a_checkpoint_keeps_its_statistics_and_seen_scenes(tmp_
               init=tmp_path / "first" / "policy.pt")
 
 
+def test_training_the_done_head_alone_leaves_the_motion_bit_for_bit(tmp_path):
+    """trained_parts: done_head changes the done head and nothing else: no other weight, no
+    batch-norm statistic (the backbone stays in eval mode), so the initial policy's motion is kept."""
+    from harvest_view_planning.act.policy import load_checkpoint
+    from harvest_view_planning.act.train import train
+    from harvest_view_planning.errors import ConfigError
+    from harvest_view_planning.experiments.collect import CollectSpec, collect
+    collect(CollectSpec(episodes=2, seed=60, out=tmp_path / "a"), progress=False)
+    cfg = ACTConfig(**{**SMALL, "image_width": 128, "image_height": 96}, done_head=True, val_fraction=0.0,
+                    batch_size=4, augment_shift_px=2, delta_pose_dropout=0.5)
+    train(tmp_path / "a", tmp_path / "first", cfg, steps=2, progress=False)
+    head_only = cfg.replace(trained_parts="done_head", lr=1e-2)
+    with pytest.raises(ConfigError, match="--init"):
+        train(tmp_path / "a", tmp_path / "x", head_only, steps=1, progress=False)
+    train(tmp_path / "a", tmp_path / "second", head_only, steps=3, progress=False,
+          init=tmp_path / "first" / "policy.pt")
+    first = load_checkpoint(tmp_path / "first" / "policy.pt").state_dict()
+    second = load_checkpoint(tmp_path / "second" / "policy.pt").state_dict()
+    assert first.keys() == second.keys()
+    head = [k for k in first if ".done_head." in k]
+    assert head and any(not torch.equal(first[k], second[k]) for k in head)  # the stop rule learnt
+    changed = [k for k in first if k not in head and not torch.equal(first[k], second[k])]
+    assert not changed, changed  # running_mean, running_var, num_batches_tracked included
+    with pytest.raises(HvpError, match="trained_parts"):
+        ACTConfig(trained_parts="done_head")  # a done head to train is needed
+
+
 def test_the_stop_rule_can_be_overridden_for_tuning_and_is_recorded(tmp_path):
     from harvest_view_planning.act.policy import save_checkpoint
     policy = _policy(done_head=True, **{"image_width": 128, "image_height": 96})

@@ -536,6 +536,32 @@ def test_a_motion_from_rest_waits_for_a_measurement_of_the_arm_at_rest(executor)
     assert MotionQueue(executor).submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
 
 
+@pytest.mark.parametrize("dropped", [False, True])
+def test_a_clock_that_goes_back_forgets_the_queue_of_the_old_clock(executor, dropped):
+    """A restarted simulator's /clock starts again near 0: the queue end (and a dropped motion's
+    horizon) from the old clock would keep the queue busy, or motion from rest waiting to
+    settle, until the new clock passed them. A jump back forgets them; a small step back does not."""
+    queue = MotionQueue(executor)
+    fk = executor.kin.fk
+    for now in (100.0, 100.05, 100.1):
+        assert queue.note_clock(now) is None
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+    if dropped:  # the arm left the plan: the dropped motion's horizon now guards a restart
+        assert queue.check_tracking(queue.expected(100.15) + 0.01, 100.15, None, now_s=100.15)
+    assert queue.note_clock(100.15 - queue.CLOCK_JUMP_BACK_S / 2) is None  # a wall clock stepped a little
+    assert queue.busy(100.12) != dropped
+    restart = 3.0
+    assert queue.from_rest_refusal(restart, np.zeros(6)) is not None  # the old clock's times block it
+    why = queue.note_clock(restart)
+    assert why and "clock went back" in why and queue.clock_resets == 1
+    assert not queue.busy(restart)
+    assert queue.from_rest_refusal(restart, np.zeros(6)) is None
+    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), restart, HOME, fk(HOME), joints_stamp_s=restart, velocities=np.zeros(6))
+    assert plan.success, plan.reason
+    assert queue.trajectory(restart)[0][0] == pytest.approx(queue.config.start_lead_s, abs=1e-6)  # starts now, not at 100 s
+    assert queue.note_clock(restart + 0.01) is None and queue.clock_resets == 1
+
+
 def test_after_a_resync_the_dropped_motion_is_given_max_lag_s_to_end(executor):
     queue = MotionQueue(executor)
     fk = executor.kin.fk

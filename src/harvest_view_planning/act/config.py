@@ -83,6 +83,10 @@ class ACTConfig:
     # expert) train the done head only, on what the image shows in the states the policy reaches;
     # their action labels are masked out, so the motion is learnt from demonstrations alone
     dagger_action_labels: bool = True
+    # What training changes: "all" (every weight), or "done_head" (the stop rule alone: with
+    # hvp train --init, every other weight and the backbone's batch-norm statistics stay the
+    # checkpoint's, so the motion is bit for bit the initial policy's and only when it stops moves)
+    trained_parts: str = "all"
 
     # Inputs and augmentation (training only; a closed loop must read the image, not copy Δp)
     use_delta_pose: bool = True  # false: Δp is zero in training and at inference
@@ -150,6 +154,10 @@ class ACTConfig:
         require(0 <= self.done_min_visible <= 1, f"act.done_min_visible must be in [0, 1], got {self.done_min_visible!r}")
         require(self.done_head_input in ("pool", "grid"),
                 f"act.done_head_input must be pool or grid, got {self.done_head_input!r}")
+        require(self.trained_parts in ("all", "done_head"),
+                f"act.trained_parts must be all or done_head, got {self.trained_parts!r}")
+        require(self.trained_parts != "done_head" or self.done_head,
+                "act.trained_parts: done_head needs act.done_head: true")
         require(0 < self.done_threshold < 1, f"act.done_threshold must be in (0, 1), got {self.done_threshold!r}")
         require(0 <= self.delta_pose_dropout <= 1,
                 f"act.delta_pose_dropout must be in [0, 1], got {self.delta_pose_dropout!r}")

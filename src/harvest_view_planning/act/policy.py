@@ -170,6 +170,22 @@ class ACTPolicy(nn.Module):
         self.extra: dict = {}  # what the checkpoint carried besides the weights
         self.last_done_probability: float | None = None  # P(ideal view) of the last select_action
 
+    def train(self, mode: bool = True) -> "ACTPolicy":
+        """nn.Module's mode switch; with ``trained_parts: done_head`` everything but the done
+        head stays in eval mode (no dropout, and batch norm neither uses nor updates batch
+        statistics), so training the stop rule leaves the motion exactly as it was."""
+        super().train(mode)
+        if mode and self.config.trained_parts == "done_head":
+            self.model.eval()
+            self.model.done_head.train()
+        return self
+
+    def trainable_parameters(self) -> list[nn.Parameter]:
+        """The weights training changes: all of them, or the done head's alone."""
+        if self.config.trained_parts == "done_head":
+            return list(self.model.done_head.parameters())
+        return list(self.parameters())
+
     def replace_config(self, **changes) -> None:
         """Change settings that leave the network's shape as it is (the stop rule, say): the
         policy and its network then read the same validated config."""

@@ -363,6 +363,9 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     overrides = {k: v for k, v in (("steps", steps), ("seed", seed)) if v is not None}
     if overrides:
         config = config.replace(**overrides)
+    if config.trained_parts != "all" and init is None:
+        raise ConfigError(f"act.trained_parts: {config.trained_parts} trains part of a trained policy: "
+                          "give the checkpoint to start from (hvp train --init CHECKPOINT)")
     ranks, dev = join_ranks(device)
     if config.batch_size % ranks.world:
         raise ConfigError(f"batch_size {config.batch_size} does not split evenly over {ranks.world} torchrun ranks")
@@ -433,9 +436,12 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             if dev.type == "cuda":  # batch statistics over the whole batch, as one process computes them
                 policy = torch.nn.SyncBatchNorm.convert_sync_batchnorm(policy)
             model = DistributedDataParallel(policy, device_ids=[dev.index] if dev.type == "cuda" else None)
+        trained = {id(p) for p in policy.trainable_parameters()}
+        for p in policy.parameters():
+            p.requires_grad_(id(p) in trained)  # frozen: no gradient, and AdamW never sees it
         optimizer = torch.optim.AdamW(
-            [{"params": policy.model.other_parameters, "lr": config.lr},
-             {"params": policy.model.backbone_parameters, "lr": config.lr_backbone}],
+            [{"params": [p for p in policy.model.other_parameters if id(p) in trained], "lr": config.lr},
+             {"params": [p for p in policy.model.backbone_parameters if id(p) in trained], "lr": config.lr_backbone}],
             weight_decay=config.weight_decay)
         sampler = _BatchSampler(len(train_set), config.batch_size, rng)
         augmenting = (config.augment_shift_px or config.augment_colour or config.augment_depth_noise_m

@@ -325,6 +325,8 @@ class MotionQueue:
         # its end): a motion from rest starts only from a measurement after that.
         self._dropped_until_s = -np.inf
         self._sent_until_s = -np.inf  # the last queued time a trajectory has carried to the controller
+        self._latest_now_s = -np.inf  # the latest time the caller's clock has shown (note_clock)
+        self.clock_resets = 0  # times the clock went back and the queue was forgotten
 
     @property
     def end_s(self) -> float:
@@ -425,6 +427,29 @@ class MotionQueue:
             if starts is not None:
                 best = max(best, now_s + self.config.start_lead_s - starts)
         return best if best <= budget else None
+
+    #: the caller's clock going back by more than this (s) is a jump: a restarted simulator's
+    #: /clock, a bag played again; less (a wall clock stepped by NTP) keeps the queue as it is
+    CLOCK_JUMP_BACK_S = 0.1
+
+    def note_clock(self, now_s: float) -> str | None:
+        """Note the caller's time; when it has gone back by more than :attr:`CLOCK_JUMP_BACK_S`
+        since the latest time noted, forget the queue and the dropped motion's horizon (times of
+        the old clock, which would otherwise keep the queue "busy", or every motion from rest
+        "waiting for the arm to settle", until the new clock passed them) and say why. The
+        caller must then also forget joints measured on the old clock: a motion from rest still
+        needs joints measured at rest after the jump."""
+        latest = self._latest_now_s
+        self._latest_now_s = now_s if now_s < latest - self.CLOCK_JUMP_BACK_S else max(latest, now_s)
+        if not now_s < latest - self.CLOCK_JUMP_BACK_S:
+            return None
+        queued = bool(self._points)
+        self.clear()
+        self._dropped_until_s = -np.inf
+        self.clock_resets += 1
+        return (f"the clock went back from {latest:.3f} s to {now_s:.3f} s (a restarted simulator or bag?): "
+                f"{'the queued motion was' if queued else 'the queue is'} forgotten; the next action starts "
+                "from joints measured at rest on the new clock")
 
     def from_rest_refusal(self, joints_stamp_s: float | None, velocities: np.ndarray | None) -> MotionPlan | None:
         """Why a motion from rest must not start from this measurement, or None when it may.

@@ -197,6 +197,10 @@ class IkNode:
             self._await_clock(cmd.stamp_s)
         with self._lock:
             now = rospy.Time.now().to_sec()
+            jumped = self.queue.note_clock(now)
+            if jumped:
+                self._measured = None  # stamped on the old clock
+                self._warn("clock", jumped)
             plan = self._plan(cmd, now)
             if plan.success:
                 traj = JointTrajectory()
