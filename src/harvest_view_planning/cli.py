@@ -263,7 +263,7 @@ def cmd_evaluate(args) -> int:
     if args.ros:
         if (args.ablate or args.disturbance != "none" or args.done_threshold is not None
                 or args.done_patience is not None or args.done_max_twist is not None
-                or args.refusal_backoff is not None):
+                or args.refusal_backoff is not None or args.creep_floor is not None):
             raise HvpError("--ablate, --disturbance and the stop-rule overrides are in-process only "
                            "(hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
@@ -276,7 +276,8 @@ def cmd_evaluate(args) -> int:
                     stop_overrides={k: v for k, v in (("done_threshold", args.done_threshold),
                                                       ("done_patience", args.done_patience),
                                                       ("done_max_twist", args.done_max_twist),
-                                                      ("refusal_backoff", args.refusal_backoff)) if v is not None})
+                                                      ("refusal_backoff", args.refusal_backoff),
+                                                      ("creep_floor_mps", args.creep_floor)) if v is not None})
     if args.ros:
         from .ros.demo_ros import evaluate_ros
         summary, out = evaluate_ros(spec, args.width, args.height)
@@ -562,6 +563,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="act with a done head: ... while its own twist norm stays below this (0 = no such condition)")
     e.add_argument("--refusal-backoff", type=float, default=None,
                    help="act: scale of a twist after each refused one in a row (default: the checkpoint's)")
+    e.add_argument("--creep-floor", type=float, default=None, metavar="M_PER_S",
+                   help="act: a twist slower than this while the view does not look ideal is scaled up to it "
+                        "(default: the checkpoint's; 0 = off)")
     from .world.disturbance import DISTURBANCES
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="plants that move: sway (leaves oscillate, 3 cm), offset (the target drifts 3 cm from where "

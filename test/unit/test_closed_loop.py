@@ -192,6 +192,23 @@ def test_the_done_head_is_the_stop_rule(bias, stops):
     assert 0 <= policy.last_done_probability <= 1
 
 
+@pytest.mark.parametrize("floor, done_bias, scaled", [(0.02, -10.0, True), (0.02, 10.0, False), (0.0, -10.0, False)])
+def test_a_creep_is_scaled_up_to_the_floor_while_the_view_does_not_look_ideal(floor, done_bias, scaled):
+    policy = _policy(done_head=True, done_patience=50, creep_floor_mps=floor)
+    creep = torch.tensor([0.003, -0.004, 0.0, 0.01, 0.0, 0.0])  # 5 mm/s, the stats are mean 0, std 1
+    torch.nn.init.zeros_(policy.model.head[-1].weight)
+    with torch.no_grad():
+        policy.model.head[-1].bias.copy_(creep)
+    torch.nn.init.constant_(policy.model.done_head[-1].bias, done_bias)
+    planner = ActPlanner(policy)
+    planner.reset()
+    twist = planner.act(_obs(0))
+    want = creep.numpy() * (floor / 0.005 if scaled else 1.0)
+    np.testing.assert_allclose(twist, want, rtol=1e-5, atol=1e-7)  # direction and rotation kept
+    if scaled:
+        assert np.linalg.norm(twist[:3]) == pytest.approx(floor)
+
+
 def test_the_done_head_learns_from_the_ideal_view_labels():
     policy = _policy(done_head=True).train()
     b = 4

@@ -113,6 +113,11 @@ class ACTConfig:
     # After a refused action the twist is scaled by this per refusal in a row (1 = re-sent as is:
     # the arm did not move, so the image and Δp are unchanged and so is the network's output)
     refusal_backoff: float = 1.0
+    # > 0: a twist whose linear speed is below this (m/s) while the view does not look ideal (the
+    # done head's P(ideal) at or below done_threshold; without a done head, always) is scaled up to
+    # it, direction kept: the network averages "hold" and "move on" near the goal into a creep
+    # that ends the budget just short of the ideal view. 0 (older checkpoints): off
+    creep_floor_mps: float = 0.0
 
     def __post_init__(self):
         for name, lo, hi in (("chunk_size", 1, 100), ("image_width", 16, 4096), ("image_height", 16, 4096),
@@ -134,7 +139,7 @@ class ACTConfig:
         for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose", "dagger_action_labels"):
             require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
-                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "done_weight", "done_threshold", "done_min_visible", "done_max_twist", "visible_weight",
+                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "creep_floor_mps", "done_weight", "done_threshold", "done_min_visible", "done_max_twist", "visible_weight",
                      "delta_pose_dropout", "delta_pose_noise", "augment_colour", "augment_depth_noise_m"):
             require(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
         require(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
@@ -148,6 +153,7 @@ class ACTConfig:
         require(0 <= self.val_fraction < 1, f"act.val_fraction must be in [0, 1), got {self.val_fraction!r}")
         require(self.stop_threshold >= 0, f"act.stop_threshold must be >= 0, got {self.stop_threshold!r}")
         require(0 < self.refusal_backoff <= 1, f"act.refusal_backoff must be in (0, 1], got {self.refusal_backoff!r}")
+        require(0 <= self.creep_floor_mps <= 1, f"act.creep_floor_mps must be in [0, 1], got {self.creep_floor_mps!r}")
         require(self.done_weight >= 0, f"act.done_weight must be >= 0, got {self.done_weight!r}")
         require(self.visible_weight >= 0, f"act.visible_weight must be >= 0, got {self.visible_weight!r}")
         require(self.done_max_twist >= 0, f"act.done_max_twist must be >= 0, got {self.done_max_twist!r}")

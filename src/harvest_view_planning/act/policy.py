@@ -450,6 +450,11 @@ class ActPlanner:
         else:
             below = norm < self.config.stop_threshold
         self._below = self._below + 1 if below else 0
+        floor = self.config.creep_floor_mps
+        if floor > 0 and (p_done is None or p_done <= self.config.done_threshold):
+            speed = float(np.linalg.norm(twist[:3]))
+            if 0 < speed < floor:
+                twist = twist * (floor / speed)
         self._refusals = 0 if getattr(obs, "last_action_ok", True) else self._refusals + 1
         if self._refusals:
             twist = twist * self.config.refusal_backoff ** min(self._refusals, 10)
