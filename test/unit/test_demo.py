@@ -136,3 +136,15 @@ def test_hvp_demo_in_process_runs_act_as_hvp_evaluate_does(tmp_path, capsys):
     assert evaluated["episodes"] == 1
     assert {k: v for k, v in row.items() if k != "wall_time_per_step_s"} == {
         k: v for k, v in rows[0].items() if k != "wall_time_per_step_s"}
+
+
+def test_a_new_demo_run_removes_the_last_runs_results_and_nothing_else(tmp_path):
+    from harvest_view_planning.experiments.demo import clear_demo_results
+    old = ["summary.json", "episodes.csv", "trajectories.png", "trajectories.npz", "episode_00_scene_1000001.png",
+           "episode_03_scene_1000003.png"]
+    kept = ["roslaunch.log", "notes.txt", "my_picture.png"]
+    for name in old + kept:
+        (tmp_path / name).write_text("x")
+    gone = clear_demo_results(tmp_path)
+    assert sorted(p.name for p in gone) == sorted(old)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(kept)

@@ -157,6 +157,19 @@ class EpisodeTrace:
                        time_s=np.array(self.time_s))
 
 
+#: what a demo run writes into its folder; a new run removes the last one's first, so that no
+#: picture of an earlier run (another seed, more episodes) is left to be read as this one's
+DEMO_RESULTS = ("summary.json", "episodes.csv", "trajectories.png", "trajectories.npz", "episode_*_scene_*.png")
+
+
+def clear_demo_results(out: Path) -> list[Path]:
+    """Remove an earlier demo run's results (:data:`DEMO_RESULTS`) from ``out``; return them."""
+    gone = sorted({p for pattern in DEMO_RESULTS for p in Path(out).glob(pattern) if p.is_file()})
+    for p in gone:
+        p.unlink(missing_ok=True)
+    return gone
+
+
 # --------------------------------------------------------------------------- in-process (hvp demo --in-process)
 def run_in_process(out: str | Path, seed: int = 0, occlusion: str = "mixed", episodes: int = 3) -> dict:
     """Headless, no ROS: every crop's initial scene (``hvp scene``'s panel per crop and a contact
@@ -187,6 +200,7 @@ def run_in_process(out: str | Path, seed: int = 0, occlusion: str = "mixed", epi
     sheet = vstack([hstack(rows[i:i + 3]) for i in range(0, len(rows), 3)])
     sheet = cv2.resize(sheet, (sheet.shape[1] // 2, sheet.shape[0] // 2), interpolation=cv2.INTER_AREA)
     sheet_path = write_png(out / "crops.png", sheet)
+    clear_demo_results(out / "act")
     act = _act_episodes(out / "act", episodes) if episodes > 0 else []
     summary = {"out": str(out), "contact_sheet": str(sheet_path), "scenes": results, "act_episodes": act}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=plain))

@@ -45,7 +45,8 @@ from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, 
 from harvest_view_planning.srv import ResetScene
 
 from ..world.config import ConfigError, SimConfig, fields_of
-from ..experiments.demo import DemoSpec, EpisodeTrace, before_after_picture, target_circle, trajectory_plot
+from ..experiments.demo import (DemoSpec, EpisodeTrace, before_after_picture, clear_demo_results, target_circle,
+                                trajectory_plot)
 from ..episodes.episode import EpisodeRules
 from ..errors import HvpError
 from ..experiments.evaluate import episode_row, summarise, write_results
@@ -378,8 +379,7 @@ class DemoNode:
     def run(self) -> dict:
         t0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
-        for stale in ("summary.json", "episodes.csv"):  # never leave a previous run's results to be read as this one's
-            (self.out / stale).unlink(missing_ok=True)
+        clear_demo_results(self.out)  # never leave a previous run's results to be read as this one's
         self.wait_for_graph()
         traces, rows = [], []
         for i in range(self.spec.episodes):

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from ..experiments.evaluate import RVP_MAX_CONTROL_STEPS, EvalSpec, read_results, refuse_training_scenes
+from ..experiments.demo import clear_demo_results
 from ..errors import HvpError
 from ..common.jsonio import dumps
 
@@ -48,8 +49,7 @@ def run_demo_launch(out: str | Path, launch_args: dict | None = None, private_ma
     """
     out = Path(out).expanduser().resolve()
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("summary.json", "episodes.csv"):
-        (out / stale).unlink(missing_ok=True)
+    clear_demo_results(out)  # roslaunch.log stays until roslaunch writes the new one
     args = {**(launch_args or {}), "out_dir": str(out)}
     cmd = ["roslaunch", "harvest_view_planning", "demo.launch"] + [f"{k}:={v}" for k, v in args.items()]
     env = dict(os.environ)
