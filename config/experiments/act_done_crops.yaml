@@ -2,9 +2,11 @@
 # hvp train --init models/act_pepper.pt with trained_parts: done_head: only the done head learns, every
 # other weight and batch-norm statistic stays the shipped one's, so the motion (and with it every
 # "reached" figure) is the shipped policy's bit for bit. Data: the 800 pepper DART demos, 270 DART
-# demos of the nine crops (seeds 1400-1534 static, 1600-1734 sway+offset) and 270 true-DAgger episodes
-# of the shipped policy on the nine crops (seeds 1800-1934 static, 2000-2134 sway+offset: the states it
-# reaches itself, labelled with the ground truth's ideal view). Keys not given keep config/act.yaml's.
+# demos of the nine crops (seeds 1400-1534 static, 1600-1734 sway+offset) and 370 true-DAgger episodes
+# of the pepper policy (seeds 1800-1934 nine crops static, 2000-2134 nine crops sway+offset, 2200-2299
+# pepper static): the states it reaches itself, with the ground truth's ideal view as the done label;
+# their expert action labels are unused (dagger_action_labels: false, and the motion is frozen anyway).
+# `make model` runs the whole chain. Keys not given keep config/act.yaml's.
 done_head: true
 done_weight: 1.0
 done_threshold: 0.8

@@ -298,14 +298,19 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
 
 
 def plot_losses(path: Path, history: dict, title: str) -> Path:
-    """Train (per step, and a moving average) and validation L1 and KL against the step."""
+    """Train (per step, and a moving average) and validation L1 and KL against the step, and the
+    done head's cross-entropy where there is one (the one loss that moves with trained_parts:
+    done_head)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    fig = Figure(figsize=(10, 4), dpi=100)
+    panels = [("l1", "L1 (normalised actions)"), ("kl", "KL")]
+    if np.isfinite(np.asarray(history.get("done", []), float)).any():
+        panels.append(("done", "done head (binary cross-entropy)"))
+    fig = Figure(figsize=(5 * len(panels), 4), dpi=100)
     FigureCanvasAgg(fig)  # Agg, without touching pyplot's global backend
     steps = np.asarray(history["step"])
-    for ax, key, name in zip(fig.subplots(1, 2), ("l1", "kl"), ("L1 (normalised actions)", "KL")):
-        y = np.asarray(history[key])
+    for ax, (key, name) in zip(np.atleast_1d(fig.subplots(1, len(panels))), panels):
+        y = np.asarray(history[key], float)
         ax.plot(steps, y, color="tab:blue", alpha=0.25, lw=0.8)
         win = max(1, len(y) // 50)
         if win > 1:
@@ -314,8 +319,8 @@ def plot_losses(path: Path, history: dict, title: str) -> Path:
         else:
             ax.plot([], [], color="tab:blue", label="train")
         if history["val"]:
-            ax.plot([v["step"] for v in history["val"]], [v[key] for v in history["val"]], "o-", color="tab:orange",
-                    ms=4, label="validation")
+            ax.plot([v["step"] for v in history["val"]], [v.get(key, np.nan) for v in history["val"]], "o-",
+                    color="tab:orange", ms=4, label="validation")
             if key == "l1":
                 ax.plot([v["step"] for v in history["val"]], [v["l1_infer"] for v in history["val"]], "s--",
                         color="tab:green", ms=3, label="validation, z = 0")
