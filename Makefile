@@ -81,20 +81,33 @@ bench-scaling: setup
 mutation: setup
 	./env.sh python test/mutation/run.py
 
-# Remake models/act_pepper.pt (about 2 h on 2 CPU cores): 800 expert demonstrations with DART
-# noise and deeper goals, half of them on plants that move (four collections of 200, ~11-20 min
-# each on one core), 10000 training steps on torch's default two threads (35 min on an idle
-# machine), then the stop rule chosen on the val split (hvp tune-stop --checkpoint
-# runs/train_800_s1/policy_last.pt --scenes 100) set in the checkpoint (weights unchanged).
+# Remake models/act_pepper.pt (about 2 h 45 min on 2 CPU cores). The motion: 800 expert
+# demonstrations of pepper with DART noise and deeper goals, half of them on plants that move (four
+# collections of 200, ~11-20 min each on one core), 10000 training steps on torch's default two
+# threads (35 min on an idle machine). The stop rule: 270 DART demonstrations of the nine crops and
+# 370 true-DAgger episodes of that pepper policy (nine crops static and moving, pepper static; ~8-19
+# min each on two workers), then 4000 steps that train the done head alone (trained_parts:
+# done_head, 3-4 min; the motion stays bit for bit), then the stop rule chosen on the val split
+# (hvp tune-stop --checkpoint runs/done_crops_c_s1/policy_last.pt --scenes 90 --crop all, and
+# --scenes 100) set in the checkpoint (weights unchanged).
 # Deterministic for a given machine, thread count and library versions.
+DONE_DATA = --data data/pepper_dart200 --data data/pepper_dart_moving200 --data data/pepper_dart_s600 \
+	--data data/pepper_dart_moving_s800 --data data/crops_dart_s1400 --data data/crops_dart_moving_s1600 \
+	--data data/crops_dagger_s1800 --data data/crops_dagger_moving_s2000 --data data/pepper_dagger_s2200
 model: setup
 	./env.sh hvp collect --episodes 200 --seed 0 --crop pepper --noise 1.5 --goal-depth 0.3 --out data/pepper_dart200
 	./env.sh hvp collect --episodes 200 --seed 200 --crop pepper --noise 1.5 --goal-depth 0.3 --disturbance sway+offset --out data/pepper_dart_moving200
 	./env.sh hvp collect --episodes 200 --seed 600 --crop pepper --noise 1.5 --goal-depth 0.3 --out data/pepper_dart_s600
 	./env.sh hvp collect --episodes 200 --seed 800 --crop pepper --noise 1.5 --goal-depth 0.3 --disturbance sway+offset --out data/pepper_dart_moving_s800
 	OMP_NUM_THREADS=2 ./env.sh hvp train --data data/pepper_dart200 --data data/pepper_dart_moving200 --data data/pepper_dart_s600 --data data/pepper_dart_moving_s800 --config config/experiments/act_800.yaml --out runs/train_800_s1 --seed 1
-	./env.sh scripts/ship_checkpoint runs/train_800_s1/policy_last.pt models/act_pepper.pt done_threshold=0.8 done_patience=4 done_max_twist=0.0
-	cp runs/train_800_s1/metrics.json models/act_pepper.metrics.json
+	./env.sh hvp collect --episodes 135 --seed 1400 --crop all --noise 1.5 --goal-depth 0.3 --workers 2 --out data/crops_dart_s1400
+	./env.sh hvp collect --episodes 135 --seed 1600 --crop all --noise 1.5 --goal-depth 0.3 --disturbance sway+offset --workers 2 --out data/crops_dart_moving_s1600
+	./env.sh hvp collect --dagger runs/train_800_s1/policy_last.pt --episodes 135 --crop all --seed 1800 --workers 2 --out data/crops_dagger_s1800
+	./env.sh hvp collect --dagger runs/train_800_s1/policy_last.pt --episodes 135 --crop all --seed 2000 --disturbance sway+offset --workers 2 --out data/crops_dagger_moving_s2000
+	./env.sh hvp collect --dagger runs/train_800_s1/policy_last.pt --episodes 100 --crop pepper --seed 2200 --workers 2 --out data/pepper_dagger_s2200
+	OMP_NUM_THREADS=2 ./env.sh hvp train --init runs/train_800_s1/policy_last.pt $(DONE_DATA) --config config/experiments/act_done_crops.yaml --out runs/done_crops_c_s1 --seed 1
+	./env.sh scripts/ship_checkpoint runs/done_crops_c_s1/policy_last.pt models/act_pepper.pt done_threshold=0.6 done_patience=4 done_max_twist=0.0
+	cp runs/done_crops_c_s1/metrics.json models/act_pepper.metrics.json
 
 clean:
 	rm -rf $(WS) $(STAMP) out
