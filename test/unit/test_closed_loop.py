@@ -229,7 +229,7 @@ def test_a_grid_done_head_sees_where_features_are_and_a_pooled_one_does_not(sour
     image, dp, z = torch.rand(1, 4, 64, 96), torch.zeros(1, 6), torch.zeros(1, SMALL["latent_dim"])
     with torch.no_grad():
         plain = policy.model.decode_with_done(image, dp, z)[1]
-        hook = policy.model.backbone.register_forward_hook(lambda m, i, out: torch.roll(out, 1, dims=3))
+        hook = policy.model.backbone.layer4.register_forward_hook(lambda m, i, out: torch.roll(out, 1, dims=3))
         moved = policy.model.decode_with_done(image, dp, z)[1]
         hook.remove()
     assert torch.allclose(plain, moved, atol=1e-6) == (source == "pool")
@@ -374,6 +374,14 @@ def test_training_the_done_head_alone_leaves_the_motion_bit_for_bit(tmp_path):
     assert not changed, changed  # running_mean, running_var, num_batches_tracked included
     with pytest.raises(HvpError, match="trained_parts"):
         ACTConfig(trained_parts="done_head")  # a done head to train is needed
+    # A done head that reads more (layer3's map too) starts afresh on the same frozen rest.
+    train(tmp_path / "a", tmp_path / "third", head_only.replace(done_head_input="grid+layer3"), steps=2,
+          progress=False, init=tmp_path / "first" / "policy.pt")
+    third = load_checkpoint(tmp_path / "third" / "policy.pt")
+    w = SMALL["backbone_width"]
+    assert third.model.done_head[0].in_features == 8 * w * 3 * 4 + 4 * w * 6 * 8  # 128 x 96: 3 x 4 and 6 x 8 maps
+    third = third.state_dict()
+    assert not [k for k in first if k not in head and not torch.equal(first[k], third[k])]
 
 
 def test_the_stop_rule_can_be_overridden_for_tuning_and_is_recorded(tmp_path):

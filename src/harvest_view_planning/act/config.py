@@ -74,6 +74,7 @@ class ACTConfig:
     done_min_visible: float = 0.0
     # What the done head reads: "pool" (the backbone map averaged over the image: what is there) or
     # "grid" (the whole map, cell by cell: also where, e.g. a leaf edge over the fruit at the centre)
+    # or "grid+layer3" (that and layer3's map, four times the cells at half the channels)
     done_head_input: str = "pool"
     # > 0: an auxiliary head regresses the target's visible fraction (ground truth, training only)
     # from the same image features as the done head, with this weight on its soft cross-entropy:
@@ -158,8 +159,8 @@ class ACTConfig:
         require(self.visible_weight >= 0, f"act.visible_weight must be >= 0, got {self.visible_weight!r}")
         require(self.done_max_twist >= 0, f"act.done_max_twist must be >= 0, got {self.done_max_twist!r}")
         require(0 <= self.done_min_visible <= 1, f"act.done_min_visible must be in [0, 1], got {self.done_min_visible!r}")
-        require(self.done_head_input in ("pool", "grid"),
-                f"act.done_head_input must be pool or grid, got {self.done_head_input!r}")
+        require(self.done_head_input in ("pool", "grid", "grid+layer3"),
+                f"act.done_head_input must be pool, grid or grid+layer3, got {self.done_head_input!r}")
         require(self.trained_parts in ("all", "done_head"),
                 f"act.trained_parts must be all or done_head, got {self.trained_parts!r}")
         require(self.trained_parts != "done_head" or self.done_head,

@@ -107,8 +107,13 @@ class ResNetBackbone(nn.Module):
         return nn.Sequential(*layers)
 
     def forward(self, x: Tensor) -> Tensor:  # (B, C, H, W) -> (B, 8w, H/32, W/32)
+        return self.forward_maps(x)[0]
+
+    def forward_maps(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """layer4's map (what :meth:`forward` returns) and layer3's (B, 4w, H/16, W/16)."""
         x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
-        return self.layer4(self.layer3(self.layer2(self.layer1(x))))
+        f3 = self.layer3(self.layer2(self.layer1(x)))
+        return self.layer4(f3), f3
 
 
 # --------------------------------------------------------------------------- transformer
@@ -230,6 +235,9 @@ class ACT(nn.Module):
         self.feature_size = feature_map_size(c.image_height, c.image_width, c.backbone_stride)
         done_in = self.backbone.out_channels * (1 if c.done_head_input == "pool" else
                                                 self.feature_size[0] * self.feature_size[1])
+        if c.done_head_input == "grid+layer3":  # and layer3's finer map (stride 16), cell by cell
+            h3, w3 = feature_map_size(c.image_height, c.image_width, 16)
+            done_in += self.backbone.out_channels // 2 * h3 * w3
         def image_head() -> nn.Module:  # one logit from the image features
             return nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
         self.done_head = image_head() if c.done_head else None
@@ -315,10 +323,13 @@ class ACT(nn.Module):
         # Plain NCHW: a channels-last view (e.g. an HWC array's transpose) sends small convs to
         # kernels that corrupted the heap in backward (torch 2.14.1 CPU, widths 4 and 8).
         image = image.contiguous()
-        fmap = self.backbone(image)  # (B, 8w, h, w)
+        source = self.config.done_head_input
+        fmap, f3 = self.backbone.forward_maps(image)  # (B, 8w, h, w), (B, 4w, 2h, 2w) at stride 32
         done = seen = None
         if self.done_head is not None or (visible and self.visible_head is not None):
-            pooled = fmap.mean(dim=(2, 3)) if self.config.done_head_input == "pool" else fmap.flatten(1)
+            pooled = fmap.mean(dim=(2, 3)) if source == "pool" else fmap.flatten(1)
+            if source == "grid+layer3":
+                pooled = torch.cat([pooled, f3.flatten(1)], dim=1)
             if self.done_head is not None:
                 done = self.done_head(pooled)[:, 0]  # (B,)
             if visible and self.visible_head is not None:

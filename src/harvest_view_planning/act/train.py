@@ -430,8 +430,15 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         torch.manual_seed(config.seed)
         policy = ACTPolicy(config, stats).to(dev)
         if start is not None:
+            state = start.model.state_dict()
+            if config.trained_parts == "done_head":
+                # A done head of another input (done_head_input) starts afresh; the rest must fit.
+                own = policy.model.state_dict()
+                state = {k: v for k, v in state.items()
+                         if not (k.startswith("done_head.") and (k not in own or own[k].shape != v.shape))}
+                state.update({k: v for k, v in own.items() if k.startswith("done_head.") and k not in state})
             try:
-                policy.model.load_state_dict(start.model.state_dict(), strict=True)
+                policy.model.load_state_dict(state, strict=True)
             except RuntimeError as err:
                 raise ConfigError(f"--init {init}: its network does not fit this config: "
                                   f"{str(err).splitlines()[0]}") from err
