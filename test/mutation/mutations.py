@@ -178,6 +178,22 @@ MUTATIONS = [
              (("src/harvest_view_planning/act/policy.py",
                'return list(self.model.done_head.parameters())', "return list(self.parameters())"),),
              ("test/unit/test_closed_loop.py::test_training_the_done_head_alone_leaves_the_motion_bit_for_bit",)),
+    Mutation("head_only_ddp_freeze_late", "parameters frozen after DDP wraps the policy (its reduction then waits "
+             "for gradients that never come)",
+             (("src/harvest_view_planning/act/train.py",
+               "        trained = {id(p) for p in policy.trainable_parameters()}\n        for p in policy.parameters():\n"
+               "            p.requires_grad_(id(p) in trained)  # frozen: no gradient, and AdamW never sees it\n        model = policy\n",
+               "        model = policy\n"),
+              ("src/harvest_view_planning/act/train.py", "        optimizer = torch.optim.AdamW(\n",
+               "        trained = {id(p) for p in policy.trainable_parameters()}\n        for p in policy.parameters():\n"
+               "            p.requires_grad_(id(p) in trained)\n        optimizer = torch.optim.AdamW(\n")),
+             ("test/unit/test_ddp.py::test_two_cpu_ranks_train_the_done_head_alone",)),
+    Mutation("new_head_keeps_last_layer", "a done head of another input keeps the init's layers whose shape fits",
+             (("src/harvest_view_planning/act/train.py",
+               "if any(k not in own or k not in state or own[k].shape != state[k].shape for k in head):",
+               "if False:\n                    pass\n                state = {k: v for k, v in state.items() if not k.startswith(\"done_head.\") or own[k].shape == v.shape}\n"
+               "                state.update({k: own[k] for k in head if k not in state})\n                if False:"),),
+             ("test/unit/test_closed_loop.py::test_training_the_done_head_alone_leaves_the_motion_bit_for_bit",)),
     Mutation("creep_floor_ungated", "the creep floor also pushes a policy whose view looks ideal",
              (("src/harvest_view_planning/act/policy.py",
                "if floor > 0 and (p_done is None or p_done <= self.config.done_threshold):", "if floor > 0:"),),

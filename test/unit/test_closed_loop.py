@@ -209,6 +209,18 @@ def test_a_creep_is_scaled_up_to_the_floor_while_the_view_does_not_look_ideal(fl
         assert np.linalg.norm(twist[:3]) == pytest.approx(floor)
 
 
+def test_a_twist_that_holds_still_is_not_taken_for_a_creep():
+    policy = _policy(done_head=True, done_patience=50, creep_floor_mps=0.02)
+    hold = torch.tensor([5e-5, 0.0, 0.0, 0.0, 0.0, 0.0])  # 0.05 mm/s: noise around zero
+    torch.nn.init.zeros_(policy.model.head[-1].weight)
+    with torch.no_grad():
+        policy.model.head[-1].bias.copy_(hold)
+    torch.nn.init.constant_(policy.model.done_head[-1].bias, -10.0)
+    planner = ActPlanner(policy)
+    planner.reset()
+    np.testing.assert_allclose(planner.act(_obs(0)), hold.numpy(), rtol=1e-5, atol=1e-9)
+
+
 def test_the_done_head_learns_from_the_ideal_view_labels():
     policy = _policy(done_head=True).train()
     b = 4
@@ -374,14 +386,21 @@ def test_training_the_done_head_alone_leaves_the_motion_bit_for_bit(tmp_path):
     assert not changed, changed  # running_mean, running_var, num_batches_tracked included
     with pytest.raises(HvpError, match="trained_parts"):
         ACTConfig(trained_parts="done_head")  # a done head to train is needed
-    # A done head that reads more (layer3's map too) starts afresh on the same frozen rest.
-    train(tmp_path / "a", tmp_path / "third", head_only.replace(done_head_input="grid+layer3"), steps=2,
-          progress=False, init=tmp_path / "first" / "policy.pt")
+    # A done head that reads more (layer3's map too) starts afresh, every layer of it (a learning
+    # rate of 1e-12 leaves it at its seeded initialisation), on the same frozen rest.
+    layer3 = head_only.replace(done_head_input="grid+layer3", lr=1e-12)
+    train(tmp_path / "a", tmp_path / "third", layer3, steps=2, progress=False, init=tmp_path / "first" / "policy.pt")
     third = load_checkpoint(tmp_path / "third" / "policy.pt")
     w = SMALL["backbone_width"]
     assert third.model.done_head[0].in_features == 8 * w * 3 * 4 + 4 * w * 6 * 8  # 128 x 96: 3 x 4 and 6 x 8 maps
+    torch.manual_seed(layer3.seed)
+    fresh = ACTPolicy(layer3).state_dict()
     third = third.state_dict()
+    for k in ("model.done_head.2.weight", "model.done_head.2.bias"):  # the same shape as the init's last layer
+        assert torch.allclose(third[k], fresh[k], atol=1e-6) and not torch.equal(third[k], first[k])
     assert not [k for k in first if k not in head and not torch.equal(first[k], third[k])]
+    with pytest.raises(HvpError, match="done_weight"):
+        head_only.replace(done_weight=0.0)  # nothing would train
 
 
 def test_the_stop_rule_can_be_overridden_for_tuning_and_is_recorded(tmp_path):

@@ -53,3 +53,24 @@ def test_two_cpu_ranks_train_like_one_process(tmp_path):
     with torch.no_grad():
         pred = policy.predict_action_chunk(chunks.batch(np.arange(4))["image"], torch.from_numpy(chunks.delta_pose[:4]))
     assert pred.shape == (4, policy.config.chunk_size, 6) and torch.isfinite(pred).all()
+
+
+def test_two_cpu_ranks_train_the_done_head_alone(tmp_path):
+    """trained_parts: done_head under torchrun: the frozen parameters are frozen before DDP wraps
+    the policy (frozen after, DDP would wait for their gradients and fail on the second step)."""
+    data = write_dataset(tmp_path / "data", [8, 9, 7, 10])
+    settings = dict(val_fraction=0.0, done_head=True)
+    train(data, tmp_path / "first", tiny(**settings), steps=2, seed=0, progress=False)
+    cfg = tmp_path / "head.yaml"
+    cfg.write_text("\n".join(f"{k}: {v}" for k, v in {**TINY, **settings, "trained_parts": "done_head"}.items()) + "\n")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo"}
+    run = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+                          str(HVP), "train", "--data", str(data), "--out", str(tmp_path / "two"), "--config", str(cfg),
+                          "--init", str(tmp_path / "first" / "policy.pt"), "--steps", "3", "--seed", "0", "--json"],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    first = load_checkpoint(tmp_path / "first" / "policy.pt").state_dict()
+    two = load_checkpoint(tmp_path / "two" / "policy.pt").state_dict()
+    head = [k for k in first if ".done_head." in k]
+    assert any(not torch.equal(first[k], two[k]) for k in head)
+    assert not [k for k in first if k not in head and not torch.equal(first[k], two[k])]

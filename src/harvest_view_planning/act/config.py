@@ -116,8 +116,10 @@ class ACTConfig:
     refusal_backoff: float = 1.0
     # > 0: a twist whose linear speed is below this (m/s) while the view does not look ideal (the
     # done head's P(ideal) at or below done_threshold; without a done head, always) is scaled up to
-    # it, direction kept: the network averages "hold" and "move on" near the goal into a creep
-    # that ends the budget just short of the ideal view. 0 (older checkpoints): off
+    # it as a whole (the rotation too, so the motion limits may then clamp it), direction kept: the
+    # network averages "hold" and "move on" near the goal into a creep that ends the budget just
+    # short of the ideal view. Below 0.1 mm/s a twist is "hold", not a creep, and is left as it is.
+    # 0 (older checkpoints): off
     creep_floor_mps: float = 0.0
 
     def __post_init__(self):
@@ -163,8 +165,8 @@ class ACTConfig:
                 f"act.done_head_input must be pool, grid or grid+layer3, got {self.done_head_input!r}")
         require(self.trained_parts in ("all", "done_head"),
                 f"act.trained_parts must be all or done_head, got {self.trained_parts!r}")
-        require(self.trained_parts != "done_head" or self.done_head,
-                "act.trained_parts: done_head needs act.done_head: true")
+        require(self.trained_parts != "done_head" or (self.done_head and self.done_weight > 0),
+                "act.trained_parts: done_head needs act.done_head: true and act.done_weight > 0")
         require(0 < self.done_threshold < 1, f"act.done_threshold must be in (0, 1), got {self.done_threshold!r}")
         require(0 <= self.delta_pose_dropout <= 1,
                 f"act.delta_pose_dropout must be in [0, 1], got {self.delta_pose_dropout!r}")

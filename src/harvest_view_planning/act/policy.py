@@ -372,6 +372,10 @@ def _torch_threads(n: int | None):
         torch.set_num_threads(prev)
 
 
+#: below this linear speed (m/s) a twist is the network holding still, not a creep to speed up
+CREEP_MIN_MPS = 1e-4
+
+
 class ActPlanner:
     """The learned planner for the episode runner and planner_node.
 
@@ -453,7 +457,7 @@ class ActPlanner:
         floor = self.config.creep_floor_mps
         if floor > 0 and (p_done is None or p_done <= self.config.done_threshold):
             speed = float(np.linalg.norm(twist[:3]))
-            if 0 < speed < floor:
+            if CREEP_MIN_MPS < speed < floor:
                 twist = twist * (floor / speed)
         self._refusals = 0 if getattr(obs, "last_action_ok", True) else self._refusals + 1
         if self._refusals:

@@ -432,25 +432,29 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         if start is not None:
             state = start.model.state_dict()
             if config.trained_parts == "done_head":
-                # A done head of another input (done_head_input) starts afresh; the rest must fit.
+                # A done head of another input (done_head_input) starts afresh, every layer of it;
+                # the rest must fit.
                 own = policy.model.state_dict()
-                state = {k: v for k, v in state.items()
-                         if not (k.startswith("done_head.") and (k not in own or own[k].shape != v.shape))}
-                state.update({k: v for k, v in own.items() if k.startswith("done_head.") and k not in state})
+                head = [k for k in set(own) | set(state) if k.startswith("done_head.")]
+                if any(k not in own or k not in state or own[k].shape != state[k].shape for k in head):
+                    state = {**{k: v for k, v in state.items() if not k.startswith("done_head.")},
+                             **{k: own[k] for k in head if k in own}}
             try:
                 policy.model.load_state_dict(state, strict=True)
             except RuntimeError as err:
                 raise ConfigError(f"--init {init}: its network does not fit this config: "
                                   f"{str(err).splitlines()[0]}") from err
+        # Frozen before DDP wraps the policy: DDP waits for a gradient of every parameter that
+        # requires one when it is built (a frozen one after that would hang its reduction).
+        trained = {id(p) for p in policy.trainable_parameters()}
+        for p in policy.parameters():
+            p.requires_grad_(id(p) in trained)  # frozen: no gradient, and AdamW never sees it
         model = policy
         if ranks.world > 1:  # gradients averaged over the ranks during backward
             from torch.nn.parallel import DistributedDataParallel
             if dev.type == "cuda":  # batch statistics over the whole batch, as one process computes them
                 policy = torch.nn.SyncBatchNorm.convert_sync_batchnorm(policy)
             model = DistributedDataParallel(policy, device_ids=[dev.index] if dev.type == "cuda" else None)
-        trained = {id(p) for p in policy.trainable_parameters()}
-        for p in policy.parameters():
-            p.requires_grad_(id(p) in trained)  # frozen: no gradient, and AdamW never sees it
         optimizer = torch.optim.AdamW(
             [{"params": [p for p in policy.model.other_parameters if id(p) in trained], "lr": config.lr},
              {"params": [p for p in policy.model.backbone_parameters if id(p) in trained], "lr": config.lr_backbone}],

@@ -200,6 +200,7 @@ class IkNode:
             jumped = self.queue.note_clock(now)
             if jumped:
                 self._measured = None  # stamped on the old clock
+                self.log = ReasonLog(self.config.log_period_s)  # its report times are the old clock's too
                 self._warn("clock", jumped)
             plan = self._plan(cmd, now)
             if plan.success:
