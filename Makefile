@@ -87,7 +87,7 @@ mutation: setup
 # threads (35 min on an idle machine). The stop rule: 270 DART demonstrations of the nine crops and
 # 370 true-DAgger episodes of that pepper policy (nine crops static and moving, pepper static; ~8-19
 # min each on two workers), then 4000 steps that train the done head alone (trained_parts:
-# done_head, 3-4 min; the motion stays bit for bit), then the stop rule chosen on the val split
+# done_head, 5-7 min; the motion stays bit for bit), then the stop rule chosen on the val split
 # (hvp tune-stop --checkpoint runs/done_crops_c_s1/policy_last.pt --scenes 90 --crop all, and
 # --scenes 100) set in the checkpoint (weights unchanged).
 # Deterministic for a given machine, thread count and library versions.
