@@ -594,27 +594,3 @@ def test_a_lag_shift_moves_what_was_sent_with_it(executor):
     queue.trajectory(stamp + 0.01)
     assert len(queue._points) == len(shifted)
     assert [t for t, _ in queue._points] == pytest.approx([t for t, _ in shifted])
-
-
-def test_a_trajectory_sent_while_motion_runs_says_where_the_plan_has_the_arm_now(executor):
-    """A controller whose arm lags the plan (sim_node's follower by a step) must run the first
-    segment of a replacing trajectory no slower than planned rather than faster: the trajectory
-    starts with the plan's joints at its stamp (time 0); a motion from rest does not."""
-    queue = MotionQueue(executor)
-    fk = executor.kin.fk
-    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME))
-    first = queue.trajectory(0.0)
-    assert first[0][0] == pytest.approx(queue.config.start_lead_s)  # from rest: no point at time 0
-    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.06, HOME, fk(HOME))
-    now = 0.06
-    second = queue.trajectory(now)
-    assert second[0][0] == 0.0
-    np.testing.assert_allclose(second[0][1], queue.expected(now))
-    # Fed to the follower with its arm one 10 ms step behind the plan, the first segment runs no
-    # faster than planned.
-    follower = TrajectoryFollower(queue.expected(now - 0.01), np.full(6, 3.0))
-    follower.set_trajectory([TrajectoryPoint(t, q) for t, q in second], elapsed_s=0.0)
-    planned_rate = np.max(np.abs(second[1][1] - second[0][1])) / second[1][0]
-    before = follower.positions.copy()
-    after = follower.step(0.01)
-    assert np.max(np.abs(after - before)) / 0.01 <= planned_rate * 1.01

@@ -542,20 +542,9 @@ class MotionQueue:
         trajectory, on time, then asked the still arm to be 3 mm along in 5 ms (the camera at
         0.15 m/s over a joint_states period against 0.1 m/s)."""
         self._reanchor(now_s)
-        under_way = self._sent_until_s > now_s  # a trajectory sent before still runs
         if self._points:
             self._sent_until_s = self.end_s
-        ahead = [(t - now_s, q) for t, q in self._points if t > now_s]
-        # A motion under way: the trajectory also says where the plan has the arm now (time 0),
-        # so that a controller whose arm lags (sim_node's follower by a step, a real one by its
-        # tracking error) runs the first segment no faster than planned, not from the lagging
-        # joints to the next waypoint in what is left of it (CI: 10 ms behind at the 2nd
-        # trajectory of a burst, the next waypoint 15 ms ahead; the camera at 0.15 m/s).
-        if ahead and under_way and self._points[0][0] <= now_s:
-            here = self.expected(now_s)
-            if here is not None:
-                ahead.insert(0, (0.0, here))
-        return ahead
+        return [(t - now_s, q) for t, q in self._points if t > now_s]
 
     def _reanchor(self, now_s: float) -> None:
         """Shift the motion not yet sent so that it starts ``start_lead_s`` after ``now_s`` or later."""
