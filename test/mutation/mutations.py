@@ -57,8 +57,7 @@ MUTATIONS = [
               f"{T_MOTION}::test_a_motion_from_rest_waits_for_a_measurement_of_the_arm_at_rest")),
     Mutation("clock_jump_kept", "a clock that went back (a restarted simulator) keeps the old clock's queue end "
              "and dropped-motion horizon",
-             ((MOTION, "        if not now_s < latest - self.CLOCK_JUMP_BACK_S:\n            return None",
-               "        if True:\n            return None"),),
+             ((MOTION, "        if not jumped:\n            return None", "        if True:\n            return None"),),
              (f"{T_MOTION}::test_a_clock_that_goes_back_forgets_the_queue_of_the_old_clock",)),
     Mutation("clamp_off", "the command's speed is never clamped",
              ((MOTION, "scale = _speed_scale(v, w, lim)", "scale = 1.0"),),

@@ -440,8 +440,9 @@ class MotionQueue:
         caller must then also forget joints measured on the old clock: a motion from rest still
         needs joints measured at rest after the jump."""
         latest = self._latest_now_s
-        self._latest_now_s = now_s if now_s < latest - self.CLOCK_JUMP_BACK_S else max(latest, now_s)
-        if not now_s < latest - self.CLOCK_JUMP_BACK_S:
+        jumped = now_s < latest - self.CLOCK_JUMP_BACK_S
+        self._latest_now_s = now_s if jumped else max(latest, now_s)
+        if not jumped:
             return None
         queued = bool(self._points)
         self.clear()
