@@ -55,6 +55,13 @@ MUTATIONS = [
                "        if True:\n            return None\n        last_end"),),
              (f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[transit-250ms]",
               f"{T_MOTION}::test_a_motion_from_rest_waits_for_a_measurement_of_the_arm_at_rest")),
+    Mutation("catch_up_unbounded", "the trajectory follower (sim_node's controller) catches a late arm up on the "
+             "sender's schedule, faster than planned",
+             (("src/harvest_view_planning/arm/trajectory.py",
+               "        scheduled = self._sent_setpoint(self._elapsed) if self._points and self._sent else None\n",
+               "        scheduled = None\n"),),
+             ("test/unit/test_trajectory.py::test_an_arm_behind_its_sender_is_not_caught_up_faster_than_planned",
+              f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[ci-first-transit-60ms]")),
     Mutation("clock_jump_kept", "a clock that went back (a restarted simulator) keeps the old clock's queue end "
              "and dropped-motion horizon",
              ((MOTION, "        if not jumped:\n            return None", "        if True:\n            return None"),),

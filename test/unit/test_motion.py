@@ -430,13 +430,13 @@ def run_late_stream(executor, rate_hz, twist, n, late_s, stale_s, velocities=Tru
     """As :func:`run_stream`, with the delays of a loaded graph (ik_node and sim_node on two
     busy cores): planning an accepted action takes ``plan_s`` (IK at four waypoints; a number,
     or a function of how many were accepted before), during which later actions wait in turn; its trajectory, stamped when planning began, reaches the
-    follower ``late_s`` after planning ends. The queue sees the joints (and their velocities,
+    follower ``late_s`` (the same, or a function) after planning ends, never before the one sent before it. The queue sees the joints (and their velocities,
     unless ``velocities`` is False) as measured ``stale_s`` before it plans, as ik_node does
     with a joint_states callback behind. Returns the joints every step and the plans."""
     queue = MotionQueue(executor)
     follower = TrajectoryFollower(HOME, JOINT)
     log, pending, plans = [(0.0, HOME.copy(), np.zeros(6))], [], []
-    t, sent, period, free_at = 0.0, 0, 1.0 / rate_hz, 0.0
+    t, sent, period, free_at, last_arrival = 0.0, 0, 1.0 / rate_hz, 0.0, 0.0
     while t < n * period + 1.5:
         while pending and pending[0][0] <= t + 1e-12:
             _, stamp, points = pending.pop(0)
@@ -448,8 +448,13 @@ def run_late_stream(executor, rate_hz, twist, n, late_s, stale_s, velocities=Tru
             plans.append(plan)
             sent += 1
             if plan.success:  # sent, stamped when planning is over (as ik_node does)
-                took = plan_s(sum(p.success for p in plans) - 1) if callable(plan_s) else plan_s
-                pending.append((t + took + late_s, t + took, queue.trajectory(t + took)))
+                k = sum(p.success for p in plans) - 1
+                took = plan_s(k) if callable(plan_s) else plan_s
+                late = late_s(k) if callable(late_s) else late_s
+                # One publisher, one connection: a trajectory never overtakes the one before it.
+                arrives = max(t + took + late, pending[-1][0] if pending else 0.0, last_arrival)
+                last_arrival = arrives
+                pending.append((arrives, t + took, queue.trajectory(t + took)))
                 free_at = t + took
         before = follower.positions.copy()
         follower.step(dt)
@@ -462,6 +467,10 @@ def first_plan_slow(k):
     return 0.07 if k == 0 else 0.0
 
 
+def first_transit_late(k):
+    return 0.06 if k == 0 else 0.0
+
+
 @pytest.mark.parametrize("plan_s, late_s, stale_s, velocities", [
     # The fuzz tier's CI failure: the first plan took 70 ms and its trajectory, stamped before
     # planning, reached the controller 20 ms into its motion; the second, on time, asked the still
@@ -472,8 +481,14 @@ def first_plan_slow(k):
     # the arm had left (up to 0.104 m/s) -- fixed by waiting for the arm to settle.
     (0.0, 0.07, 0.05, True), (0.0, 0.25, 0.02, True), (0.0, 0.25, 0.05, False),
     (0.0, 0.0, 0.06, True), (0.02, 0.12, 0.0, True),
+    # Session 10's CI failure (0.150 m/s): the first trajectory 60 ms late in transit, the next
+    # queued behind it, planned from where the arm should have been by then; the follower caught
+    # up from the late arm (0.166 m/s here) -- fixed by running no faster than the trajectory's
+    # fastest segment (TrajectoryFollower).
+    (0.0, first_transit_late, 0.0, True), (0.01, first_transit_late, 0.02, True),
 ], ids=["ci-first-plan-70ms", "ci-first-plan-70ms-no-velocities", "every-plan-70ms", "transit-70ms-stale-50ms",
-        "transit-250ms", "transit-250ms-no-velocities", "stale-60ms", "plan-20ms-transit-120ms"])
+        "transit-250ms", "transit-250ms-no-velocities", "stale-60ms", "plan-20ms-transit-120ms",
+        "ci-first-transit-60ms", "ci-first-transit-60ms-plan-10ms-stale-20ms"])
 def test_camera_speed_holds_with_late_trajectories_and_stale_joints(executor, plan_s, late_s, stale_s, velocities):
     """A 1 kHz burst through a loaded graph: slow planning, trajectories late to the controller,
     joint_states late to the queue. The camera never exceeds the limits (from the follower's

@@ -110,3 +110,53 @@ def test_a_late_trajectory_the_arm_kept_up_with_is_not_delayed():
         f.step(0.001)
     np.testing.assert_allclose(f.positions, q2, atol=1e-12)  # at 0.2 s, as planned
     assert np.all(on_schedule > q1 - 1e-9)
+
+
+
+def run_follower(f, steps, dt=0.001):
+    """Step the follower; returns the peak joint rate (max over joints, rad/s)."""
+    prev, peak = f.positions.copy(), 0.0
+    for _ in range(steps):
+        q = f.step(dt)
+        peak = max(peak, float(np.max(np.abs(q - prev))) / dt)
+        prev = q.copy()
+    return peak
+
+
+RATE = np.array([0.5, -0.3, 0.2, 0.4, -0.2, 0.6])  # rad/s
+
+
+def sent(t0, times):
+    """Points of a constant-rate motion from Q0 that began at t0, as a sender on that schedule
+    sends them (times from the trajectory's stamp, t0 on the stamp's clock)."""
+    return [TrajectoryPoint(t, Q0 + RATE * max(t - t0, 0.0)) for t in times]
+
+
+@pytest.mark.parametrize("late_s", [0.03, 0.06])
+def test_an_arm_behind_its_sender_is_not_caught_up_faster_than_planned(late_s):
+    """The fuzz tier's 1 kHz burst: the first trajectory reaches the controller ``late_s`` late
+    (shifted: the arm runs behind its schedule); the next, queued behind it, is planned from where
+    the schedule has the arm. The arm runs no faster than planned and ends where it was sent."""
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(sent(0.005, [0.005, 0.03, 0.055, 0.08, 0.105]), elapsed_s=late_s)
+    peak = run_follower(f, 1)
+    # The second trajectory, stamped late_s + 1 ms on the first one's clock, its points from then.
+    t1 = late_s + 0.001
+    second = [TrajectoryPoint(p.time_from_start_s - t1, p.positions)
+              for p in sent(0.005, [t1 + 0.015, t1 + 0.04, t1 + 0.065, t1 + 0.09, t1 + 0.115])]
+    f.set_trajectory(second)
+    peak = max(peak, run_follower(f, 300))
+    assert peak <= np.max(np.abs(RATE)) * (1 + 1e-6), peak
+    np.testing.assert_allclose(f.positions, second[-1].positions)
+
+
+def test_an_arm_on_its_senders_schedule_runs_a_replacement_as_sent():
+    """Joint rates change along a path of constant camera speed: a replacement whose first
+    segment is faster than the rest, reaching an arm on schedule, is run on its own times."""
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(sent(0.0, [0.025, 0.05, 0.075]))
+    run_follower(f, 10)  # 10 ms in, on schedule
+    fast = Q0 + RATE * 0.025 * 1.3  # 30 % faster to the next point than the first trajectory ran
+    f.set_trajectory([TrajectoryPoint(0.015, fast), TrajectoryPoint(0.04, fast + RATE * 0.025)])
+    run_follower(f, 15)
+    np.testing.assert_allclose(f.positions, fast, atol=1e-12)

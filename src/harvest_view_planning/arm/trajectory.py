@@ -9,6 +9,16 @@ header stamp; zero = on arrival): a trajectory that arrives ``elapsed_s`` after 
 the points already past and reaches the next one at its own time, so a stream of overlapping
 trajectories (ik_node's) keeps one continuous timing. :meth:`TrajectoryFollower.stop` holds the
 joints where they are (an empty trajectory does that).
+
+Never faster than planned. A trajectory that arrives late is shifted later rather than run on
+its schedule from joints still behind it, so the arm can run behind what its sender planned.
+The sender plans the next trajectory from where its schedule puts the arm; replacing a running
+trajectory, the follower measures the new first segment from that point (the previous
+trajectory's set-point as sent, not as shifted) and gives the arm, pro rata of the distance it
+really has to go, at least that segment's time. Catching up from the late arm instead ran the
+camera at 1.5 times its limit (the fuzz tier's 1 kHz burst: a first trajectory 60 ms late in
+transit, the next queued behind it). An arm on its sender's schedule runs every trajectory as
+sent.
 """
 from __future__ import annotations
 
@@ -71,6 +81,7 @@ class TrajectoryFollower:
         self._start_positions = self.positions.copy()
         self._start_s = 0.0
         self._elapsed = 0.0
+        self._sent: list[TrajectoryPoint] = []  # the running trajectory as sent (unshifted), from the point before
 
     @property
     def active(self) -> bool:
@@ -79,10 +90,12 @@ class TrajectoryFollower:
     def reset(self, positions: np.ndarray) -> None:
         self.positions = np.asarray(positions, dtype=float).copy()
         self._points = []
+        self._sent = []
 
     def stop(self) -> None:
         """Hold the joints where they are now (drop the trajectory)."""
         self._points = []
+        self._sent = []
 
     def set_trajectory(self, points: list[TrajectoryPoint], elapsed_s: float = 0.0) -> None:
         """Replace the current trajectory (as a new goal pre-empts the old one). ``elapsed_s``:
@@ -90,13 +103,17 @@ class TrajectoryFollower:
         and the motion to the next one starts from the current joints now. An empty list stops
         the arm."""
         elapsed_s = max(0.0, float(elapsed_s))
+        # Where the running trajectory, as its sender sent it, has the arm now (None at rest).
+        scheduled = self._sent_setpoint(self._elapsed) if self._points and self._sent else None
         ahead = [p for p in points if p.time_from_start_s > elapsed_s]
         past = [p for p in points if p.time_from_start_s <= elapsed_s]
         if points and not ahead:  # all past: go to the last point
             ahead = [points[-1]]
             past = past[:-1]
-        if past:
-            ahead = self._no_faster_than_planned(past[-1], ahead, elapsed_s)
+        before = past[-1] if past else (TrajectoryPoint(elapsed_s, scheduled) if scheduled is not None else None)
+        self._sent = ([before] if before is not None else [TrajectoryPoint(elapsed_s, self.positions.copy())]) + ahead
+        if before is not None:
+            ahead = self._no_faster_than_planned(before, ahead, elapsed_s)
         elif ahead[:1] and ahead[0].time_from_start_s <= elapsed_s:  # one point, past: as fast as the limits allow
             ahead = [TrajectoryPoint(elapsed_s, ahead[0].positions)]
         self._points = ahead
@@ -120,6 +137,17 @@ class TrajectoryFollower:
         if shift <= 0:
             return ahead
         return [TrajectoryPoint(p.time_from_start_s + shift, p.positions) for p in ahead]
+
+    def _sent_setpoint(self, t: float) -> np.ndarray:
+        """The running trajectory's set-point at ``t`` on its sender's schedule (unshifted)."""
+        prev = self._sent[0]
+        for p in self._sent[1:]:
+            if t <= p.time_from_start_s:
+                span = p.time_from_start_s - prev.time_from_start_s
+                a = 1.0 if span <= 0 else (t - prev.time_from_start_s) / span
+                return prev.positions + min(max(a, 0.0), 1.0) * (p.positions - prev.positions)
+            prev = p
+        return prev.positions
 
     def setpoint(self, t: float) -> np.ndarray:
         prev_t, prev_q = self._start_s, self._start_positions
