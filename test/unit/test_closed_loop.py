@@ -403,6 +403,35 @@ def test_training_the_done_head_alone_leaves_the_motion_bit_for_bit(tmp_path):
         head_only.replace(done_weight=0.0)  # nothing would train
 
 
+def test_a_done_head_with_its_own_backbone_trains_alone_and_its_batch_norm_learns(tmp_path):
+    """done_head_input: own: the stop rule reads a backbone of its own, trained with it
+    (batch-norm statistics too), while the motion's backbone and everything else stay bit for
+    bit the init's; the P(ideal) it gives depends on the image."""
+    from harvest_view_planning.act.policy import load_checkpoint
+    from harvest_view_planning.act.train import train
+    from harvest_view_planning.experiments.collect import CollectSpec, collect
+    collect(CollectSpec(episodes=2, seed=62, out=tmp_path / "a"), progress=False)
+    cfg = ACTConfig(**{**SMALL, "image_width": 128, "image_height": 96}, done_head=True, val_fraction=0.0,
+                    batch_size=4)
+    train(tmp_path / "a", tmp_path / "first", cfg, steps=2, progress=False)
+    own = cfg.replace(trained_parts="done_head", done_head_input="own", lr=1e-2)
+    train(tmp_path / "a", tmp_path / "second", own, steps=3, progress=False, init=tmp_path / "first" / "policy.pt")
+    first = load_checkpoint(tmp_path / "first" / "policy.pt").state_dict()
+    second_policy = load_checkpoint(tmp_path / "second" / "policy.pt")
+    second = second_policy.state_dict()
+    assert not [k for k in first if ".done_head." not in k and not torch.equal(first[k], second[k])]
+    stats = [k for k in second if k.startswith("model.done_head.backbone.") and k.endswith("running_mean")]
+    assert stats and all(second[k].abs().sum() > 0 for k in stats)  # its batch norm saw the data
+    assert any(k.startswith("model.done_head.mlp.") for k in second)
+    with pytest.raises(HvpError, match="visible_weight"):
+        own.replace(visible_weight=0.5)
+    model = second_policy.model.eval()
+    images = torch.rand(2, 4, 96, 128)
+    with torch.no_grad():
+        _, done = model.decode_with_done(images, torch.zeros(2, 6), torch.zeros(2, SMALL.get("latent_dim", 32)))
+    assert done.shape == (2,) and not torch.equal(done[0], done[1])
+
+
 def test_the_stop_rule_can_be_overridden_for_tuning_and_is_recorded(tmp_path):
     from harvest_view_planning.act.policy import save_checkpoint
     policy = _policy(done_head=True, **{"image_width": 128, "image_height": 96})

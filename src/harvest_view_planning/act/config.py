@@ -161,8 +161,10 @@ class ACTConfig:
         require(self.visible_weight >= 0, f"act.visible_weight must be >= 0, got {self.visible_weight!r}")
         require(self.done_max_twist >= 0, f"act.done_max_twist must be >= 0, got {self.done_max_twist!r}")
         require(0 <= self.done_min_visible <= 1, f"act.done_min_visible must be in [0, 1], got {self.done_min_visible!r}")
-        require(self.done_head_input in ("pool", "grid", "grid+layer3"),
-                f"act.done_head_input must be pool, grid or grid+layer3, got {self.done_head_input!r}")
+        require(self.done_head_input in ("pool", "grid", "grid+layer3", "own"),
+                f"act.done_head_input must be pool, grid, grid+layer3 or own, got {self.done_head_input!r}")
+        require(not (self.done_head_input == "own" and self.visible_weight > 0),
+                "act.done_head_input: own has no visible-fraction head: set act.visible_weight to 0")
         require(self.trained_parts in ("all", "done_head"),
                 f"act.trained_parts must be all or done_head, got {self.trained_parts!r}")
         require(self.trained_parts != "done_head" or (self.done_head and self.done_weight > 0),

@@ -203,6 +203,20 @@ class Decoder(nn.Module):
 
 
 # --------------------------------------------------------------------------- the CVAE
+class OwnDoneHead(nn.Module):
+    """P(ideal view) from a backbone of its own (the motion's layout, its grid cell by cell):
+    features learnt for the stop alone, where the other inputs reuse what the motion learnt."""
+
+    def __init__(self, config: ACTConfig, features: int):
+        super().__init__()
+        self.backbone = ResNetBackbone(config.image_channels, config.backbone_width, config.backbone_stride)
+        self.mlp = nn.Sequential(nn.Linear(features, config.hidden_dim), nn.ReLU(inplace=True),
+                                 nn.Linear(config.hidden_dim, 1))
+
+    def forward(self, image: Tensor) -> Tensor:  # (B, 4, H, W) -> (B, 1) logit
+        return self.mlp(self.backbone(image).flatten(1))
+
+
 class ACT(nn.Module):
     """The ACT CVAE. All tensors are normalised (Δp and actions by the dataset statistics,
     images in [0, 1]); the policy wrapper does the conversions."""
@@ -240,7 +254,10 @@ class ACT(nn.Module):
             done_in += self.backbone.out_channels // 2 * h3 * w3
         def image_head() -> nn.Module:  # one logit from the image features
             return nn.Sequential(nn.Linear(done_in, d), nn.ReLU(inplace=True), nn.Linear(d, 1))
-        self.done_head = image_head() if c.done_head else None
+        if c.done_head and c.done_head_input == "own":  # its own backbone, trained for the stop alone
+            self.done_head = OwnDoneHead(c, done_in)
+        else:
+            self.done_head = image_head() if c.done_head else None
         # The target's visible fraction from the same features (training only: an auxiliary loss)
         self.visible_head = image_head() if c.visible_weight > 0 else None
         # A buffer, not a cache filled lazily: a tensor first made under inference_mode could
@@ -250,7 +267,7 @@ class ACT(nn.Module):
 
     def _init_transformer(self) -> None:
         for name, p in self.named_parameters():
-            if name.startswith("backbone."):
+            if name.startswith("backbone.") or name.startswith("done_head.backbone."):
                 continue  # kaiming, set by ResNetBackbone
             if p.dim() > 1:
                 nn.init.xavier_uniform_(p)
@@ -326,7 +343,9 @@ class ACT(nn.Module):
         source = self.config.done_head_input
         fmap, f3 = self.backbone.forward_maps(image)  # (B, 8w, h, w), (B, 4w, 2h, 2w) at stride 32
         done = seen = None
-        if self.done_head is not None or (visible and self.visible_head is not None):
+        if source == "own" and self.done_head is not None:
+            done = self.done_head(image)[:, 0]  # (B,)
+        elif self.done_head is not None or (visible and self.visible_head is not None):
             pooled = fmap.mean(dim=(2, 3)) if source == "pool" else fmap.flatten(1)
             if source == "grid+layer3":
                 pooled = torch.cat([pooled, f3.flatten(1)], dim=1)
