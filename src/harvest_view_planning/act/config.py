@@ -74,7 +74,9 @@ class ACTConfig:
     done_min_visible: float = 0.0
     # What the done head reads: "pool" (the backbone map averaged over the image: what is there) or
     # "grid" (the whole map, cell by cell: also where, e.g. a leaf edge over the fruit at the centre)
-    # or "grid+layer3" (that and layer3's map, four times the cells at half the channels)
+    # or "grid+layer3" (that and layer3's map, four times the cells at half the channels) or "own"
+    # (a backbone of its own, the same layout, its map cell by cell: features learnt for the stop
+    # alone; about 3 MB more checkpoint and a second backbone pass per step)
     done_head_input: str = "pool"
     # > 0: an auxiliary head regresses the target's visible fraction (ground truth, training only)
     # from the same image features as the done head, with this weight on its soft cross-entropy:
