@@ -609,3 +609,12 @@ def test_a_lag_shift_moves_what_was_sent_with_it(executor):
     queue.trajectory(stamp + 0.01)
     assert len(queue._points) == len(shifted)
     assert [t for t, _ in queue._points] == pytest.approx([t for t, _ in shifted])
+
+
+def test_joints_stamped_on_a_clock_that_went_back_are_told_apart():
+    """After a restarted simulator's clock jump, its last joint_states (old clock, seconds ahead)
+    must not seed a motion from rest; joints a little ahead of a lagging /clock are fine."""
+    assert MotionQueue.joints_from_another_clock(25.0, 0.5)
+    assert not MotionQueue.joints_from_another_clock(0.55, 0.5)  # /clock a step behind
+    assert not MotionQueue.joints_from_another_clock(0.5 + MotionQueue.FUTURE_JOINTS_S, 0.5)
+    assert not MotionQueue.joints_from_another_clock(25.0, 0.0)  # no clock yet: nothing to judge by

@@ -452,6 +452,16 @@ class MotionQueue:
                 f"{'the queued motion was' if queued else 'the queue is'} forgotten; the next action starts "
                 "from joints measured at rest on the new clock")
 
+    FUTURE_JOINTS_S = 1.0
+
+    @classmethod
+    def joints_from_another_clock(cls, joints_stamp_s: float, now_s: float) -> bool:
+        """Joints stamped more than :attr:`FUTURE_JOINTS_S` ahead of the caller's clock: measured
+        on a clock that has since gone back (a restarted simulator's last joint_states still in
+        flight after the jump). A motion from rest planned from them would start from where the
+        arm was before the restart. ``now_s`` 0 (no clock yet) judges nothing."""
+        return now_s > 0 and joints_stamp_s > now_s + cls.FUTURE_JOINTS_S
+
     def from_rest_refusal(self, joints_stamp_s: float | None, velocities: np.ndarray | None) -> MotionPlan | None:
         """Why a motion from rest must not start from this measurement, or None when it may.
 

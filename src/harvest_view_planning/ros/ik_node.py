@@ -129,6 +129,11 @@ class IkNode:
             self._warn("joint_states nan", f"joint_states with NaN or infinite positions ignored: {joints.tolist()}")
             return
         stamp, velocities = msg.header.stamp.to_sec(), conv.arm_joint_velocities(msg)
+        now = rospy.Time.now().to_sec()
+        if MotionQueue.joints_from_another_clock(stamp, now):
+            self._warn("joint_states future", f"joint_states stamped {stamp:.3f} s, {stamp - now:.3f} s ahead of this "
+                       "node's clock (measured before the clock went back?): ignored")
+            return
         previous = self._measured
         # A driver without velocities: whether the arm is at rest (for a motion from rest) comes
         # from the last two positions; the tracking check still sees None (any departure drops).
