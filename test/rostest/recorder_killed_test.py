@@ -86,8 +86,17 @@ def record_episode_on_disk(test, name, seed):
 
 
 def wait_until_dead(pid):
-    while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
-        rospy.sleep(0.05)  # dead (a zombie until roslaunch reaps it) or gone
+    """Until the process is dead (a zombie until roslaunch reaps it) or gone. Reaped between the
+    two reads, its /proc/PID/stat vanishes: that is gone too (a fresh-clone CI run raised
+    FileNotFoundError there)."""
+    while True:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().split()[2]
+        except FileNotFoundError:
+            return
+        if state == "Z":
+            return
+        rospy.sleep(0.05)
 
 
 class RecorderKilledTest(unittest.TestCase):
