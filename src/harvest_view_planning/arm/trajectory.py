@@ -73,6 +73,19 @@ def validate_trajectory(joint_names, points: list[tuple[float, list[float]]], lo
     return out
 
 
+def _interpolate(start_s: float, start: np.ndarray, points: list[TrajectoryPoint], t: float) -> np.ndarray:
+    """Joint-linear set-point at ``t`` (>= ``start_s``) of a motion from ``start`` at ``start_s``
+    through ``points``; their last one after the end."""
+    prev_t, prev_q = start_s, start
+    for p in points:
+        if t <= p.time_from_start_s:
+            span = p.time_from_start_s - prev_t
+            a = 1.0 if span <= 0 else (t - prev_t) / span
+            return prev_q + a * (p.positions - prev_q)
+        prev_t, prev_q = p.time_from_start_s, p.positions
+    return prev_q
+
+
 class TrajectoryFollower:
     def __init__(self, initial: np.ndarray, velocity_limits: np.ndarray):
         self.positions = np.asarray(initial, dtype=float).copy()
@@ -140,24 +153,11 @@ class TrajectoryFollower:
 
     def _sent_setpoint(self, t: float) -> np.ndarray:
         """The running trajectory's set-point at ``t`` on its sender's schedule (unshifted)."""
-        prev = self._sent[0]
-        for p in self._sent[1:]:
-            if t <= p.time_from_start_s:
-                span = p.time_from_start_s - prev.time_from_start_s
-                a = 1.0 if span <= 0 else (t - prev.time_from_start_s) / span
-                return prev.positions + min(max(a, 0.0), 1.0) * (p.positions - prev.positions)
-            prev = p
-        return prev.positions
+        first = self._sent[0]
+        return _interpolate(first.time_from_start_s, first.positions, self._sent[1:], t)
 
     def setpoint(self, t: float) -> np.ndarray:
-        prev_t, prev_q = self._start_s, self._start_positions
-        for p in self._points:
-            if t <= p.time_from_start_s:
-                span = p.time_from_start_s - prev_t
-                a = 1.0 if span <= 0 else (t - prev_t) / span
-                return prev_q + a * (p.positions - prev_q)
-            prev_t, prev_q = p.time_from_start_s, p.positions
-        return prev_q
+        return _interpolate(self._start_s, self._start_positions, self._points, t)
 
     def step(self, dt: float) -> np.ndarray:
         """Advance by ``dt`` seconds; returns the new joint positions."""
