@@ -262,7 +262,7 @@ def cmd_evaluate(args) -> int:
         raise HvpError("--ros drives one live graph: no --workers or --ray-address")
     if args.ros:
         if (args.ablate or args.disturbance != "none" or args.done_threshold is not None
-                or args.done_patience is not None or args.done_max_twist is not None
+                or args.done_patience is not None or args.done_max_twist is not None or args.done_run_on is not None
                 or args.refusal_backoff is not None or args.creep_floor is not None):
             raise HvpError("--ablate, --disturbance and the stop-rule overrides are in-process only "
                            "(hvp evaluate without --ros)")
@@ -276,6 +276,7 @@ def cmd_evaluate(args) -> int:
                     stop_overrides={k: v for k, v in (("done_threshold", args.done_threshold),
                                                       ("done_patience", args.done_patience),
                                                       ("done_max_twist", args.done_max_twist),
+                                                      ("done_run_on", args.done_run_on),
                                                       ("refusal_backoff", args.refusal_backoff),
                                                       ("creep_floor_mps", args.creep_floor)) if v is not None})
     if args.ros:
@@ -325,12 +326,16 @@ def cmd_tune_stop(args) -> int:
     info(f"no stop at all: {sum(bool(r.ideal.any()) for r in rollouts)}/{n} reach an ideal view within "
          f"{args.max_steps} steps")
     twist = f" while |twist| < {best.done_max_twist:g}" if best.done_max_twist > 0 else ""
+    twist += f", then drive on {best.done_run_on} step(s)" if best.done_run_on else ""
     info(f"best rule: stop when P(ideal view) > {best.done_threshold:g} for {best.done_patience} step(s){twist}: "
          f"{best.stopped_at_ideal}/{n} stop at an ideal view, {best.reached}/{n} "
          f"reach one (replayed; wrote {out}/sweep.md, sweep.png)")
     ckpt = args.checkpoint or "CHECKPOINT"
-    info(f"confirm with real episodes: hvp evaluate --split val --checkpoint {ckpt} --scenes {n} --done-threshold "
-         f"{best.done_threshold:g} --done-patience {best.done_patience} --done-max-twist {best.done_max_twist:g}")
+    where = (f"--scenes {n}" if not args.rollouts or len(args.rollouts) == 1
+             else "--scenes N --crop C (each pooled scene set)")
+    info(f"confirm with real episodes: hvp evaluate --split val --checkpoint {ckpt} {where} --done-threshold "
+         f"{best.done_threshold:g} --done-patience {best.done_patience} --done-max-twist {best.done_max_twist:g} "
+         f"--done-run-on {best.done_run_on}")
     return 0
 
 
@@ -561,6 +566,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="act with a done head: ... for this many steps in a row (default: the checkpoint's)")
     e.add_argument("--done-max-twist", type=float, default=None,
                    help="act with a done head: ... while its own twist norm stays below this (0 = no such condition)")
+    e.add_argument("--done-run-on", type=int, default=None, metavar="STEPS",
+                   help="act: once the stop rule has fired, drive on for this many steps before stopping "
+                        "(default: the checkpoint's; 0 = stop at once)")
     e.add_argument("--refusal-backoff", type=float, default=None,
                    help="act: scale of a twist after each refused one in a row (default: the checkpoint's)")
     e.add_argument("--creep-floor", type=float, default=None, metavar="M_PER_S",
@@ -588,8 +596,9 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("--crop", default="pepper", help="a crop, or 'all'")
     ts.add_argument("--max-steps", type=int, default=50)
     ts.add_argument("--out", default="runs/tune_stop", help="folder: rollouts.npz, sweep.json, sweep.md, sweep.png")
-    ts.add_argument("--from", dest="rollouts", default=None, metavar="NPZ",
-                    help="replay the rules on rollouts recorded before (OUT/rollouts.npz) instead of running")
+    ts.add_argument("--from", dest="rollouts", action="append", default=None, metavar="NPZ",
+                    help="replay the rules on rollouts recorded before (OUT/rollouts.npz) instead of running; "
+                         "repeat it to pool scene sets (e.g. pepper and the nine crops: one rule for both)")
     ts.add_argument("--json", action="store_true", help=JSON_HELP)
     ts.set_defaults(func=cmd_tune_stop)
 

@@ -62,6 +62,10 @@ MUTATIONS = [
                "        scheduled = None\n"),),
              ("test/unit/test_trajectory.py::test_an_arm_behind_its_sender_is_not_caught_up_faster_than_planned",
               f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[ci-first-transit-60ms]")),
+    Mutation("run_on_ignored", "the ACT planner stops as soon as its stop rule fires, ignoring done_run_on",
+             (("src/harvest_view_planning/act/policy.py",
+               "            self._run_on = int(self.config.done_run_on)\n", "            self._run_on = 0\n"),),
+             ("test/unit/test_closed_loop.py::test_after_the_rule_fires_the_policy_drives_on_for_its_run_on_steps",)),
     Mutation("clock_jump_kept", "a clock that went back (a restarted simulator) keeps the old clock's queue end "
              "and dropped-motion horizon",
              ((MOTION, "        if not jumped:\n            return None", "        if True:\n            return None"),),

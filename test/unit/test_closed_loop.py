@@ -192,6 +192,20 @@ def test_the_done_head_is_the_stop_rule(bias, stops):
     assert 0 <= policy.last_done_probability <= 1
 
 
+@pytest.mark.parametrize("run_on", [1, 3])
+def test_after_the_rule_fires_the_policy_drives_on_for_its_run_on_steps(run_on):
+    policy = _policy(done_head=True, done_patience=2, done_run_on=run_on)
+    torch.nn.init.constant_(policy.model.done_head[-1].bias, 10.0)  # looks ideal from the first step
+    planner = ActPlanner(policy)
+    planner.reset()
+    twists = [planner.act(_obs(k)) for k in range(8)]
+    fired = 1  # the second step in a row above the threshold
+    assert all(np.any(t) for t in twists[:fired + run_on]) and not np.any(twists[fired + run_on])
+    assert all(not np.any(t) for t in twists[fired + run_on:]) and planner.done()
+    planner.reset()  # a new episode counts afresh
+    assert np.any(planner.act(_obs(0))) and not planner.done()
+
+
 @pytest.mark.parametrize("floor, done_bias, scaled", [(0.02, -10.0, True), (0.02, 10.0, False), (0.0, -10.0, False)])
 def test_a_creep_is_scaled_up_to_the_floor_while_the_view_does_not_look_ideal(floor, done_bias, scaled):
     policy = _policy(done_head=True, done_patience=50, creep_floor_mps=floor)

@@ -69,6 +69,10 @@ class ACTConfig:
     done_threshold: float = 0.5  # stop when P(ideal view) exceeds this ...
     done_patience: int = 2  # ... for this many consecutive steps
     done_max_twist: float = 0.0  # > 0: ... while the policy's own twist norm stays below this (it wants to hold)
+    # Once the rule has fired, the policy drives on for this many more steps before it stops: the head
+    # tends to fire as the view turns ideal while the arm is still approaching, on the region's edge,
+    # and the motion goes on into it. 0 (older checkpoints): stop at once
+    done_run_on: int = 0
     # > 0: the done label also needs this visible fraction (stricter than an ideal view's 0.95),
     # so that the head fires well inside the ideal region, not on its edge
     done_min_visible: float = 0.0
@@ -131,7 +135,7 @@ class ACTConfig:
                              ("n_vae_encoder_layers", 1, 32), ("feedforward_dim", 8, 65536),
                              ("latent_dim", 1, 1024), ("batch_size", 1, 65536), ("steps", 1, 10_000_000),
                              ("val_every", 1, 10_000_000), ("stop_patience", 1, 10000),
-                             ("done_patience", 1, 10000), ("augment_shift_px", 0, 64)):
+                             ("done_patience", 1, 10000), ("done_run_on", 0, 1000), ("augment_shift_px", 0, 64)):
             v = getattr(self, name)
             require(_is_int(v) and lo <= v <= hi, f"act.{name} must be an integer in {lo}..{hi}, got {v!r}")
         require(self.backbone_stride in (16, 32), f"act.backbone_stride must be 16 or 32, got {self.backbone_stride!r}")

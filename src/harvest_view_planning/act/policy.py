@@ -384,7 +384,9 @@ class ActPlanner:
     network's own twist norm stays below it: the image looks ideal *and* the policy wants to
     hold); without one, when the twist's norm
     (m/s and rad/s together) stays below ``stop_threshold`` for ``stop_patience`` consecutive
-    steps. From then on every step returns exactly zero and :meth:`done` is true.
+    steps. With ``done_run_on`` N > 0 the rule, once fired, lets the policy drive on for N more
+    steps (its twists as they come) before the stop. From then on every step returns exactly zero
+    and :meth:`done` is true.
 
     After a refused action (``obs.last_action_ok`` false: the arm did not move, so Δp is zero and
     the image unchanged, and the network would send the same twist again) the twist is scaled by
@@ -426,6 +428,7 @@ class ActPlanner:
         self.last_step: dict = {}
         self._below = 0
         self._done = False
+        self._run_on: int | None = None  # steps left to drive after the rule fired
         self._refusals = 0
         self.last_action = np.zeros(ACTION_DIM)
 
@@ -435,6 +438,7 @@ class ActPlanner:
         self.policy.reset()
         self._below = 0
         self._done = False
+        self._run_on = None
         self._refusals = 0
         self.last_action = np.zeros(ACTION_DIM)
 
@@ -463,9 +467,14 @@ class ActPlanner:
         if self._refusals:
             twist = twist * self.config.refusal_backoff ** min(self._refusals, 10)
         patience = self.config.done_patience if p_done is not None else self.config.stop_patience
-        if self._below >= patience and self.stop:
-            self._done = True
-            twist = np.zeros(ACTION_DIM)
+        if self._below >= patience and self.stop and self._run_on is None:
+            self._run_on = int(self.config.done_run_on)
+        if self._run_on is not None:
+            if self._run_on == 0:
+                self._done = True
+                twist = np.zeros(ACTION_DIM)
+            else:
+                self._run_on -= 1
         self.last_action = twist
         return twist
 

@@ -1,8 +1,9 @@
 """Tune a checkpoint's stop rule on the validation split from one set of rollouts (hvp tune-stop).
 
 A stop rule (stop when P(ideal view) > ``done_threshold`` for ``done_patience`` steps in a row,
-while the policy's own twist norm stays below ``done_max_twist``) changes nothing before it fires:
-an episode with the rule and the same episode without any stop are identical up to the stop step.
+while the policy's own twist norm stays below ``done_max_twist``, and then ``done_run_on`` steps
+later) changes nothing before it stops: an episode with the rule and the same episode without any
+stop are identical up to the stop step.
 So the policy runs once per scene with its stop switched off, every step's P(ideal view), twist
 norm and ground-truth ideal flag are recorded, and every candidate rule is replayed on those
 records, without rendering again. The replay judges a stop at step s on the view observed at s
@@ -26,6 +27,7 @@ from ..errors import HvpError
 THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 PATIENCES = (1, 2, 3, 4, 5)
 MAX_TWISTS = (0.0, 0.02, 0.03, 0.05, 0.08)
+RUN_ONS = (0, 1, 2, 3, 4, 6, 8)
 
 
 @dataclass
@@ -44,6 +46,7 @@ class RuleResult:
     done_threshold: float
     done_patience: int
     done_max_twist: float
+    done_run_on: int = 0
     reached: int = 0
     stopped: int = 0
     stopped_at_ideal: int = 0
@@ -56,26 +59,27 @@ class RuleResult:
 
     def as_dict(self) -> dict:
         return {"done_threshold": self.done_threshold, "done_patience": self.done_patience,
-                "done_max_twist": self.done_max_twist, "episodes": self.episodes, "reached": self.reached,
+                "done_max_twist": self.done_max_twist, "done_run_on": self.done_run_on, "episodes": self.episodes, "reached": self.reached,
                 "stopped": self.stopped, "stopped_at_ideal": self.stopped_at_ideal,
                 "mean_time_to_stop_s": self.mean_time_to_stop_s}
 
 
-def stop_step(r: Rollout, threshold: float, patience: int, max_twist: float) -> int | None:
-    """The step at which the rule fires (ActPlanner.act's logic), or None."""
+def stop_step(r: Rollout, threshold: float, patience: int, max_twist: float, run_on: int = 0) -> int | None:
+    """The step at which the rule stops the policy (ActPlanner.act's logic: it fires, then drives
+    on for ``run_on`` steps), or None (also when the run-on would outlast the rollout)."""
     below = (r.p_done > threshold) & ((max_twist <= 0) | (r.twist_norm < max_twist))
     run = 0
     for s, b in enumerate(below):
         run = run + 1 if b else 0
         if run >= patience:
-            return s
+            return s + run_on if s + run_on < len(below) else None
     return None
 
 
-def replay(rollouts: list[Rollout], threshold: float, patience: int, max_twist: float) -> RuleResult:
-    res = RuleResult(threshold, patience, max_twist, episodes=len(rollouts))
+def replay(rollouts: list[Rollout], threshold: float, patience: int, max_twist: float, run_on: int = 0) -> RuleResult:
+    res = RuleResult(threshold, patience, max_twist, run_on, episodes=len(rollouts))
     for r in rollouts:
-        s = stop_step(r, threshold, patience, max_twist)
+        s = stop_step(r, threshold, patience, max_twist, run_on)
         end = len(r.ideal) if s is None else s + 1
         res.reached += bool(np.any(r.ideal[:end]))
         if s is not None:
@@ -85,10 +89,11 @@ def replay(rollouts: list[Rollout], threshold: float, patience: int, max_twist: 
     return res
 
 
-def sweep(rollouts: list[Rollout], thresholds=THRESHOLDS, patiences=PATIENCES, max_twists=MAX_TWISTS) -> list[RuleResult]:
+def sweep(rollouts: list[Rollout], thresholds=THRESHOLDS, patiences=PATIENCES, max_twists=MAX_TWISTS,
+          run_ons=RUN_ONS) -> list[RuleResult]:
     """Every rule of the grid, best first: most stops at an ideal view, then most reached, then
     the earliest stops."""
-    results = [replay(rollouts, t, p, m) for t, p, m in itertools.product(thresholds, patiences, max_twists)]
+    results = [replay(rollouts, t, p, m, d) for t, p, m, d in itertools.product(thresholds, patiences, max_twists, run_ons)]
     results.sort(key=lambda r: (-r.stopped_at_ideal, -r.reached, r.mean_time_to_stop_s
                                 if r.stop_times else float("inf")))
     return results
@@ -141,14 +146,16 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
 
 
 def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, crop: str = "pepper",
-         max_steps: int = 50, rollouts_from: str | Path | None = None) -> tuple[list[RuleResult], list[Rollout]]:
+         max_steps: int = 50, rollouts_from=None) -> tuple[list[RuleResult], list[Rollout]]:
     """``hvp tune-stop``: record no-stop rollouts on validation scenes (``OUT/rollouts.npz``), or
-    read ``rollouts_from``, replay every rule on them and write ``OUT/sweep.json``, ``sweep.md``
-    and ``sweep.png``; returns the rules best first and the rollouts."""
+    read ``rollouts_from`` (a path or several: their scene sets pooled, so one rule serves them
+    all), replay every rule on them and write ``OUT/sweep.json``, ``sweep.md`` and
+    ``sweep.png``; returns the rules best first and the rollouts."""
     from ..common.jsonio import dumps
     out = Path(out)
     if rollouts_from:
-        rollouts = load(rollouts_from)
+        paths = [rollouts_from] if isinstance(rollouts_from, (str, Path)) else list(rollouts_from)
+        rollouts = [r for p in paths for r in load(p)]
     else:
         rollouts = record(checkpoint, scenes, seed, "val", crop, max_steps)
         save(out / "rollouts.npz", rollouts)
@@ -157,7 +164,8 @@ def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, cr
     results = sweep(rollouts)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(dumps({"checkpoint": checkpoint, "scenes": len(rollouts),
-                                           "first_seed": rollouts[0].seed, "rules": [r.as_dict() for r in results]}))
+                                           "first_seed": rollouts[0].seed,
+                                           "rollouts_from": [str(p) for p in paths] if rollouts_from else None, "rules": [r.as_dict() for r in results]}))
     (out / "sweep.md").write_text(markdown(results))
     plot(results, out / "sweep.png")
     return results, rollouts
@@ -188,17 +196,18 @@ def load(path: str | Path) -> list[Rollout]:
 
 
 def markdown(results: list[RuleResult], top: int = 12) -> str:
-    lines = ["| done_threshold | done_patience | done_max_twist | stopped at ideal | reached | stopped | mean time to stop |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = ["| done_threshold | done_patience | done_max_twist | done_run_on | stopped at ideal | reached | stopped | "
+             "mean time to stop |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in results[:top]:
-        lines.append(f"| {r.done_threshold:g} | {r.done_patience} | {r.done_max_twist:g} | "
+        lines.append(f"| {r.done_threshold:g} | {r.done_patience} | {r.done_max_twist:g} | {r.done_run_on} | "
                      f"{r.stopped_at_ideal}/{r.episodes} | {r.reached}/{r.episodes} | {r.stopped}/{r.episodes} | "
                      f"{r.mean_time_to_stop_s:.2f} s |")
     return "\n".join(lines) + "\n"
 
 
 def plot(results: list[RuleResult], path: str | Path) -> Path:
-    """Stopped-at-ideal over threshold x patience, each cell at its best max-twist condition."""
+    """Stopped-at-ideal over threshold x patience, each cell at its best max-twist and run-on."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -220,7 +229,8 @@ def plot(results: list[RuleResult], path: str | Path) -> Path:
                 color="white" if grid[i, j] < 0.6 else "black")
     best = results[0]
     twist = f", twist < {best.done_max_twist:g}" if best.done_max_twist > 0 else ""
-    ax.set_title(f"stopped at an ideal view, % of {n} val scenes (each cell: its best twist bound)\n"
+    twist += f", then {best.done_run_on} more" if best.done_run_on else ""
+    ax.set_title(f"stopped at an ideal view, % of {n} val scenes (each cell: its best twist bound, run-on)\n"
                  f"best: P > {best.done_threshold:g} for {best.done_patience} steps{twist}: "
                  f"{best.stopped_at_ideal}/{n}", fontsize=9)
     fig.colorbar(im, ax=ax, label="%")
