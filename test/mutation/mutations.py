@@ -62,6 +62,11 @@ MUTATIONS = [
                "        scheduled = None\n"),),
              ("test/unit/test_trajectory.py::test_an_arm_behind_its_sender_is_not_caught_up_faster_than_planned",
               f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[ci-first-transit-60ms]")),
+    Mutation("hold_rushed", "a late arm is brought to a replacement's hold at the sender's scheduled position in "
+             "the hold's own time, faster than it was sent to move",
+             (("src/harvest_view_planning/arm/trajectory.py",
+               "            need = left / hold_rate if hold_rate > 1e-12 else 0.0", "            need = 0.0"),),
+             ("test/unit/test_trajectory.py::test_a_late_arm_is_not_rushed_to_a_hold_where_its_schedule_ended",)),
     Mutation("run_on_ignored", "the ACT planner stops as soon as its stop rule fires, ignoring done_run_on",
              (("src/harvest_view_planning/act/policy.py",
                "            self._run_on = int(self.config.done_run_on)\n", "            self._run_on = 0\n"),),

@@ -150,6 +150,25 @@ def test_an_arm_behind_its_sender_is_not_caught_up_faster_than_planned(late_s):
     np.testing.assert_allclose(f.positions, second[-1].positions)
 
 
+@pytest.mark.parametrize("late_s", [0.03, 0.06])
+@pytest.mark.parametrize("then_moves", [False, True])
+def test_a_late_arm_is_not_rushed_to_a_hold_where_its_schedule_ended(late_s, then_moves):
+    """The sender's schedule has run out (its motion ended 0.1 s after it began) while the arm,
+    its first trajectory late in transit, is still behind; the sender then holds at the end (or
+    holds, then moves on). The hold has no planned rate of its own: the lag is made up at the
+    running trajectory's rate as sent, not in the hold's first 15 ms (before: 1.33 x planned)."""
+    f = TrajectoryFollower(Q0, np.full(6, 3.14))
+    f.set_trajectory(sent(0.005, [0.005, 0.03, 0.055, 0.08, 0.105]), elapsed_s=late_s)
+    peak = run_follower(f, 80)
+    end = Q0 + RATE * 0.1
+    assert np.max(np.abs(f.positions - end)) > 0.005  # still behind
+    hold = [TrajectoryPoint(0.015, end)] + ([TrajectoryPoint(0.04, end + RATE * 0.025)] if then_moves else [])
+    f.set_trajectory(hold)
+    peak = max(peak, run_follower(f, 300))
+    assert peak <= np.max(np.abs(RATE)) * (1 + 1e-6), peak
+    np.testing.assert_allclose(f.positions, hold[-1].positions)
+
+
 def test_an_arm_on_its_senders_schedule_runs_a_replacement_as_sent():
     """Joint rates change along a path of constant camera speed: a replacement whose first
     segment is faster than the rest, reaching an arm on schedule, is run on its own times."""

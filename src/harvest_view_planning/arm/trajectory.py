@@ -118,6 +118,9 @@ class TrajectoryFollower:
         elapsed_s = max(0.0, float(elapsed_s))
         # Where the running trajectory, as its sender sent it, has the arm now (None at rest).
         scheduled = self._sent_setpoint(self._elapsed) if self._points and self._sent else None
+        # ... and the fastest it was sent to move there: a replacement that holds where that schedule
+        # has the arm (no rate of its own) makes up the arm's lag no faster than this
+        sent_rate = self._sent_rate(self._elapsed) if self._points and self._sent else 0.0
         ahead = [p for p in points if p.time_from_start_s > elapsed_s]
         past = [p for p in points if p.time_from_start_s <= elapsed_s]
         if points and not ahead:  # all past: go to the last point
@@ -126,7 +129,7 @@ class TrajectoryFollower:
         before = past[-1] if past else (TrajectoryPoint(elapsed_s, scheduled) if scheduled is not None else None)
         self._sent = ([before] if before is not None else [TrajectoryPoint(elapsed_s, self.positions.copy())]) + ahead
         if before is not None:
-            ahead = self._no_faster_than_planned(before, ahead, elapsed_s)
+            ahead = self._no_faster_than_planned(before, ahead, elapsed_s, sent_rate)
         elif ahead[:1] and ahead[0].time_from_start_s <= elapsed_s:  # one point, past: as fast as the limits allow
             ahead = [TrajectoryPoint(elapsed_s, ahead[0].positions)]
         self._points = ahead
@@ -135,17 +138,23 @@ class TrajectoryFollower:
         self._elapsed = elapsed_s
 
     def _no_faster_than_planned(self, before: TrajectoryPoint, ahead: list[TrajectoryPoint],
-                                elapsed_s: float) -> list[TrajectoryPoint]:
+                                elapsed_s: float, hold_rate: float = 0.0) -> list[TrajectoryPoint]:
         """A trajectory that arrives late (points already past) is shifted later, never run
         faster: the arm, still near ``before``, gets at least the planned time (pro rata of the
         joint distance left) to the first point ahead. Catching up on the original schedule
         squeezed a from-rest start that arrived 0.07 s late into a fifth of its time, the camera
-        at twice its limit (an ik_node clock lagging /clock during a burst)."""
+        at twice its limit (an ik_node clock lagging /clock during a burst). A first point that
+        holds at ``before`` (no planned motion to measure against) gets the time to cover the
+        arm's lag at ``hold_rate`` (rad/s, max over joints: the running trajectory's fastest as
+        sent), so a lagging arm is not brought to the hold faster than it was sent to move."""
         first = ahead[0]
         planned = max(first.time_from_start_s - before.time_from_start_s, 0.0)
         span = float(np.max(np.abs(first.positions - before.positions)))
         left = float(np.max(np.abs(first.positions - self.positions)))
-        need = planned * (left / span) if span > 1e-12 else 0.0
+        if span > 1e-12:
+            need = planned * (left / span)
+        else:
+            need = left / hold_rate if hold_rate > 1e-12 else 0.0
         shift = need - (first.time_from_start_s - elapsed_s)
         if shift <= 0:
             return ahead
@@ -155,6 +164,19 @@ class TrajectoryFollower:
         """The running trajectory's set-point at ``t`` on its sender's schedule (unshifted)."""
         first = self._sent[0]
         return _interpolate(first.time_from_start_s, first.positions, self._sent[1:], t)
+
+    def _sent_rate(self, t: float) -> float:
+        """The fastest joint rate (rad/s, max over joints) of the running trajectory as sent, over
+        its segments begun by ``t``."""
+        rate, prev = 0.0, self._sent[0]
+        for p in self._sent[1:]:
+            if prev.time_from_start_s >= t:
+                break
+            dt = p.time_from_start_s - prev.time_from_start_s
+            if dt > 0:
+                rate = max(rate, float(np.max(np.abs(p.positions - prev.positions))) / dt)
+            prev = p
+        return rate
 
     def setpoint(self, t: float) -> np.ndarray:
         return _interpolate(self._start_s, self._start_positions, self._points, t)
