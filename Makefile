@@ -89,8 +89,8 @@ mutation: setup
 # min each on two workers), then 4000 steps that train the done head alone (trained_parts:
 # done_head, 5-7 min; the motion stays bit for bit), then the stop rule chosen on the val split
 # (hvp tune-stop --checkpoint runs/done_crops_c_s1/policy_last.pt --scenes 90 --crop all, and
-# --scenes 100, then hvp tune-stop --from both rollouts.npz: the rule with the most stops at an
-# ideal view over the two) set in the checkpoint (weights unchanged).
+# --scenes 100: the rule with the most stops at an ideal view over the two) set in the checkpoint
+# (weights unchanged).
 # Deterministic for a given machine, thread count and library versions.
 DONE_DATA = --data data/pepper_dart200 --data data/pepper_dart_moving200 --data data/pepper_dart_s600 \
 	--data data/pepper_dart_moving_s800 --data data/crops_dart_s1400 --data data/crops_dart_moving_s1600 \
@@ -107,7 +107,7 @@ model: setup
 	./env.sh hvp collect --dagger runs/train_800_s1/policy_last.pt --episodes 135 --crop all --seed 2000 --disturbance sway+offset --workers 2 --out data/crops_dagger_moving_s2000
 	./env.sh hvp collect --dagger runs/train_800_s1/policy_last.pt --episodes 100 --crop pepper --seed 2200 --workers 2 --out data/pepper_dagger_s2200
 	OMP_NUM_THREADS=2 ./env.sh hvp train --init runs/train_800_s1/policy_last.pt $(DONE_DATA) --config config/experiments/act_done_crops.yaml --out runs/done_crops_c_s1 --seed 1
-	./env.sh scripts/ship_checkpoint runs/done_crops_c_s1/policy_last.pt models/act_pepper.pt done_threshold=0.6 done_patience=2 done_max_twist=0.0 done_run_on=8
+	./env.sh scripts/ship_checkpoint runs/done_crops_c_s1/policy_last.pt models/act_pepper.pt done_threshold=0.6 done_patience=4 done_max_twist=0.0
 	cp runs/done_crops_c_s1/metrics.json models/act_pepper.metrics.json
 
 clean:

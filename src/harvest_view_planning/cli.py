@@ -316,7 +316,7 @@ def cmd_tune_stop(args) -> int:
     from .experiments import stoptune
     out = Path(args.out)
     results, rollouts = stoptune.tune(out, args.checkpoint, args.scenes, args.seed, args.crop, args.max_steps,
-                                      rollouts_from=args.rollouts)
+                                      rollouts_from=args.rollouts, disturbance=args.disturbance)
     best = results[0]
     if args.json:
         print_json(best.as_dict())
@@ -595,6 +595,10 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("--seed", type=int, default=0)
     ts.add_argument("--crop", default="pepper", help="a crop, or 'all'")
     ts.add_argument("--max-steps", type=int, default=50)
+    from .world.disturbance import DISTURBANCES as TS_DISTURBANCES
+    ts.add_argument("--disturbance", choices=TS_DISTURBANCES, default="none",
+                    help="plants that move in the recorded scenes (sway, offset or sway+offset): a rule for "
+                         "moving plants too, pooled with static sets by --from")
     ts.add_argument("--out", default="runs/tune_stop", help="folder: rollouts.npz, sweep.json, sweep.md, sweep.png")
     ts.add_argument("--from", dest="rollouts", action="append", default=None, metavar="NPZ",
                     help="replay the rules on rollouts recorded before (OUT/rollouts.npz) instead of running; "

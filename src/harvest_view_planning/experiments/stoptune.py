@@ -100,7 +100,7 @@ def sweep(rollouts: list[Rollout], thresholds=THRESHOLDS, patiences=PATIENCES, m
 
 
 def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val", crop: str = "pepper",
-           max_steps: int = 50, progress: bool = True) -> list[Rollout]:
+           max_steps: int = 50, progress: bool = True, disturbance: str = "none") -> list[Rollout]:
     """Run the policy with its stop switched off on ``scenes`` validation scenes."""
     if split != "val":
         raise HvpError(f"hvp tune-stop tunes on the val split only, not {split!r}: a rule chosen on the test "
@@ -141,12 +141,13 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
 
     # hvp evaluate's own loop (scenes, runner, progress bar): the rollouts are its episodes
     evaluate(EvalSpec(planner="act", checkpoint=checkpoint, scenes=scenes, seed=seed, crop=crop, split=split,
-                      max_steps=max_steps, run_on=True), progress=progress, on_episode=keep, planner=Recording())
+                      max_steps=max_steps, run_on=True, disturbance=disturbance), progress=progress, on_episode=keep,
+             planner=Recording())
     return out
 
 
 def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, crop: str = "pepper",
-         max_steps: int = 50, rollouts_from=None) -> tuple[list[RuleResult], list[Rollout]]:
+         max_steps: int = 50, rollouts_from=None, disturbance: str = "none") -> tuple[list[RuleResult], list[Rollout]]:
     """``hvp tune-stop``: record no-stop rollouts on validation scenes (``OUT/rollouts.npz``), or
     read ``rollouts_from`` (a path or several: their scene sets pooled, so one rule serves them
     all), replay every rule on them and write ``OUT/sweep.json``, ``sweep.md`` and
@@ -157,7 +158,7 @@ def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, cr
         paths = [rollouts_from] if isinstance(rollouts_from, (str, Path)) else list(rollouts_from)
         rollouts = [r for p in paths for r in load(p)]
     else:
-        rollouts = record(checkpoint, scenes, seed, "val", crop, max_steps)
+        rollouts = record(checkpoint, scenes, seed, "val", crop, max_steps, disturbance=disturbance)
         save(out / "rollouts.npz", rollouts)
     if not rollouts:
         raise HvpError("no rollouts to replay the stop rules on")
