@@ -82,3 +82,12 @@ def test_pooled_scene_sets_are_judged_as_one(tmp_path):
     one = stoptune.replay(rollouts[:1], 0.5, 1, 0.0, 1)  # stops at step 1: ideal only in b
     both = stoptune.replay(rollouts, 0.5, 1, 0.0, 1)
     assert (one.stopped_at_ideal, both.stopped_at_ideal) == (0, 1)
+
+
+def test_rollouts_on_plants_that_move_are_recorded_on_moving_plants():
+    """hvp tune-stop --disturbance: the same validation scene, its leaves swaying, shows the
+    policy other images (a rule tuned on static scenes alone stopped worse under sway)."""
+    still = stoptune.record(None, 1, max_steps=12, progress=False)
+    sway = stoptune.record(None, 1, max_steps=12, progress=False, disturbance="sway")
+    assert still[0].seed == sway[0].seed == 900000
+    assert not np.allclose(still[0].p_done, sway[0].p_done)
