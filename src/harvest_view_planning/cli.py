@@ -260,10 +260,12 @@ def cmd_evaluate(args) -> int:
     training, args.checkpoint = training_seeds(args.planner, args.checkpoint)
     if args.ros and uses_ray(args.workers, args.ray_address):
         raise HvpError("--ros drives one live graph: no --workers or --ray-address")
+    stop_overrides = {k: v for k, v in (("done_threshold", args.done_threshold), ("done_patience", args.done_patience),
+                                        ("done_max_twist", args.done_max_twist), ("done_run_on", args.done_run_on),
+                                        ("refusal_backoff", args.refusal_backoff),
+                                        ("creep_floor_mps", args.creep_floor)) if v is not None}
     if args.ros:
-        if (args.ablate or args.disturbance != "none" or args.done_threshold is not None
-                or args.done_patience is not None or args.done_max_twist is not None or args.done_run_on is not None
-                or args.refusal_backoff is not None or args.creep_floor is not None):
+        if args.ablate or args.disturbance != "none" or stop_overrides:
             raise HvpError("--ablate, --disturbance and the stop-rule overrides are in-process only "
                            "(hvp evaluate without --ros)")
         if args.temporal_ensemble is not None:
@@ -272,13 +274,7 @@ def cmd_evaluate(args) -> int:
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
                     out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble,
-                    split=args.split, ablation=args.ablate, disturbance=args.disturbance,
-                    stop_overrides={k: v for k, v in (("done_threshold", args.done_threshold),
-                                                      ("done_patience", args.done_patience),
-                                                      ("done_max_twist", args.done_max_twist),
-                                                      ("done_run_on", args.done_run_on),
-                                                      ("refusal_backoff", args.refusal_backoff),
-                                                      ("creep_floor_mps", args.creep_floor)) if v is not None})
+                    split=args.split, ablation=args.ablate, disturbance=args.disturbance, stop_overrides=stop_overrides)
     if args.ros:
         from .ros.demo_ros import evaluate_ros
         summary, out = evaluate_ros(spec, args.width, args.height)
@@ -595,8 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("--seed", type=int, default=0)
     ts.add_argument("--crop", default="pepper", help="a crop, or 'all'")
     ts.add_argument("--max-steps", type=int, default=50)
-    from .world.disturbance import DISTURBANCES as TS_DISTURBANCES
-    ts.add_argument("--disturbance", choices=TS_DISTURBANCES, default="none",
+    ts.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                     help="plants that move in the recorded scenes (sway, offset or sway+offset): a rule for "
                          "moving plants too, pooled with static sets by --from")
     ts.add_argument("--out", default="runs/tune_stop", help="folder: rollouts.npz, sweep.json, sweep.md, sweep.png")

@@ -58,7 +58,7 @@ MUTATIONS = [
     Mutation("catch_up_unbounded", "the trajectory follower (sim_node's controller) catches a late arm up on the "
              "sender's schedule, faster than planned",
              (("src/harvest_view_planning/arm/trajectory.py",
-               "        scheduled = self._sent_setpoint(self._elapsed) if self._points and self._sent else None\n",
+               "        scheduled = self._sent_setpoint(self._elapsed) if running else None\n",
                "        scheduled = None\n"),),
              ("test/unit/test_trajectory.py::test_an_arm_behind_its_sender_is_not_caught_up_faster_than_planned",
               f"{T_MOTION}::test_camera_speed_holds_with_late_trajectories_and_stale_joints[ci-first-transit-60ms]")),

@@ -116,11 +116,12 @@ class TrajectoryFollower:
         and the motion to the next one starts from the current joints now. An empty list stops
         the arm."""
         elapsed_s = max(0.0, float(elapsed_s))
-        # Where the running trajectory, as its sender sent it, has the arm now (None at rest).
-        scheduled = self._sent_setpoint(self._elapsed) if self._points and self._sent else None
+        running = bool(self._points and self._sent)
+        # Where the running trajectory, as its sender sent it, has the arm now (None at rest) ...
+        scheduled = self._sent_setpoint(self._elapsed) if running else None
         # ... and the fastest it was sent to move there: a replacement that holds where that schedule
         # has the arm (no rate of its own) makes up the arm's lag no faster than this
-        sent_rate = self._sent_rate(self._elapsed) if self._points and self._sent else 0.0
+        sent_rate = self._sent_rate(self._elapsed) if running else 0.0
         ahead = [p for p in points if p.time_from_start_s > elapsed_s]
         past = [p for p in points if p.time_from_start_s <= elapsed_s]
         if points and not ahead:  # all past: go to the last point

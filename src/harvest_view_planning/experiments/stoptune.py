@@ -59,7 +59,8 @@ class RuleResult:
 
     def as_dict(self) -> dict:
         return {"done_threshold": self.done_threshold, "done_patience": self.done_patience,
-                "done_max_twist": self.done_max_twist, "done_run_on": self.done_run_on, "episodes": self.episodes, "reached": self.reached,
+                "done_max_twist": self.done_max_twist, "done_run_on": self.done_run_on, "episodes": self.episodes,
+                "reached": self.reached,
                 "stopped": self.stopped, "stopped_at_ideal": self.stopped_at_ideal,
                 "mean_time_to_stop_s": self.mean_time_to_stop_s}
 
@@ -154,8 +155,8 @@ def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, cr
     ``sweep.png``; returns the rules best first and the rollouts."""
     from ..common.jsonio import dumps
     out = Path(out)
-    if rollouts_from:
-        paths = [rollouts_from] if isinstance(rollouts_from, (str, Path)) else list(rollouts_from)
+    paths = [] if not rollouts_from else [rollouts_from] if isinstance(rollouts_from, (str, Path)) else list(rollouts_from)
+    if paths:
         rollouts = [r for p in paths for r in load(p)]
     else:
         rollouts = record(checkpoint, scenes, seed, "val", crop, max_steps, disturbance=disturbance)
@@ -165,8 +166,8 @@ def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, cr
     results = sweep(rollouts)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(dumps({"checkpoint": checkpoint, "scenes": len(rollouts),
-                                           "first_seed": rollouts[0].seed,
-                                           "rollouts_from": [str(p) for p in paths] if rollouts_from else None, "rules": [r.as_dict() for r in results]}))
+                                           "first_seed": rollouts[0].seed, "rollouts_from": [str(p) for p in paths] or None,
+                                           "rules": [r.as_dict() for r in results]}))
     (out / "sweep.md").write_text(markdown(results))
     plot(results, out / "sweep.png")
     return results, rollouts
