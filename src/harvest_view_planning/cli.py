@@ -144,15 +144,28 @@ def cmd_demo_in_process(args) -> int:
 
 
 # --------------------------------------------------------------------------- hvp collect / dataset
+def image_size_arg(text: str) -> tuple[int, int]:
+    """argparse type of ``--image-size``: "WxH" -> (W, H)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, e.g. 192x144, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise argparse.ArgumentTypeError(f"width and height must be in 16..4096, got {text!r}")
+    return w, h
+
+
 def cmd_collect(args) -> int:
     from .experiments.collect import CollectSpec, collect
     from .common.parallel import check_workers, uses_ray
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
                        goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
-                       disturbance=args.disturbance)
+                       disturbance=args.disturbance, image_size=args.image_size)
     if args.recovery and args.dagger:
         raise HvpError("choose one of --recovery and --dagger")
+    if args.image_size and (args.recovery or args.dagger):
+        raise HvpError("--dagger and --recovery record at their checkpoint's input size: no --image-size")
     check_workers(args.workers, args.ray_address)
     workers = {"workers": args.workers, "address": args.ray_address}
     if args.ros and uses_ray(args.workers, args.ray_address):
@@ -179,8 +192,9 @@ def cmd_collect(args) -> int:
             info(f"{line}; wrote {summary['out']} in {summary['wall_time_s']} s")
         return 0
     if args.ros:
-        if args.disturbance != "none" or args.noise or args.goal_depth:
-            raise HvpError("--disturbance, --noise and --goal-depth are in-process only (hvp collect without --ros)")
+        if args.disturbance != "none" or args.noise or args.goal_depth or args.image_size:
+            raise HvpError("--disturbance, --noise, --goal-depth and --image-size are in-process only "
+                           "(hvp collect without --ros)")
         from .ros.collect_ros import collect_ros
         summary = collect_ros(spec)
     else:
@@ -483,6 +497,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--recovery: the expert takes over at a seeded step in 3..N (or at the first refusal)")
     c.add_argument("--goal-depth", type=float, default=0.0,
                    help="end the expert's paths this fraction further inside the ideal region (0..1)")
+    c.add_argument("--image-size", type=image_size_arg, default=None, metavar="WxH",
+                   help="record the images at this size (e.g. 192x144) for a policy of that input size "
+                        "(act.image_width x act.image_height; default: config/sim.yaml's camera policy_width x "
+                        "policy_height, 128x96). --dagger and --recovery record at their policy's size")
     from .world.disturbance import DISTURBANCES
     c.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="demonstrate on plants that move (sway, offset, sway+offset; see hvp evaluate)")

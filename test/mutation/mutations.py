@@ -220,4 +220,12 @@ MUTATIONS = [
     Mutation("crop_occlusion_confounded", "with --crop all each crop meets one occlusion level only (crop k: level k % 3)",
              (("src/harvest_view_planning/world/sceneplan.py", 'turn = i // n if self.crop == "all" else i', "turn = i"),),
              ("test/unit/test_evaluate.py::test_every_crop_meets_every_occlusion_level_with_crop_all",)),
+    Mutation("eval_renders_config_size", "a policy of a larger input size is evaluated on the camera config's "
+             "smaller images, enlarged: not what it was trained on",
+             (("src/harvest_view_planning/experiments/evaluate.py", "image_size=observation_size(planner)))",
+               "image_size=None))"),),
+             ("test/unit/test_image_size.py::test_evaluation_shows_a_larger_policy_images_rendered_at_its_size",)),
+    Mutation("collect_image_size_ignored", "hvp collect --image-size records at the camera config's size",
+             (("src/harvest_view_planning/experiments/collect.py", "image_size=spec.image_size))", "image_size=None))"),),
+             ("test/unit/test_image_size.py::test_hvp_collect_image_size_records_the_same_demonstration_at_that_size",)),
 ]

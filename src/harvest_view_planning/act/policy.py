@@ -432,6 +432,11 @@ class ActPlanner:
         self._refusals = 0
         self.last_action = np.zeros(ACTION_DIM)
 
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) of the policy's input images."""
+        return self.config.image_width, self.config.image_height
+
     def reset(self, sim=None, reset=None) -> None:
         """Start an episode. ``sim`` and ``reset`` are ignored: a learned policy must not use
         privileged state."""

@@ -386,6 +386,13 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     for why in skipped if lead else ():  # as hvp dataset convert names the bags it skips
         print(f"skipped: {why}", file=sys.stderr, flush=True)
     check_one_resolution(data_dir, loaded)
+    if loaded and lead:
+        w, h = int(loaded[0].metadata["image_width"]), int(loaded[0].metadata["image_height"])
+        if w * h < config.image_width * config.image_height:
+            print(f"warning: the demonstrations are {w}x{h}, smaller than the policy's {config.image_width}x"
+                  f"{config.image_height}: training enlarges them, but evaluation renders at the policy's size, so "
+                  f"it will see sharper images than it learnt from; record at its size "
+                  f"(hvp collect --image-size {config.image_width}x{config.image_height})", file=sys.stderr, flush=True)
     if max_episodes is not None:
         if max_episodes < 1:
             raise DatasetError(f"max_episodes must be >= 1, got {max_episodes}")

@@ -25,7 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..world.config import SceneConfig
+from ..world.config import SceneConfig, SimConfig
 from ..errors import ConfigError
 from ..arm.motion import MotionExecutor, ViewCommand, delta_pose
 from ..arm.robot import ARM_JOINTS
@@ -112,8 +112,15 @@ class RunnerConfig:
     hold_steps: int = 0  # > 0: after the first ideal view, go on until the planner has held still this many steps
     stop_on_success: bool = True
     record_images: bool = True
+    # (width, height) of the observed RGB-D: an ACT policy's own input size (it is rendered at
+    # that size, not resized up from a smaller one); None: the camera config's policy size
+    image_size: tuple[int, int] | None = None
 
     def __post_init__(self):
+        if self.image_size is not None:
+            w, h = self.image_size
+            if not (isinstance(w, int) and isinstance(h, int) and 16 <= w <= 4096 and 16 <= h <= 4096):
+                raise ConfigError(f"image_size must be two integers (width, height) in 16..4096, got {self.image_size!r}")
         if not 0.5 <= self.control_rate_hz <= 100:
             raise ConfigError(f"control_rate_hz must be in [0.5, 100], got {self.control_rate_hz}")
         if not 1 <= self.max_steps <= 10000:
@@ -179,6 +186,29 @@ class _Log:
     time_s: list = field(default_factory=list)
 
 
+def sim_config_for(image_size: tuple[int, int] | None):
+    """The default SimConfig, its policy-size render at ``(width, height)`` (None: unchanged)."""
+    from dataclasses import replace
+    base = SimConfig()
+    if image_size is None:
+        return base
+    w, h = image_size
+    return replace(base, camera=replace(base.camera, policy_width=int(w), policy_height=int(h)))
+
+
+def observation_size(planner) -> tuple[int, int] | None:
+    """The ``RunnerConfig.image_size`` for ``planner``: its own input size (``planner.image_size``,
+    an ACT policy's) where that is larger than the camera config's policy size, so that it sees
+    what it was trained on (demonstrations recorded at its size: ``hvp collect --image-size``);
+    else None (the config's size, which a smaller policy resizes down as its training did)."""
+    size = getattr(planner, "image_size", None)
+    if size is None:
+        return None
+    cam = SimConfig().camera
+    w, h = (int(v) for v in size)
+    return (w, h) if w * h > cam.policy_width * cam.policy_height else None
+
+
 class EpisodeRunner:
     def __init__(self, sim: Simulator, executor: MotionExecutor, config: RunnerConfig | None = None):
         self.sim = sim
@@ -189,8 +219,9 @@ class EpisodeRunner:
     def in_new_simulator(cls, config: RunnerConfig | None = None) -> EpisodeRunner:
         """A runner on a simulator of its own (``runner.sim``; close it when done), its commands
         through a MotionExecutor on the simulator's kinematics: what each collection or
-        evaluation worker builds once."""
-        sim = Simulator()
+        evaluation worker builds once. ``config.image_size`` sets the size its observations are
+        rendered at."""
+        sim = Simulator(sim_config_for(config.image_size if config else None))
         return cls(sim, MotionExecutor(sim.kinematics), config)
 
     def run(self, planner: Planner, seed: int, scene_config: SceneConfig | None = None, viewpoint: int = 0,

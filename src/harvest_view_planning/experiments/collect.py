@@ -44,7 +44,7 @@ class CollectSpec:
     goal_depth: float = 0.0  # ExpertConfig.goal_depth
     takeover_max_step: int = 25  # --recovery: the expert takes over at a seeded step in 3..this
     disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
-
+    image_size: tuple[int, int] | None = None  # (width, height) of the recorded images; None: the camera config's
 
     def __post_init__(self):
         if self.episodes < 1:
@@ -113,7 +113,8 @@ class CollectJob:
         from ..episodes.episode import EpisodeRunner, RunnerConfig
         from ..planners.expert import ExpertConfig, ScriptedExpert
         spec = self.spec
-        runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps))
+        runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps,
+                                                             image_size=spec.image_size))
         expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth))
         noisy = NoisyExpert(expert, spec.noise, spec.seed) if spec.noise > 0 else None
         return runner, expert, noisy

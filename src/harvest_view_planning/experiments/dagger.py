@@ -140,13 +140,14 @@ class DaggerJob:
         import torch
 
         from ..act.policy import ActPlanner, load_checkpoint
-        from ..episodes.episode import EpisodeRunner, RunnerConfig
+        from ..episodes.episode import EpisodeRunner, RunnerConfig, observation_size
         from ..planners.expert import ExpertConfig, ScriptedExpert
         torch.set_num_threads(1)
-        runner = EpisodeRunner.in_new_simulator(RunnerConfig(max_steps=self.spec.max_steps, stop_on_success=False))
+        policy = ActPlanner(load_checkpoint(self.checkpoint), stop=False)
+        runner = EpisodeRunner.in_new_simulator(RunnerConfig(max_steps=self.spec.max_steps, stop_on_success=False,
+                                                             image_size=observation_size(policy)))
         expert = ScriptedExpert(ExpertConfig(goal_depth=self.spec.goal_depth))
-        labeller = DaggerLabeller(ActPlanner(load_checkpoint(self.checkpoint), stop=False), expert,
-                                  noise=self.spec.noise, seed=self.spec.seed)
+        labeller = DaggerLabeller(policy, expert, noise=self.spec.noise, seed=self.spec.seed)
         return runner, labeller
 
     def run(self, state, i: int) -> dict:

@@ -199,12 +199,13 @@ class EvalJob:
         self.spec, self.planner, self.on_episode, self.hook = spec, planner, on_episode, hook
 
     def open(self):
-        from ..episodes.episode import EpisodeRunner, RunnerConfig
+        from ..episodes.episode import EpisodeRunner, RunnerConfig, observation_size
         spec = self.spec
+        planner = self.planner or build_planner(spec)
         runner = EpisodeRunner.in_new_simulator(RunnerConfig(max_steps=spec.runner_max_steps,
                                                              record_images=spec.record_images,
-                                                             stop_on_success=not spec.run_on))
-        planner = self.planner or build_planner(spec)
+                                                             stop_on_success=not spec.run_on,
+                                                             image_size=observation_size(planner)))
         acting = planner
         if spec.ablation:
             from ..episodes.ablation import AblatedPlanner

@@ -98,14 +98,15 @@ class RecoveryJob:
         import torch
 
         from ..act.policy import ActPlanner, load_checkpoint
-        from ..episodes.episode import EpisodeRunner, RunnerConfig
+        from ..episodes.episode import EpisodeRunner, RunnerConfig, observation_size
         from ..planners.expert import ExpertConfig, ScriptedExpert
         spec = self.spec
         torch.set_num_threads(1)
-        runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps + 25))
+        policy = ActPlanner(load_checkpoint(self.checkpoint))
+        runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps + 25,
+                                                             image_size=observation_size(policy)))
         expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth, ramp_up=False))
-        planner = TakeoverPlanner(ActPlanner(load_checkpoint(self.checkpoint)), expert, seed=spec.seed,
-                                  max_step=spec.takeover_max_step)
+        planner = TakeoverPlanner(policy, expert, seed=spec.seed, max_step=spec.takeover_max_step)
         return runner, planner
 
     def run(self, state, i: int) -> tuple[str, Episode | None, np.ndarray | None]:
