@@ -60,6 +60,23 @@ def test_evaluation_shows_a_larger_policy_images_rendered_at_its_size(tmp_path, 
     assert shapes == [seen]
 
 
+def test_tune_stop_records_its_rollouts_at_the_policys_size(tmp_path, monkeypatch):
+    import harvest_view_planning.experiments.evaluate as evaluation
+    from harvest_view_planning.experiments.stoptune import record
+    torch.manual_seed(0)
+    policy = ACTPolicy(ACTConfig(**SMALL, image_width=LARGER[0], image_height=LARGER[1], done_head=True)).eval()
+    seen, real = [], evaluation.evaluate
+
+    def spied(spec, on_episode=None, **kw):  # the real evaluation, its episodes' image size noted
+        def note(ep, sim):
+            seen.append((ep.metadata["image_width"], ep.metadata["image_height"]))
+            on_episode(ep, sim)
+        return real(spec, on_episode=note, **kw)
+    monkeypatch.setattr(evaluation, "evaluate", spied)
+    (rollout,) = record(str(save_checkpoint(tmp_path / "done.pt", policy)), scenes=1, max_steps=2, progress=False)
+    assert seen == [LARGER] and len(rollout.p_done) == 2
+
+
 def test_dagger_and_recovery_record_at_their_policys_size(tmp_path):
     from harvest_view_planning.experiments.dagger import collect_dagger
     from harvest_view_planning.experiments.recovery import collect_recovery

@@ -119,6 +119,7 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
 
         name = "act"
         config = planner.config
+        image_size = planner.image_size  # rendered at the policy's size, as hvp evaluate renders it
 
         def reset(self, sim, reset):
             steps.clear()
