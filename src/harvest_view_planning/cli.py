@@ -277,6 +277,7 @@ def cmd_evaluate(args) -> int:
     stop_overrides = {k: v for k, v in (("done_threshold", args.done_threshold), ("done_patience", args.done_patience),
                                         ("done_max_twist", args.done_max_twist), ("done_run_on", args.done_run_on),
                                         ("refusal_backoff", args.refusal_backoff),
+                                        ("refusal_hold_steps", args.refusal_hold),
                                         ("creep_floor_mps", args.creep_floor)) if v is not None}
     if args.ros:
         if args.ablate or args.disturbance != "none" or stop_overrides:
@@ -585,6 +586,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the checkpoint's; 0 = stop at once)")
     e.add_argument("--refusal-backoff", type=float, default=None,
                    help="act: scale of a twist after each refused one in a row (default: the checkpoint's)")
+    e.add_argument("--refusal-hold", type=int, default=None, metavar="STEPS",
+                   help="act: after a refusal, keep the backed-off scale for this many executed actions before "
+                        "raising it one step (default: the checkpoint's; 0 = back to full at once)")
     e.add_argument("--creep-floor", type=float, default=None, metavar="M_PER_S",
                    help="act: a twist slower than this while the view does not look ideal is scaled up to it "
                         "(default: the checkpoint's; 0 = off)")

@@ -109,7 +109,8 @@ def test_collect_with_the_policy_driving_refuses_bags_and_ros(flag, tmp_path, ca
 
 
 @pytest.mark.parametrize("override", [["--done-threshold", "0.7"], ["--done-patience", "3"], ["--done-max-twist", "0.05"],
-                                      ["--done-run-on", "2"], ["--refusal-backoff", "0.5"], ["--creep-floor", "0.01"],
+                                      ["--done-run-on", "2"], ["--refusal-backoff", "0.5"], ["--refusal-hold", "3"],
+                                      ["--creep-floor", "0.01"],
                                       ["--disturbance", "sway"], ["--ablate", "zero-dp"]])
 def test_evaluate_through_ros_refuses_what_only_the_in_process_runner_does(override, capsys):
     """planner_node runs the checkpoint as shipped: a stop-rule override through --ros would be ignored."""

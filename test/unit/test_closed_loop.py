@@ -291,6 +291,21 @@ def test_a_refused_twist_is_not_re_sent_unchanged():
     np.testing.assert_allclose(old.act(_obs(1, ok=False)), first, rtol=1e-5, atol=1e-9)
 
 
+@pytest.mark.parametrize("hold, scales", [(0, [0.5, 0.25, 1, 1, 1, 1, 1]),
+                                          (2, [0.5, 0.25, 0.25, 0.5, 0.5, 1, 1])])
+def test_after_refusals_the_backed_off_scale_is_held_for_its_steps_then_raised(hold, scales):
+    """Two refusals, then executed actions: with refusal_hold_steps the halved twist that got
+    through is kept for that many actions before each doubling, instead of the full twist the
+    arm just refused."""
+    planner = ActPlanner(_policy(refusal_backoff=0.5, refusal_hold_steps=hold))
+    planner.reset()
+    full = planner.act(_obs(1, ok=True))
+    planner.reset()
+    sent = [planner.act(_obs(1, ok=ok)) for ok in (False, False, True, True, True, True, True)]
+    for twist, scale in zip(sent, scales):
+        np.testing.assert_allclose(twist, scale * full, rtol=1e-5, atol=1e-9)
+
+
 def test_image_augmentation_is_seeded_bounded_and_changes_the_image():
     cfg = ACTConfig(**SMALL, augment_shift_px=3, augment_colour=0.2, augment_depth_noise_m=0.01)
     x = np.random.default_rng(0).random((6, 4, 24, 32), dtype=np.float32)

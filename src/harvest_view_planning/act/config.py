@@ -120,6 +120,11 @@ class ACTConfig:
     # After a refused action the twist is scaled by this per refusal in a row (1 = re-sent as is:
     # the arm did not move, so the image and Δp are unchanged and so is the network's output)
     refusal_backoff: float = 1.0
+    # > 0: the backed-off scale is kept for this many executed actions after a refusal before it
+    # is raised by 1 / refusal_backoff again (up to 1), instead of going back to 1 at the first
+    # executed one: near a wrist singularity the full twist is refused, the halved one is not, and
+    # going straight back to full made every other action a refusal. 0 (older checkpoints): at once
+    refusal_hold_steps: int = 0
     # > 0: a twist whose linear speed is below this (m/s) while the view does not look ideal (the
     # done head's P(ideal) at or below done_threshold; without a done head, always) is scaled up to
     # it as a whole (the rotation too, so the motion limits may then clamp it), direction kept: the
@@ -135,7 +140,8 @@ class ACTConfig:
                              ("n_vae_encoder_layers", 1, 32), ("feedforward_dim", 8, 65536),
                              ("latent_dim", 1, 1024), ("batch_size", 1, 65536), ("steps", 1, 10_000_000),
                              ("val_every", 1, 10_000_000), ("stop_patience", 1, 10000),
-                             ("done_patience", 1, 10000), ("done_run_on", 0, 1000), ("augment_shift_px", 0, 64)):
+                             ("done_patience", 1, 10000), ("done_run_on", 0, 1000), ("augment_shift_px", 0, 64),
+                             ("refusal_hold_steps", 0, 1000)):
             v = getattr(self, name)
             require(_is_int(v) and lo <= v <= hi, f"act.{name} must be an integer in {lo}..{hi}, got {v!r}")
         require(self.backbone_stride in (16, 32), f"act.backbone_stride must be 16 or 32, got {self.backbone_stride!r}")

@@ -391,7 +391,9 @@ class ActPlanner:
     After a refused action (``obs.last_action_ok`` false: the arm did not move, so Δp is zero and
     the image unchanged, and the network would send the same twist again) the twist is scaled by
     ``config.refusal_backoff`` for every refusal in a row, so that an IK swing near a singularity
-    is not re-sent unchanged (1, the default of older checkpoints, re-sends it).
+    is not re-sent unchanged (1, the default of older checkpoints, re-sends it). With
+    ``config.refusal_hold_steps`` N > 0 the backed-off scale is then kept for N executed actions
+    before each step back up, rather than returning to the full twist at the first one.
     """
 
     name = "act"
@@ -429,7 +431,8 @@ class ActPlanner:
         self._below = 0
         self._done = False
         self._run_on: int | None = None  # steps left to drive after the rule fired
-        self._refusals = 0
+        self._backoffs = 0  # refusal back-offs in force (see _refusal_scale)
+        self._executed = 0  # executed actions since the back-off last changed
         self.last_action = np.zeros(ACTION_DIM)
 
     @property
@@ -444,7 +447,8 @@ class ActPlanner:
         self._below = 0
         self._done = False
         self._run_on = None
-        self._refusals = 0
+        self._backoffs = 0  # refusal back-offs in force (see _refusal_scale)
+        self._executed = 0  # executed actions since the back-off last changed
         self.last_action = np.zeros(ACTION_DIM)
 
     def act(self, obs) -> np.ndarray:
@@ -468,9 +472,7 @@ class ActPlanner:
             speed = float(np.linalg.norm(twist[:3]))
             if CREEP_MIN_MPS < speed < floor:
                 twist = twist * (floor / speed)
-        self._refusals = 0 if getattr(obs, "last_action_ok", True) else self._refusals + 1
-        if self._refusals:
-            twist = twist * self.config.refusal_backoff ** min(self._refusals, 10)
+        twist = twist * self._refusal_scale(getattr(obs, "last_action_ok", True))
         patience = self.config.done_patience if p_done is not None else self.config.stop_patience
         if self._below >= patience and self.stop and self._run_on is None:
             self._run_on = int(self.config.done_run_on)
@@ -482,6 +484,23 @@ class ActPlanner:
                 self._run_on -= 1
         self.last_action = twist
         return twist
+
+    def _refusal_scale(self, last_ok: bool) -> float:
+        """The back-off factor of this step's twist: ``refusal_backoff`` once more for each refusal
+        (down to its tenth power); after an executed action it is raised again by one
+        ``refusal_backoff`` every ``refusal_hold_steps`` executed actions (0: at once, back to 1)."""
+        c = self.config
+        if not last_ok:
+            self._backoffs = min(self._backoffs + 1, 10)
+            self._executed = 0
+        elif self._backoffs:
+            self._executed += 1
+            if c.refusal_hold_steps == 0:
+                self._backoffs = 0
+            elif self._executed >= c.refusal_hold_steps:
+                self._backoffs -= 1
+                self._executed = 0
+        return c.refusal_backoff ** self._backoffs
 
     def done(self) -> bool:
         return self._done

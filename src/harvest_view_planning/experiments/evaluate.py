@@ -187,7 +187,7 @@ class EvalSpec:
 RVP_MAX_CONTROL_STEPS = 1200
 #: ACTConfig fields of the planner's stop rule, which hvp evaluate may override for tuning
 STOP_RULE_KEYS = ("done_threshold", "done_patience", "done_max_twist", "done_run_on", "stop_threshold", "stop_patience",
-                  "refusal_backoff", "creep_floor_mps")
+                  "refusal_backoff", "refusal_hold_steps", "creep_floor_mps")
 
 
 class EvalJob:
