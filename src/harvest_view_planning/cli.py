@@ -267,6 +267,22 @@ def cmd_train(args) -> int:
     return run_train_command(args)
 
 
+def ros_image_size(args) -> tuple[int, int]:
+    """``hvp evaluate --ros``'s published image size: --width/--height, else the in-process
+    runner's for this planner (an ACT policy larger than 128x96 at its own size, as
+    episodes.observation_size renders it; else 128x96), so both paths see the same pixels."""
+    if args.width or args.height:
+        width = args.width or args.height * 4 // 3
+        return width, args.height or width * 3 // 4
+    if args.planner == "act":
+        from .act.policy import ActPlanner, load_checkpoint
+        from .episodes.episode import observation_size
+        size = observation_size(ActPlanner(load_checkpoint(args.checkpoint)))
+        if size is not None:
+            return size
+    return 128, 96
+
+
 def cmd_evaluate(args) -> int:
     from .experiments.evaluate import EvalSpec, evaluate, markdown_table, training_seeds
     from .common.parallel import check_workers, uses_ray
@@ -292,7 +308,7 @@ def cmd_evaluate(args) -> int:
                     split=args.split, ablation=args.ablate, disturbance=args.disturbance, stop_overrides=stop_overrides)
     if args.ros:
         from .ros.demo_ros import evaluate_ros
-        summary, out = evaluate_ros(spec, args.width, args.height)
+        summary, out = evaluate_ros(spec, *ros_image_size(args))
         if args.json:
             print_json(summary)
         else:
@@ -598,10 +614,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "the first frame shows it) or both; seeded per scene")
     e.add_argument("--ros", action="store_true",
                    help="through the live ROS graph (demo.launch on a private master; act, rvp or random)")
-    e.add_argument("--width", type=int, default=128,
-                   help="--ros: published image width (default 128, the in-process size, so that both paths see "
-                        "the same pixels; 640 for RealSense-sized frames the planners resize)")
-    e.add_argument("--height", type=int, default=96, help="--ros: published image height (default 96)")
+    e.add_argument("--width", type=int, default=None,
+                   help="--ros: published image width (default: the in-process size, 128 or an ACT policy's larger "
+                        "input width, so that both paths see the same pixels; 640 for RealSense-sized frames the "
+                        "planners resize)")
+    e.add_argument("--height", type=int, default=None,
+                   help="--ros: published image height (default: the in-process size; with --width, 3/4 of it)")
     add_worker_arguments(e)
     e.add_argument("--json", action="store_true", help=JSON_HELP)
     e.set_defaults(func=cmd_evaluate)

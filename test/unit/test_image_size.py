@@ -136,3 +136,18 @@ def test_hvp_collect_image_size_is_refused_where_the_size_is_not_its_to_set(tmp_
     from harvest_view_planning.cli import main
     assert main(["collect", "--episodes", "1", "--image-size", "192x144", "--out", str(tmp_path), *mode]) == 1
     assert "--image-size" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, size", [([], LARGER), (["--width", "640"], (640, 480)), (["--height", "240"], (320, 240)),
+                                         (["--planner", "rvp"], (128, 96))])
+def test_evaluate_through_ros_publishes_what_the_in_process_runner_renders(tmp_path, extra, size):
+    from harvest_view_planning.cli import build_parser, ros_image_size
+    args = build_parser().parse_args(["evaluate", "--ros", "--checkpoint", _checkpoint(tmp_path, *LARGER), *extra])
+    assert ros_image_size(args) == size
+
+
+def test_evaluate_through_ros_publishes_128x96_for_the_shipped_policy():
+    from harvest_view_planning.act.shipped import shipped_checkpoint
+    from harvest_view_planning.cli import build_parser, ros_image_size
+    args = build_parser().parse_args(["evaluate", "--ros", "--checkpoint", str(shipped_checkpoint())])
+    assert ros_image_size(args) == (128, 96)
