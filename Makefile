@@ -89,8 +89,8 @@ mutation: setup
 # min each on two workers), then 4000 steps that train the done head alone (trained_parts:
 # done_head, 5-7 min; the motion stays bit for bit), then the stop rule chosen on the val split
 # (hvp tune-stop --checkpoint runs/done_crops_c_s1/policy_last.pt --scenes 90 --crop all, and
-# --scenes 100: the rule with the most stops at an ideal view over the two) set in the checkpoint
-# (weights unchanged).
+# --scenes 100: the rule with the most stops at an ideal view over the two) and the refusal hold
+# (hvp evaluate --split val --refusal-hold N, session 13) set in the checkpoint (weights unchanged).
 # Deterministic for a given machine, thread count and library versions.
 DONE_DATA = --data data/pepper_dart200 --data data/pepper_dart_moving200 --data data/pepper_dart_s600 \
 	--data data/pepper_dart_moving_s800 --data data/crops_dart_s1400 --data data/crops_dart_moving_s1600 \
