@@ -428,12 +428,7 @@ class ActPlanner:
         #: what the stop rule saw at the last act(): P(ideal view) (None without a done head) and
         #: the policy's own twist norm (before any refusal back-off)
         self.last_step: dict = {}
-        self._below = 0
-        self._done = False
-        self._run_on: int | None = None  # steps left to drive after the rule fired
-        self._backoffs = 0  # refusal back-offs in force (see _refusal_scale)
-        self._executed = 0  # executed actions since the back-off last changed
-        self.last_action = np.zeros(ACTION_DIM)
+        self._clear_episode()
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -444,9 +439,13 @@ class ActPlanner:
         """Start an episode. ``sim`` and ``reset`` are ignored: a learned policy must not use
         privileged state."""
         self.policy.reset()
-        self._below = 0
+        self._clear_episode()
+
+    def _clear_episode(self) -> None:
+        """The planner's per-episode state, as at the start of one."""
+        self._below = 0  # steps in a row the stop rule has held
         self._done = False
-        self._run_on = None
+        self._run_on: int | None = None  # steps left to drive after the rule fired
         self._backoffs = 0  # refusal back-offs in force (see _refusal_scale)
         self._executed = 0  # executed actions since the back-off last changed
         self.last_action = np.zeros(ACTION_DIM)
