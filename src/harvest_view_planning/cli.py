@@ -340,10 +340,13 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_tune_stop(args) -> int:
+    from .common.parallel import check_workers
     from .experiments import stoptune
     out = Path(args.out)
+    check_workers(args.workers, args.ray_address)
     results, rollouts = stoptune.tune(out, args.checkpoint, args.scenes, args.seed, args.crop, args.max_steps,
-                                      rollouts_from=args.rollouts, disturbance=args.disturbance)
+                                      rollouts_from=args.rollouts, disturbance=args.disturbance,
+                                      workers=args.workers, address=args.ray_address)
     best = results[0]
     if args.json:
         print_json(best.as_dict())
@@ -638,6 +641,7 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("--from", dest="rollouts", action="append", default=None, metavar="NPZ",
                     help="replay the rules on rollouts recorded before (OUT/rollouts.npz) instead of running; "
                          "repeat it to pool scene sets (e.g. pepper and the nine crops: one rule for both)")
+    add_worker_arguments(ts)
     ts.add_argument("--json", action="store_true", help=JSON_HELP)
     ts.set_defaults(func=cmd_tune_stop)
 

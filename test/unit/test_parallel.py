@@ -232,3 +232,16 @@ def test_dagger_and_recovery_collections_on_workers_write_the_in_process_files(c
     def results(summary):
         return json.dumps({k: v for k, v in summary.items() if k not in ("out", "wall_time_s", "workers")}, sort_keys=True)
     assert results(one) == results(two) and two["workers"] == 2
+
+
+def test_stop_tuning_rollouts_on_workers_are_the_in_process_ones(cluster, tmp_path):
+    """hvp tune-stop --workers 2: each worker switches its own policy's stop off and records what
+    the stop rule saw at every step; the rollouts, in scene order, are those of one process."""
+    from harvest_view_planning.experiments import stoptune
+    one = stoptune.record(None, 3, max_steps=10, progress=False)
+    two = stoptune.record(None, 3, max_steps=10, progress=False, workers=2, address=cluster.address)
+    assert [r.seed for r in one] == [r.seed for r in two] == [900000, 900001, 900002]
+    for a, b in zip(one, two):
+        assert len(a.p_done) == 10  # the stop was off: every episode ran its whole budget
+        assert np.array_equal(a.p_done, b.p_done) and np.array_equal(a.twist_norm, b.twist_norm)
+        assert np.array_equal(a.ideal, b.ideal) and a.dt == b.dt

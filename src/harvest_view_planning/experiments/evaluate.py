@@ -211,7 +211,11 @@ class EvalJob:
             from ..episodes.ablation import AblatedPlanner
             acting = AblatedPlanner(planner, spec.ablation)
         t_bw = np.linalg.inv(runner.sim.robot.fk(np.zeros(6), "base_link", base="world"))  # world -> base_link
-        return runner, planner, acting, t_bw, (self.hook.open() if self.hook is not None else None)
+        hook_state = self.hook.open() if self.hook is not None else None
+        wrap = getattr(self.hook, "wrap", None)  # a hook that watches every step (hvp tune-stop's recorder)
+        if wrap is not None:
+            acting, hook_state = wrap(acting, hook_state)
+        return runner, planner, acting, t_bw, hook_state
 
     def run(self, state, i: int) -> dict:
         runner, planner, acting, t_bw, hook_state = state
@@ -253,7 +257,9 @@ class EpisodeHook(Protocol):
         """In each worker, once (a detector to load)."""
 
     def __call__(self, state: Any, episode, sim) -> Any:
-        """Episode ``episode`` just ended in ``sim``: a picklable result for :meth:`gather`."""
+        """Episode ``episode`` just ended in ``sim``: a picklable result for :meth:`gather`.
+        A hook may also have ``wrap(planner, state) -> (planner, state)``, called once in each
+        worker after :meth:`open`: the episodes are then played by the planner it returns."""
 
     def gather(self, results: list) -> None:
         """In the driver: every episode's result, in episode order."""

@@ -100,56 +100,77 @@ def sweep(rollouts: list[Rollout], thresholds=THRESHOLDS, patiences=PATIENCES, m
     return results
 
 
+class StopSignals:
+    """hvp tune-stop's recorder, an :class:`~.evaluate.EpisodeHook`: in each worker (or this
+    process) it switches the policy's stop off and keeps what its stop rule saw at every step;
+    :meth:`gather` leaves the episodes' :class:`Rollout` s, in episode order, in ``rollouts``."""
+
+    def __init__(self):
+        self.rollouts: list[Rollout] = []
+
+    def open(self):
+        return None
+
+    def wrap(self, planner, state):
+        planner.stop = False  # the episode runs its whole budget: every rule is replayed on it
+        recording = _Recording(planner)
+        return recording, recording
+
+    def __call__(self, recording: "_Recording", ep, sim) -> dict:
+        n = len(recording.steps)
+        return {"seed": int(ep.metadata["seed"]), "p_done": np.array([s["p_done"] for s in recording.steps], float),
+                "twist_norm": np.array([s["twist_norm"] for s in recording.steps], float),
+                "ideal": np.asarray(ep.ideal_view[:n], bool), "dt": 1.0 / float(ep.metadata["control_rate_hz"])}
+
+    def gather(self, results: list) -> None:
+        self.rollouts = [Rollout(**r) for r in results]
+
+
+class _Recording:
+    """The policy, its stop off, keeping what its stop rule saw at every step."""
+
+    def __init__(self, planner):
+        self.planner, self.steps = planner, []
+        self.name, self.config = planner.name, planner.config
+        self.image_size = planner.image_size  # rendered at the policy's size, as hvp evaluate renders it
+
+    def reset(self, sim, reset):
+        self.steps.clear()
+        self.planner.reset(sim, reset)
+
+    def act(self, obs):
+        twist = self.planner.act(obs)
+        self.steps.append(self.planner.last_step)
+        return twist
+
+    def done(self):
+        return False
+
+
 def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val", crop: str = "pepper",
-           max_steps: int = 50, progress: bool = True, disturbance: str = "none") -> list[Rollout]:
-    """Run the policy with its stop switched off on ``scenes`` validation scenes."""
+           max_steps: int = 50, progress: bool = True, disturbance: str = "none", workers: int = 1,
+           address: str | None = None) -> list[Rollout]:
+    """Run the policy with its stop switched off on ``scenes`` validation scenes, in this
+    process or on ``workers`` Ray workers (the same rollouts)."""
     if split != "val":
         raise HvpError(f"hvp tune-stop tunes on the val split only, not {split!r}: a rule chosen on the test "
                        "scenes would turn the test figure into a tuning figure")
     from .evaluate import EvalSpec, evaluate
     from ..planners.factory import make_planner
-    planner = make_planner("act", checkpoint, stop=False)
-    if not planner.config.done_head:
+    if not make_planner("act", checkpoint, stop=False).config.done_head:
         raise HvpError("this checkpoint has no done head: its stop rule is the twist norm "
                        "(stop_threshold, stop_patience), which hvp tune-stop does not tune")
-    steps: list[dict] = []
-
-    class Recording:
-        """The policy, its stop off, keeping what its stop rule saw at every step."""
-
-        name = "act"
-        config = planner.config
-        image_size = planner.image_size  # rendered at the policy's size, as hvp evaluate renders it
-
-        def reset(self, sim, reset):
-            steps.clear()
-            planner.reset(sim, reset)
-
-        def act(self, obs):
-            twist = planner.act(obs)
-            steps.append(planner.last_step)
-            return twist
-
-        def done(self):
-            return False
-
-    out = []
-
-    def keep(ep, sim):
-        n = len(steps)
-        out.append(Rollout(seed=int(ep.metadata["seed"]), p_done=np.array([s["p_done"] for s in steps], float),
-                           twist_norm=np.array([s["twist_norm"] for s in steps], float),
-                           ideal=np.asarray(ep.ideal_view[:n], bool), dt=1.0 / float(ep.metadata["control_rate_hz"])))
-
-    # hvp evaluate's own loop (scenes, runner, progress bar): the rollouts are its episodes
+    hook = StopSignals()
+    # hvp evaluate's own loop (scenes, runner, workers, progress bar): the rollouts are its episodes
     evaluate(EvalSpec(planner="act", checkpoint=checkpoint, scenes=scenes, seed=seed, crop=crop, split=split,
-                      max_steps=max_steps, run_on=True, disturbance=disturbance), progress=progress, on_episode=keep,
-             planner=Recording())
-    return out
+                      max_steps=max_steps, run_on=True, disturbance=disturbance), progress=progress, hook=hook,
+             workers=workers, address=address)
+    return hook.rollouts
 
 
 def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, crop: str = "pepper",
-         max_steps: int = 50, rollouts_from=None, disturbance: str = "none") -> tuple[list[RuleResult], list[Rollout]]:
+         max_steps: int = 50, rollouts_from=None, disturbance: str = "none", workers: int = 1,
+         address: str | None = None) -> tuple[list[RuleResult], list[Rollout]]:
     """``hvp tune-stop``: record no-stop rollouts on validation scenes (``OUT/rollouts.npz``), or
     read ``rollouts_from`` (a path or several: their scene sets pooled, so one rule serves them
     all), replay every rule on them and write ``OUT/sweep.json``, ``sweep.md`` and
@@ -160,7 +181,8 @@ def tune(out: str | Path, checkpoint: str | None, scenes: int, seed: int = 0, cr
     if paths:
         rollouts = [r for p in paths for r in load(p)]
     else:
-        rollouts = record(checkpoint, scenes, seed, "val", crop, max_steps, disturbance=disturbance)
+        rollouts = record(checkpoint, scenes, seed, "val", crop, max_steps, disturbance=disturbance, workers=workers,
+                          address=address)
         save(out / "rollouts.npz", rollouts)
     if not rollouts:
         raise HvpError("no rollouts to replay the stop rules on")
