@@ -165,6 +165,7 @@ class EvalSpec:
     disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
     stop_overrides: dict = field(default_factory=dict)  # act: ACTConfig stop-rule fields to override
     record_images: bool = False  # keep each episode's camera images (for on_episode: hvp demo --in-process)
+    planner_stop: bool = True  # act: False plays every episode to its budget (hvp tune-stop's rollouts)
 
     def __post_init__(self):
         if self.split not in ("val", "test"):
@@ -240,7 +241,8 @@ class EvalJob:
 
 def build_planner(spec: EvalSpec):
     return make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
-                        temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides)
+                        temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides,
+                        stop=spec.planner_stop)
 
 
 def eval_density(spec: EvalSpec) -> int:

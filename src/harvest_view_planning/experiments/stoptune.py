@@ -102,7 +102,8 @@ def sweep(rollouts: list[Rollout], thresholds=THRESHOLDS, patiences=PATIENCES, m
 
 class StopSignals:
     """hvp tune-stop's recorder, an :class:`~.evaluate.EpisodeHook`: in each worker (or this
-    process) it switches the policy's stop off and keeps what its stop rule saw at every step;
+    process) it keeps what the policy's stop rule (switched off: ``EvalSpec.planner_stop``) saw at
+    every step;
     :meth:`gather` leaves the episodes' :class:`Rollout` s, in episode order, in ``rollouts``."""
 
     def __init__(self):
@@ -112,7 +113,6 @@ class StopSignals:
         return None
 
     def wrap(self, planner, state):
-        planner.stop = False  # the episode runs its whole budget: every rule is replayed on it
         recording = _Recording(planner)
         return recording, recording
 
@@ -163,7 +163,8 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
     hook = StopSignals()
     # hvp evaluate's own loop (scenes, runner, workers, progress bar): the rollouts are its episodes
     evaluate(EvalSpec(planner="act", checkpoint=checkpoint, scenes=scenes, seed=seed, crop=crop, split=split,
-                      max_steps=max_steps, run_on=True, disturbance=disturbance), progress=progress, hook=hook,
+                      max_steps=max_steps, run_on=True, disturbance=disturbance, planner_stop=False),
+             progress=progress, hook=hook,
              workers=workers, address=address)
     return hook.rollouts
 
