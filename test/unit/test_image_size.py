@@ -70,7 +70,8 @@ def test_tune_stop_records_its_rollouts_at_the_policys_size(tmp_path, monkeypatc
     def spied(spec, on_episode=None, **kw):  # the real evaluation, its episodes' image size noted
         def note(ep, sim):
             seen.append((ep.metadata["image_width"], ep.metadata["image_height"]))
-            on_episode(ep, sim)
+            if on_episode is not None:  # tune-stop records through its hook, not on_episode
+                on_episode(ep, sim)
         return real(spec, on_episode=note, **kw)
     monkeypatch.setattr(evaluation, "evaluate", spied)
     (rollout,) = record(str(save_checkpoint(tmp_path / "done.pt", policy)), scenes=1, max_steps=2, progress=False)
