@@ -64,8 +64,11 @@ class IkNodeTest(unittest.TestCase):
         cls.joint_log.append((msg.header.stamp.to_sec(), np.array([msg.position[i] for i in idx]),
                               np.array([msg.velocity[i] for i in idx])))
 
-    def camera_pose(self):
-        tf = self.buffer.lookup_transform("base_link", CAMERA_FRAME, rospy.Time(0), rospy.Duration(5.0))
+    def camera_pose(self, at_s):
+        """The camera's pose in tf at sim time ``at_s`` (a joint_states stamp), waiting for it: the
+        latest tf instead lags joint_states under load (robot_state_publisher behind by a message
+        or two put the camera 3 mm short of an arm already at rest)."""
+        tf = self.buffer.lookup_transform("base_link", CAMERA_FRAME, rospy.Time.from_sec(at_s), rospy.Duration(TIMEOUT))
         return conv.msg_to_transform(tf.transform)
 
     def joints(self):
@@ -81,9 +84,9 @@ class IkNodeTest(unittest.TestCase):
         return self.wait_still(max([rospy.Time.now().to_sec() - 0.1] + ends))
 
     def test_1_a_stream_of_actions_lands_on_the_composed_pose(self):
-        self.settled_after(self.statuses)  # whatever earlier tests sent is over
+        rest = self.settled_after(self.statuses)  # whatever earlier tests sent is over
         del self.statuses[:]
-        start = self.camera_pose()
+        start = self.camera_pose(rest)
         rng = np.random.default_rng(7)
         twists = [np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.25, 0.25, 3)]) for _ in range(12)]
         expected = start
@@ -94,8 +97,7 @@ class IkNodeTest(unittest.TestCase):
             rate.sleep()
         mine = lambda: [s for s in self.statuses if s.source == "test"]  # noqa: E731
         wait_until(lambda: len(mine()) >= 12, what="12 IkStatus")
-        self.settled_after(mine())  # the last motion over: tf has the pose it ends at
-        got = self.camera_pose()
+        got = self.camera_pose(self.settled_after(mine()))  # the pose the last motion ends at
         self.assertLess(np.linalg.norm(got[:3, 3] - expected[:3, 3]), 0.002)
         angle = math.acos(np.clip((np.trace(got[:3, :3].T @ expected[:3, :3]) - 1) / 2, -1, 1))
         self.assertLess(math.degrees(angle), 0.5)
@@ -149,13 +151,14 @@ class IkNodeTest(unittest.TestCase):
         self.assertGreaterEqual(status.header.stamp, sent)  # it ran once the clock had reached the stamp
 
     def test_4_solve_service(self):
-        self.settled_after(self.statuses)  # whatever earlier tests sent is over
+        rest = self.settled_after(self.statuses)  # whatever earlier tests sent is over
+        at_rest = [q for t, q, _ in self.joint_log if t == rest][-1]
         pose = PoseStamped()
         pose.header.frame_id = "base_link"
-        pose.pose = conv.pose_to_msg(self.camera_pose())
+        pose.pose = conv.pose_to_msg(self.camera_pose(rest))
         res = self.solve(pose=pose, seed_joints=[])
         self.assertTrue(res.success, res.message)
-        np.testing.assert_allclose(res.joint_positions, self.joints(), atol=1e-3)
+        np.testing.assert_allclose(res.joint_positions, at_rest, atol=1e-3)
         pose.pose.position.x = 3.0
         res = self.solve(pose=pose, seed_joints=[])
         self.assertFalse(res.success)
@@ -269,7 +272,14 @@ class IkNodeTest(unittest.TestCase):
             statuses, moving = self.burst(source, [0, 0, sign * 0.3, 0, 0, 0], 100, rate_hz=10)
             self.assert_within_limits(moving, expect_linear=0.9 * LIMITS.max_linear_speed_mps)
             self.assertEqual(len(statuses), 100)
-            self.assertEqual(sum(s.reason.startswith("motion queue full") for s in statuses), 0)
+            # A 10 Hz stream of 0.1 s actions keeps the queue short: an action is dropped only
+            # behind actions whose path ran longer than 0.1 s (stretched to the joint limits near
+            # the singularity; once 0.217 s queued in 'back'), never while the arm keeps pace.
+            ordered = sorted(statuses, key=lambda s: s.step)
+            for k, s in enumerate(ordered):
+                if s.reason.startswith("motion queue full"):
+                    stretched = [p for p in ordered[:k] if p.success and p.trajectory_duration_s > 0.1 + 1e-6]
+                    self.assertTrue(stretched, f"step {s.step} dropped ({s.reason}) behind actions of 0.1 s")
 
     def test_9_b_the_arm_stopped_under_the_queue_does_not_catch_up(self):
         # Someone stops the arm (an empty trajectory to the controller) while actions are queued:

@@ -146,10 +146,15 @@ class IkNode:
     def _joints(self) -> np.ndarray | None:
         return None if self._measured is None else self._measured[0]
 
-    def _camera_pose_from_tf(self) -> np.ndarray | None:
+    def _camera_pose_from_tf(self, stamp_s: float) -> np.ndarray | None:
+        """The camera pose in tf at ``stamp_s``: the time of the joints a motion from rest starts
+        from. The latest tf instead (robot_state_publisher a message or two behind joint_states
+        under load) paired those joints with a pose from before the arm came to rest, and the
+        composed target was off by the difference (3-8 mm in the ik_node rostest beside a
+        training run)."""
         try:
-            tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame, rospy.Time(0),
-                                                 rospy.Duration(0.2))
+            tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame,
+                                                 rospy.Time.from_sec(stamp_s), rospy.Duration(0.2))
         except conv.TF_ERRORS as err:
             self._warn("tf", f"no tf {self.config.base_frame} -> {self.config.camera_frame} yet: {err}")
             return None
@@ -181,7 +186,7 @@ class IkNode:
         refusal = q.from_rest_refusal(stamp_s, rest_v)
         if refusal is not None:
             return refusal
-        pose = self._camera_pose_from_tf()
+        pose = self._camera_pose_from_tf(stamp_s)
         if pose is None:
             return MotionPlan(False, "no camera tf yet", np.zeros(6), False, code="no_tf")
         return q.submit(cmd, now, joints, pose)

@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""rostest: a motion from rest composes onto the camera pose at the measured joints' stamp (see
+ik_tf_lag.test)."""
+import threading
+import time
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+import tf2_ros
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from harvest_view_planning.arm.kinematics import Kinematics
+from harvest_view_planning.arm.motion import compose_view_action
+from harvest_view_planning.arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
+from harvest_view_planning.msg import IkStatus, ViewAction
+from harvest_view_planning.ros import conversions as conv
+
+TIMEOUT = 30.0
+Q0 = np.array([-0.6328, -1.9176, 2.3161, -0.2988, 0.9403, -1.6297])  # sim.yaml's home pose
+Q1 = Q0 + np.array([0.02, -0.015, 0.02, 0.01, -0.01, 0.02])  # the camera 16 mm from Q0's pose
+TWIST = np.array([0.0, 0.0, 0.03, 0.0, 0.0, 0.0])  # 3 mm forward in 0.1 s
+TF_LAG_S = 0.08
+
+
+def wait_until(condition, what, timeout=TIMEOUT):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.005)
+
+
+class IkTfLagTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node("ik_tf_lag_test")
+        cls.kin = Kinematics()
+        cls.pub_js = rospy.Publisher("joint_states", JointState, queue_size=10)
+        cls.tf = tf2_ros.TransformBroadcaster()
+        cls.pub_action = rospy.Publisher("view_planner/action", ViewAction, queue_size=10)
+        cls.trajectories, cls.statuses = [], []
+        rospy.Subscriber("arm_controller/command", JointTrajectory, cls.trajectories.append, queue_size=None)
+        rospy.Subscriber("view_planner/ik_status", IkStatus, cls.statuses.append, queue_size=None)
+        wait_until(lambda: cls.pub_js.get_num_connections() > 0 and cls.pub_action.get_num_connections() > 0,
+                   "ik_node to subscribe")
+
+    def arm(self, q, stamp, with_tf=True):
+        """joint_states for ``q`` at rest, stamped ``stamp``, and (unless told not to) its tf."""
+        self.pub_js.publish(conv.joint_state_msg(ARM_JOINTS, list(q), [0.0] * 6, stamp))
+        if with_tf:
+            self.tf.sendTransform(conv.transform_stamped(self.kin.fk(q), stamp, BASE_FRAME, CAMERA_FRAME))
+
+    def test_a_motion_from_rest_starts_from_the_pose_at_the_joints_stamp(self):
+        for _ in range(10):  # the arm at rest at Q0, joints and tf in step
+            self.arm(Q0, rospy.Time.now())
+            rospy.sleep(0.02)
+        # It came to rest at Q1: joint_states say so, the lagging tf does not yet.
+        stamps = []
+        for _ in range(3):
+            stamps.append(rospy.Time.now())
+            self.arm(Q1, stamps[-1], with_tf=False)
+            rospy.sleep(0.02)
+        msg = ViewAction()
+        msg.header.stamp, msg.header.frame_id, msg.duration, msg.step, msg.source = (
+            rospy.Time.now(), CAMERA_FRAME, 0.1, 1, "lag")
+        (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
+         msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in TWIST)
+        threading.Timer(TF_LAG_S, lambda: [self.tf.sendTransform(
+            conv.transform_stamped(self.kin.fk(Q1), s, BASE_FRAME, CAMERA_FRAME)) for s in stamps]).start()
+        self.pub_action.publish(msg)
+        wait_until(lambda: any(s.source == "lag" for s in self.statuses), "the action's IkStatus")
+        status = [s for s in self.statuses if s.source == "lag"][0]
+        self.assertTrue(status.success, status.reason)
+        wait_until(lambda: self.trajectories, "its trajectory")
+        end = self.kin.fk(np.array(self.trajectories[-1].points[-1].positions))
+        want = compose_view_action(self.kin.fk(Q1), TWIST, 0.1)
+        stale = compose_view_action(self.kin.fk(Q0), TWIST, 0.1)
+        self.assertGreater(np.linalg.norm(want[:3, 3] - stale[:3, 3]), 0.005)  # the two are told apart
+        self.assertLess(np.linalg.norm(end[:3, 3] - want[:3, 3]), 5e-4,
+                        f"ended {np.linalg.norm(end[:3, 3] - stale[:3, 3]) * 1000:.1f} mm from the stale tf's target")
+
+
+if __name__ == "__main__":
+    rostest.rosrun("harvest_view_planning", "ik_tf_lag", IkTfLagTest)
