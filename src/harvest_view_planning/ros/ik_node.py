@@ -1,7 +1,8 @@
 """ik_node: ViewAction in, smooth joint motion out (the project's stand-in for MoveIt).
 
 Subscribes ``view_planner/action`` (ViewAction) and ``joint_states``; reads the camera pose from
-tf; hands both to the core :class:`~harvest_view_planning.arm.motion.MotionQueue` around the
+tf at the stamp of the joints a motion from rest starts from (waiting up to 0.2 s for it, so a
+robot_state_publisher behind joint_states cannot pair them with an older pose); hands both to the core :class:`~harvest_view_planning.arm.motion.MotionQueue` around the
 :class:`~harvest_view_planning.arm.motion.MotionExecutor` (the same limits and IK the in-process
 runner uses) and publishes a ``trajectory_msgs/JointTrajectory`` on ``arm_controller/command``,
 stamped now, with the IK waypoints of every queued action still ahead, each timed within the
