@@ -30,9 +30,11 @@ latent_dim: 32                # style variable z; z = 0 at inference
 # --- Loss: L1 on normalised actions (masked past the episode end) + kl_weight * KL
 kl_weight: 10.0
 
-# --- Optimisation (AdamW, constant learning rate)
+# --- Optimisation (AdamW)
 lr: 1.0e-4
 lr_backbone: 1.0e-4
+lr_schedule: constant         # or cosine: half a cosine from lr at step 1 to lr * lr_final_fraction at the last
+lr_final_fraction: 0.0
 weight_decay: 1.0e-4
 grad_clip_norm: 10.0
 batch_size: 32

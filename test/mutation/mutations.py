@@ -164,6 +164,9 @@ MUTATIONS = [
                "rospy.Time(0), rospy.Duration(0.2))"),),
              ("test/rostest/test_rostests.py::test_rostest[ik_tf_lag]",)),
     # ----------------------------------------------------------------- the policy
+    Mutation("lr_schedule_not_applied", "training logs the annealed rate but the optimizer keeps the constant one",
+             (("src/harvest_view_planning/act/train.py", '                group["lr"] = base * factor', '                group["lr"] = base'),),
+             ("test/unit/test_act.py::test_training_follows_the_schedule",)),
     Mutation("ensemble_oldest_first", "the temporal ensemble weights the oldest prediction most (the original ACT code)",
              (("src/harvest_view_planning/act/ensembler.py", "w = self.weights[:n]  # (n,)", "w = self.weights[:n][::-1]  # (n,)"),),
              ("test/unit/test_act.py::test_ensemble_equals_the_papers_weighted_sum",)),

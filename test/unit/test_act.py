@@ -21,7 +21,7 @@ from harvest_view_planning.act.model import ACT
 from harvest_view_planning.act.policy import (FORMAT_VERSION, ACTPolicy, ActPlanner, CheckpointError,
                                               ObservationError, act_loss, compute_stats, load_checkpoint,
                                               preprocess_rgbd, save_checkpoint)
-from harvest_view_planning.act.train import ChunkDataset, run_train_command, train
+from harvest_view_planning.act.train import ChunkDataset, lr_factor, run_train_command, train
 from harvest_view_planning.world.config import load_config
 from harvest_view_planning.episodes.dataset import load_dataset, write_episode
 from harvest_view_planning.episodes.episode import Episode, Observation
@@ -375,6 +375,30 @@ def test_training_is_deterministic_for_a_seed_and_splits_by_episode(data3, tmp_p
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     assert a["history"] != c["history"]
     assert len(a["history"]["val"]) == 2 and a["best_step"] in (4, 8)
+
+
+def test_a_cosine_schedule_anneals_the_learning_rate_to_its_final_fraction():
+    steps = [lr_factor(tiny(steps=5, lr_schedule="cosine", lr_final_fraction=0.1), k) for k in range(1, 6)]
+    assert steps[0] == 1.0 and steps[-1] == pytest.approx(0.1) and steps[2] == pytest.approx(0.55)
+    assert all(a > b for a, b in zip(steps[:-1], steps[1:]))
+    assert {lr_factor(tiny(steps=5), k) for k in range(1, 6)} == {1.0}  # constant: the recipes so far
+    for bad in (dict(lr_schedule="linear"), dict(lr_final_fraction=1.5), dict(lr_final_fraction=float("nan"))):
+        with pytest.raises(ConfigError, match="lr_"):
+            tiny(**bad)
+
+
+def test_training_follows_the_schedule(data3, tmp_path):
+    # Annealed to zero at step 2, the second step moves no weight: the parameters are those of
+    # one step at the full rate (buffers aside: batch-norm statistics still see the batch).
+    cos = train(data3, tmp_path / "cos", tiny(val_fraction=0.0, steps=2, lr_schedule="cosine"), seed=5, progress=False)
+    train(data3, tmp_path / "one", tiny(val_fraction=0.0, steps=1), seed=5, progress=False)
+    assert [e["lr"] for e in cos["history"]["train"]] == [tiny().lr, 0.0]
+    a, b = (load_checkpoint(tmp_path / run / "policy.pt").model for run in ("cos", "one"))
+    params = dict(b.named_parameters())
+    assert all(torch.equal(p, params[name]) for name, p in a.named_parameters())
+    train(data3, tmp_path / "two", tiny(val_fraction=0.0, steps=2), seed=5, progress=False)  # the control
+    c = dict(load_checkpoint(tmp_path / "two" / "policy.pt").model.named_parameters())
+    assert not all(torch.equal(p, c[name]) for name, p in a.named_parameters())
 
 
 def test_train_command_prints_one_json_object(data3, tmp_path, capsys):

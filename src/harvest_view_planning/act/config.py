@@ -106,6 +106,11 @@ class ACTConfig:
     # Optimisation
     lr: float = 1e-4
     lr_backbone: float = 1e-4
+    # constant: lr throughout (the recipes so far); cosine: from lr at step 1 down to
+    # lr * lr_final_fraction at the last step (both parameter groups), so the run ends where the
+    # gradient noise has been annealed instead of wherever a constant rate leaves it
+    lr_schedule: str = "constant"
+    lr_final_fraction: float = 0.0
     weight_decay: float = 1e-4
     grad_clip_norm: float = 10.0  # 0 = no clipping
     batch_size: int = 32
@@ -163,6 +168,10 @@ class ACTConfig:
         require(self.kl_weight >= 0, f"act.kl_weight must be >= 0, got {self.kl_weight!r}")
         require(0 < self.lr <= 1, f"act.lr must be in (0, 1], got {self.lr!r}")
         require(0 < self.lr_backbone <= 1, f"act.lr_backbone must be in (0, 1], got {self.lr_backbone!r}")
+        require(self.lr_schedule in ("constant", "cosine"),
+                f"act.lr_schedule must be constant or cosine, got {self.lr_schedule!r}")
+        require(_is_num(self.lr_final_fraction) and 0 <= self.lr_final_fraction <= 1,
+                f"act.lr_final_fraction must be in [0, 1], got {self.lr_final_fraction!r}")
         require(self.weight_decay >= 0, f"act.weight_decay must be >= 0, got {self.weight_decay!r}")
         require(self.grad_clip_norm >= 0, f"act.grad_clip_norm must be >= 0, got {self.grad_clip_norm!r}")
         require(0 <= self.val_fraction < 1, f"act.val_fraction must be in [0, 1), got {self.val_fraction!r}")

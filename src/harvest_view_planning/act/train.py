@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -297,6 +298,17 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
     return out
 
 
+def lr_factor(config: ACTConfig, step: int) -> float:
+    """The learning rate at ``step`` (1..steps) as a fraction of ``config.lr`` (and of
+    ``lr_backbone``): 1 throughout for ``lr_schedule: constant``; for ``cosine`` half a cosine from
+    1 at step 1 to ``lr_final_fraction`` at the last step."""
+    if config.lr_schedule == "constant" or config.steps <= 1:
+        return 1.0
+    progress = (min(max(step, 1), config.steps) - 1) / (config.steps - 1)
+    final = config.lr_final_fraction
+    return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
 def plot_losses(path: Path, history: dict, title: str) -> Path:
     """Train (per step, and a moving average) and validation L1 and KL against the step, and the
     done head's cross-entropy where there is one (the one loss that moves with trained_parts:
@@ -431,7 +443,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     counts = {"loaded": len(loaded), "successful": len(episodes), "train": len(train_eps), "val": len(val_eps)}
     del loaded, episodes, train_eps, val_eps  # the samples hold their own copy of the images
 
-    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "done": [], "visible": [], "val": []}
+    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "done": [], "visible": [], "lr": [], "val": []}
     best = {"loss": float("inf"), "step": None}
     with _deterministic():
         torch.manual_seed(config.seed)
@@ -474,7 +486,12 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
                    disable=not (progress and lead), dynamic_ncols=True)
         train_wall0 = time.perf_counter()
         policy.train()
+        base_lrs = [group["lr"] for group in optimizer.param_groups]
         for step in bar:
+            factor = lr_factor(config, step)
+            for group, base in zip(optimizer.param_groups, base_lrs):
+                group["lr"] = base * factor
+            history["lr"].append(config.lr * factor)
             batch = train_set.batch(sampler.next(), "cpu" if ranks.world > 1 else dev, augment=aug_rng,
                                     dp_std=stats["delta_pose_std"])
             if ranks.world > 1:  # every rank drew the whole batch (the same streams): its slice
@@ -522,7 +539,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     plot_path = plot_losses(out_dir / LOSS_PLOT_NAME, history, title)
     every = max(1, config.steps // 200)
     train_curve = [{"step": history["step"][min(i + every, len(history["step"])) - 1],
-                    **{k: float(np.mean(history[k][i:i + every])) for k in ("loss", "l1", "kl")}}
+                    **{k: float(np.mean(history[k][i:i + every])) for k in ("loss", "l1", "kl", "lr")}}
                    for i in range(0, len(history["step"]), every)]
     metrics = {
         "steps": config.steps,
