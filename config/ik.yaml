@@ -18,7 +18,7 @@ queue:                         # ViewActions run back to back in time, never fas
   max_queue_s: 0.2             # an action that would wait longer behind the queued motion is dropped (IkStatus.dropped)
   start_lead_s: 0.05           # motion from rest starts this long after now (time for the trajectory to reach the arm)
   waypoints: 4                 # IK waypoints per action along its screw motion, each timed within the limits
-  settle_s: 0.05               # after the queued motion's end, the next action starts from tf / joint_states again
+  settle_s: 0.05               # after the queued motion's end, the next action starts from the measured joints again
   max_tracking_error_rad: 0.002  # joint_states further than this from the plan (arm stopped, moved, reset): queue dropped;
                                # a motion from rest then waits (refused, 'waiting for the arm to settle') for joint_states
                                # stamped after the dropped motion's end + max_lag_s showing the arm at rest

@@ -9,7 +9,7 @@
   Its kinematics come from robot_description (the one robot_state_publisher turns into tf: a
   calibrated camera mount is the one IK solves for), the packaged URDF when there is none.
 
-  ik_node respawns: it keeps no state an episode needs (a fresh one reads joint_states and tf;
+  ik_node respawns: it keeps no state an episode needs (a fresh one reads joint_states;
   the controller finishes the last trajectory it was sent, within the limits, and holds). An
   episode it dies in is not resumed: planner_node and demo_node notice the missing IkStatus
   within ik_timeout (1 s) and end it as a fault; the next episode starts once it is back.

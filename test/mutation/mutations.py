@@ -159,10 +159,6 @@ MUTATIONS = [
     Mutation("recorder_sigint_not_closed", "recorder_node leaves its episode open when stopped with Ctrl-C",
              (("src/harvest_view_planning/ros/recorder_node.py", "rospy.on_shutdown(self.shutdown)", "pass"),),
              ("test/rostest/test_rostests.py::test_rostest[recorder_sigint]",)),
-    Mutation("from_rest_latest_tf", "a motion from rest composes onto the latest tf, not tf at the joints' stamp",
-             (("src/harvest_view_planning/ros/ik_node.py", "rospy.Time.from_sec(stamp_s), rospy.Duration(0.2))",
-               "rospy.Time(0), rospy.Duration(0.2))"),),
-             ("test/rostest/test_rostests.py::test_rostest[ik_tf_lag]",)),
     # ----------------------------------------------------------------- the policy
     Mutation("lr_schedule_not_applied", "training logs the annealed rate but the optimizer keeps the constant one",
              (("src/harvest_view_planning/act/train.py", '                group["lr"] = base * factor', '                group["lr"] = base'),),

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""rostest: a motion from rest composes onto the camera pose at the measured joints' stamp (see
-ik_tf_lag.test)."""
+"""rostest: a motion from rest composes onto the camera pose of the measured joints, whatever a
+lagging tf says (see ik_tf_lag.test)."""
 import threading
 import time
 import unittest
@@ -53,7 +53,7 @@ class IkTfLagTest(unittest.TestCase):
         if with_tf:
             self.tf.sendTransform(conv.transform_stamped(self.kin.fk(q), stamp, BASE_FRAME, CAMERA_FRAME))
 
-    def test_a_motion_from_rest_starts_from_the_pose_at_the_joints_stamp(self):
+    def test_a_motion_from_rest_starts_from_the_pose_of_the_measured_joints(self):
         for _ in range(10):  # the arm at rest at Q0, joints and tf in step
             self.arm(Q0, rospy.Time.now())
             rospy.sleep(0.02)

@@ -1,8 +1,10 @@
 """ik_node: ViewAction in, smooth joint motion out (the project's stand-in for MoveIt).
 
-Subscribes ``view_planner/action`` (ViewAction) and ``joint_states``; reads the camera pose from
-tf at the stamp of the joints a motion from rest starts from (waiting up to 0.2 s for it, so a
-robot_state_publisher behind joint_states cannot pair them with an older pose); hands both to the core :class:`~harvest_view_planning.arm.motion.MotionQueue` around the
+Subscribes ``view_planner/action`` (ViewAction) and ``joint_states``; a motion from rest
+composes onto the camera pose of the measured joints (forward kinematics of the same
+robot_description robot_state_publisher turns into tf, so the pose tf shows for them: the latest
+tf instead, a message or two behind joint_states under load, paired the joints with a pose from
+before the arm stopped, and waiting for tf at their stamp delayed the start); hands both to the core :class:`~harvest_view_planning.arm.motion.MotionQueue` around the
 :class:`~harvest_view_planning.arm.motion.MotionExecutor` (the same limits and IK the in-process
 runner uses) and publishes a ``trajectory_msgs/JointTrajectory`` on ``arm_controller/command``,
 stamped now, with the IK waypoints of every queued action still ahead, each timed within the
@@ -34,7 +36,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import rospy
-import tf2_ros
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -95,11 +96,10 @@ def command_from_msg(msg: ViewAction) -> ViewCommand:
 
 
 class IkNode:
-    def __init__(self, config: IkNodeConfig, executor: MotionExecutor, tf_buffer: tf2_ros.Buffer):
+    def __init__(self, config: IkNodeConfig, executor: MotionExecutor):
         self.config = config
         self.executor = executor
         self.queue = MotionQueue(executor, config.queue)
-        self.tf_buffer = tf_buffer
         self.log = ReasonLog(config.log_period_s)
         self._lock = threading.Lock()
         # The last joint_states as one tuple (positions, stamp s, velocities or None, velocities
@@ -147,20 +147,6 @@ class IkNode:
     def _joints(self) -> np.ndarray | None:
         return None if self._measured is None else self._measured[0]
 
-    def _camera_pose_from_tf(self, stamp_s: float) -> np.ndarray | None:
-        """The camera pose in tf at ``stamp_s``: the time of the joints a motion from rest starts
-        from. The latest tf instead (robot_state_publisher a message or two behind joint_states
-        under load) paired those joints with a pose from before the arm came to rest, and the
-        composed target was off by the difference (3-8 mm in the ik_node rostest beside a
-        training run)."""
-        try:
-            tf = self.tf_buffer.lookup_transform(self.config.base_frame, self.config.camera_frame,
-                                                 rospy.Time.from_sec(stamp_s), rospy.Duration(0.2))
-        except conv.TF_ERRORS as err:
-            self._warn("tf", f"no tf {self.config.base_frame} -> {self.config.camera_frame} yet: {err}")
-            return None
-        return conv.msg_to_transform(tf.transform)
-
     def _status(self, cmd: ViewCommand, plan: MotionPlan) -> None:
         ik = plan.ik
         self.pub_status.publish(IkStatus(
@@ -182,15 +168,13 @@ class IkNode:
                 self._warn("resync", resync)
         if q.busy(now):
             return q.submit(cmd, now, joints)  # composes onto the queued motion's end
-        # The from-rest check of MotionQueue.submit, done here before the tf lookup (which may
-        # wait): under the lock nothing changes between it and the submit below.
         refusal = q.from_rest_refusal(stamp_s, rest_v)
         if refusal is not None:
             return refusal
-        pose = self._camera_pose_from_tf(stamp_s)
-        if pose is None:
-            return MotionPlan(False, "no camera tf yet", np.zeros(6), False, code="no_tf")
-        return q.submit(cmd, now, joints, pose)
+        # From the camera pose of these joints (forward kinematics), not a pose from tf: the
+        # latest tf lags joint_states under load (3-8 mm off in the ik_node rostest beside a
+        # training run), and tf at their stamp can take a robot_state_publisher's period to come.
+        return q.submit(cmd, now, joints)
 
     def _await_clock(self, stamp_s: float) -> None:
         """Wait until this node's clock reaches ``stamp_s`` if that is at most ``await_clock_s``
@@ -259,9 +243,7 @@ def main() -> None:
         rospy.logfatal("ik_node: cannot start: %s", err)
         raise SystemExit(1)
     rospy.loginfo("ik_node: kinematics %s -> %s from %s", config.base_frame, config.camera_frame, source)
-    buffer = tf2_ros.Buffer()
-    tf2_ros.TransformListener(buffer)
-    IkNode(config, executor, buffer)
+    IkNode(config, executor)
     rospy.loginfo("ik_node: ready (max %.2f m/s, %.2f rad/s; actions queue at most %.2f s)",
                   config.limits.max_linear_speed_mps, config.limits.max_angular_speed_rad_s, config.queue.max_queue_s)
     rospy.spin()
