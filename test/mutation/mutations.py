@@ -69,7 +69,7 @@ MUTATIONS = [
              ("test/unit/test_trajectory.py::test_a_late_arm_is_not_rushed_to_a_hold_where_its_schedule_ended",)),
     Mutation("tune_stop_static_only", "hvp tune-stop --disturbance records its rollouts on static plants all the same",
              (("src/harvest_view_planning/experiments/stoptune.py",
-               "max_steps=max_steps, run_on=True, disturbance=disturbance)", "max_steps=max_steps, run_on=True)"),),
+               "run_on=True, disturbance=disturbance, planner_stop=False)", "run_on=True, planner_stop=False)"),),
              ("test/unit/test_stoptune.py::test_rollouts_on_plants_that_move_are_recorded_on_moving_plants",)),
     Mutation("run_on_ignored", "the ACT planner stops as soon as its stop rule fires, ignoring done_run_on",
              (("src/harvest_view_planning/act/policy.py",
