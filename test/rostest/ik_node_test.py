@@ -3,7 +3,6 @@
 bursts of actions at any rate never move the camera faster than the limits (measured from
 /joint_states in sim time), every action gets an IkStatus, and a repeated refusal is logged once."""
 import math
-import time
 import unittest
 
 import numpy as np
@@ -22,19 +21,11 @@ from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.arm.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import SolveIK
+from waiting import wait_until
 
 TIMEOUT = 60.0
 LIMITS = MotionLimits()
 JOINT_LIMITS = default_robot().velocity_limits()
-
-
-def wait_until(condition, timeout=TIMEOUT, what="condition"):
-    """Wait (wall clock) until ``condition()`` holds; fail naming ``what`` otherwise."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 class IkNodeTest(unittest.TestCase):

@@ -2,7 +2,6 @@
 """rostest: a motion from rest composes onto the camera pose of the measured joints, whatever a
 lagging tf says (see ik_tf_lag.test)."""
 import threading
-import time
 import unittest
 
 import numpy as np
@@ -17,20 +16,13 @@ from harvest_view_planning.arm.motion import compose_view_action
 from harvest_view_planning.arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.ros import conversions as conv
+from waiting import wait_until
 
 TIMEOUT = 30.0
 Q0 = np.array([-0.6328, -1.9176, 2.3161, -0.2988, 0.9403, -1.6297])  # sim.yaml's home pose
 Q1 = Q0 + np.array([0.02, -0.015, 0.02, 0.01, -0.01, 0.02])  # the camera 16 mm from Q0's pose
 TWIST = np.array([0.0, 0.0, 0.03, 0.0, 0.0, 0.0])  # 3 mm forward in 0.1 s
 TF_LAG_S = 0.08
-
-
-def wait_until(condition, what, timeout=TIMEOUT):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.005)
 
 
 class IkTfLagTest(unittest.TestCase):
@@ -45,7 +37,7 @@ class IkTfLagTest(unittest.TestCase):
         rospy.Subscriber("arm_controller/command", JointTrajectory, cls.trajectories.append, queue_size=None)
         rospy.Subscriber("view_planner/ik_status", IkStatus, cls.statuses.append, queue_size=None)
         wait_until(lambda: cls.pub_js.get_num_connections() > 0 and cls.pub_action.get_num_connections() > 0,
-                   "ik_node to subscribe")
+                   TIMEOUT, what="ik_node to subscribe")
 
     def arm(self, q, stamp, with_tf=True):
         """joint_states for ``q`` at rest, stamped ``stamp``, and (unless told not to) its tf."""
@@ -71,10 +63,10 @@ class IkTfLagTest(unittest.TestCase):
         threading.Timer(TF_LAG_S, lambda: [self.tf.sendTransform(
             conv.transform_stamped(self.kin.fk(Q1), s, BASE_FRAME, CAMERA_FRAME)) for s in stamps]).start()
         self.pub_action.publish(msg)
-        wait_until(lambda: any(s.source == "lag" for s in self.statuses), "the action's IkStatus")
+        wait_until(lambda: any(s.source == "lag" for s in self.statuses), TIMEOUT, what="the action's IkStatus")
         status = [s for s in self.statuses if s.source == "lag"][0]
         self.assertTrue(status.success, status.reason)
-        wait_until(lambda: self.trajectories, "its trajectory")
+        wait_until(lambda: self.trajectories, TIMEOUT, what="its trajectory")
         end = self.kin.fk(np.array(self.trajectories[-1].points[-1].positions))
         want = compose_view_action(self.kin.fk(Q1), TWIST, 0.1)
         stale = compose_view_action(self.kin.fk(Q0), TWIST, 0.1)
