@@ -164,8 +164,7 @@ def record(checkpoint: str | None, scenes: int, seed: int = 0, split: str = "val
     # hvp evaluate's own loop (scenes, runner, workers, progress bar): the rollouts are its episodes
     evaluate(EvalSpec(planner="act", checkpoint=checkpoint, scenes=scenes, seed=seed, crop=crop, split=split,
                       max_steps=max_steps, run_on=True, disturbance=disturbance, planner_stop=False),
-             progress=progress, hook=hook,
-             workers=workers, address=address)
+             progress=progress, hook=hook, workers=workers, address=address)
     return hook.rollouts
 
 

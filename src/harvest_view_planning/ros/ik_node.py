@@ -4,7 +4,8 @@ Subscribes ``view_planner/action`` (ViewAction) and ``joint_states``; a motion f
 composes onto the camera pose of the measured joints (forward kinematics of the same
 robot_description robot_state_publisher turns into tf, so the pose tf shows for them: the latest
 tf instead, a message or two behind joint_states under load, paired the joints with a pose from
-before the arm stopped, and waiting for tf at their stamp delayed the start); hands both to the core :class:`~harvest_view_planning.arm.motion.MotionQueue` around the
+before the arm stopped, and waiting for tf at their stamp delayed the start); hands both to the
+core :class:`~harvest_view_planning.arm.motion.MotionQueue` around the
 :class:`~harvest_view_planning.arm.motion.MotionExecutor` (the same limits and IK the in-process
 runner uses) and publishes a ``trajectory_msgs/JointTrajectory`` on ``arm_controller/command``,
 stamped now, with the IK waypoints of every queued action still ahead, each timed within the
@@ -168,13 +169,13 @@ class IkNode:
                 self._warn("resync", resync)
         if q.busy(now):
             return q.submit(cmd, now, joints)  # composes onto the queued motion's end
-        refusal = q.from_rest_refusal(stamp_s, rest_v)
-        if refusal is not None:
-            return refusal
-        # From the camera pose of these joints (forward kinematics), not a pose from tf: the
-        # latest tf lags joint_states under load (3-8 mm off in the ik_node rostest beside a
-        # training run), and tf at their stamp can take a robot_state_publisher's period to come.
-        return q.submit(cmd, now, joints)
+        # From rest: submit refuses joints not measured at rest after the last motion sent
+        # (from_rest_refusal, on rest_v: the velocities, or the last two positions' when the
+        # driver publishes none), then composes onto the camera pose of these joints (forward
+        # kinematics), not a pose from tf: the latest tf lags joint_states under load (3-8 mm off
+        # in the ik_node rostest beside a training run), and tf at their stamp can take a
+        # robot_state_publisher's period to come.
+        return q.submit(cmd, now, joints, joints_stamp_s=stamp_s, velocities=rest_v)
 
     def _await_clock(self, stamp_s: float) -> None:
         """Wait until this node's clock reaches ``stamp_s`` if that is at most ``await_clock_s``
