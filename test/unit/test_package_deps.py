@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-OWN = {"harvest_view_planning", "mutations", "recorder_killed_test", "test_act"}  # the package; test helpers beside the tests
+OWN = {"harvest_view_planning", "mutations", "recorder_killed_test", "test_act", "waiting"}  # the package; test helpers beside the tests
 
 # module -> (rosdep key in package.xml, or "pip:NAME" for requirements.txt)
 KEYS = {
