@@ -64,12 +64,14 @@ def test_noise_perturbs_the_executed_commands_seeded_never_the_labels(sim):
     twice), its drift is what it sent plus the noise, and the labels stay the expert's own,
     within the speed limits."""
     drift = np.array([0.0, 0.04, 0.0, 0.0, 0.0, 0.0])
-    runs = [_run(sim, 8, drift, max_steps=80, noise=2.0, seed=3) for _ in range(2)]
+    # the 8 drifting steps only: nothing below looks past them, and the expert's search from
+    # where the noisy drift ends finds no path (27 s of searching the wide cone, for each run)
+    runs = [_run(sim, 8, drift, max_steps=8, noise=2.0, seed=3) for _ in range(2)]
     (labeller, ep), (_, again) = runs
     np.testing.assert_array_equal(ep.command, again.command)
     off = np.linalg.norm(ep.command[:8] - drift, axis=1)
     assert np.all(off > 0) and off.mean() > 0.005  # perturbed, by about the noise's std
-    plain_labeller, plain = _run(sim, 8, drift, max_steps=80)
+    plain_labeller, plain = _run(sim, 8, drift, max_steps=8)
     np.testing.assert_allclose(plain.command[:8], np.tile(drift, (8, 1)), atol=1e-12)
     labels = [lab for lab in labeller.labels if lab is not None]
     assert len(labels) >= 8 and all(np.linalg.norm(lab[:3]) <= 0.1 + 1e-9 for lab in labels)
