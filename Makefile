@@ -58,8 +58,15 @@ $(STAMP)/catkin: $(STAMP)/venv $(CATKIN_INPUTS)
 demo: setup
 	./env.sh hvp demo --out out/demo
 
+# The unit and ros tiers on two pytest processes (each module's tests on one: they share its
+# fixtures, test_parallel's Ray cluster among them), then the rostests one at a time with nothing
+# beside them: their rate checks and 10 Hz streams are on wall time. Both run, whatever the first
+# gives, and either one failing fails make test.
 test: setup yolo
-	./env.sh python -m pytest test
+	@./env.sh python -m pytest -n 2 --dist loadfile test/unit test/ros; unit=$$?; \
+	./env.sh python -m pytest test/rostest; ros=$$?; \
+	echo "[test] test/unit + test/ros: exit $$unit; test/rostest: exit $$ros"; \
+	[ $$unit = 0 ] && [ $$ros = 0 ]
 
 # The optional Ultralytics extra (AGPL-3.0; see requirements-yolo.txt): detector_node ~yolo and
 # hvp detect confidence --yolo run a YOLO weights file of your own. make test installs it too.
