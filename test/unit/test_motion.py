@@ -207,7 +207,7 @@ def run_stream(executor, rate_hz, twist, n, dt=0.001, duration=0.1, frame_id=CAM
     while t < n * period + 1.0:
         if sent < n and t + 1e-9 >= sent * period:
             q = follower.positions
-            plan = queue.submit(cmd(twist, duration, step=sent, frame_id=frame_id), t, q, executor.kin.fk(q))
+            plan = queue.submit(cmd(twist, duration, step=sent, frame_id=frame_id), t, q)
             plans.append(plan)
             if plan.success:
                 accepted.append(plan.twist)
@@ -284,7 +284,7 @@ def test_a_10hz_stream_is_not_dropped(executor):
 
 def test_a_burst_fills_the_queue_then_drops(executor):
     queue = MotionQueue(executor, QueueConfig(max_queue_s=0.2))
-    plans = [queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), 0.0, HOME, executor.kin.fk(HOME)) for _ in range(10)]
+    plans = [queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), 0.0, HOME) for _ in range(10)]
     # 0.1 s actions start after the 0.05 s lead: at 0.05, 0.15; the third would wait 0.25 s > 0.2 s.
     assert [p.success for p in plans] == [True] * 2 + [False] * 8
     assert [p.start_s for p in plans[:2]] == pytest.approx([0.05, 0.15])
@@ -300,10 +300,9 @@ def test_an_action_arriving_as_the_queue_ends_gives_strictly_increasing_times(ex
     motion's end: no hold point at (almost) the end's time, so the trajectory, in nanoseconds as
     ROS sends it, never has two waypoints at one time (sim_node rejected such trajectories)."""
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
-    assert queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    assert queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), 0.0, HOME).success
     now = queue.end_s - queue.config.start_lead_s + late_s
-    assert queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), now, HOME, fk(HOME)).success
+    assert queue.submit(cmd([0, 0, 0.05, 0, 0, 0]), now, HOME).success
     ns = [round(t * 1e9) for t, _ in queue.trajectory(now)]
     assert all(b > a for a, b in zip(ns[:-1], ns[1:])), ns
 
@@ -313,7 +312,7 @@ def test_the_queue_is_dropped_when_the_arm_leaves_the_plan(executor):
     fk = executor.kin.fk
     rest = np.zeros(6)
     for now in (0.0, 0.05, 0.1):  # 0.3 s of motion queued, from 0.05 s to 0.35 s
-        assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME)).success
+        assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME).success
     on_plan = queue.expected(0.2)
     assert queue.check_tracking(on_plan, 0.2, queue.velocity(0.2), now_s=0.2) == ""
     # Stopped half way (an empty trajectory to the controller): on the path, but at rest where
@@ -322,20 +321,20 @@ def test_the_queue_is_dropped_when_the_arm_leaves_the_plan(executor):
     assert "left the queued motion" in queue.check_tracking(stopped, 0.2, rest, now_s=0.2)
     assert not queue.busy(0.2) and queue.resyncs == 1
     for now in (0.0, 0.05, 0.1):
-        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME)
     # Velocities unknown (a driver that publishes none): any departure drops the queue.
     assert "left the queued motion" in queue.check_tracking(queue.expected(0.15), 0.2, None, now_s=0.2)
     for now in (0.0, 0.05, 0.1):
-        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME)
     # Still at the start 0.2 s after the motion was due (sim_node refused the trajectory): more
     # than max_lag_s late, start again from it.
     assert "left the queued motion" in queue.check_tracking(HOME, 0.25, rest, now_s=0.25)
     assert not queue.busy(0.25)
-    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.25, HOME, fk(HOME))
+    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.25, HOME)
     assert plan.start_s == pytest.approx(0.3)
     np.testing.assert_allclose(fk(plan.joints)[:3, 3], fk(HOME)[:3, 3] + 0.01 * fk(HOME)[:3, 2], atol=1e-5)
     # An arm on another path altogether (moved by someone else) is dropped at once.
-    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.3, plan.joints, fk(plan.joints))
+    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.3, plan.joints)
     moved = queue.expected(0.4) + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.01])
     assert "left the queued motion" in queue.check_tracking(moved, 0.4, queue.velocity(0.4), now_s=0.4)
 
@@ -346,10 +345,9 @@ def test_an_arm_running_a_late_trajectory_shifts_the_plan_and_keeps_the_composed
     lag instead of dropping the motion, so the actions still compose onto the queued end (the CI
     flake in ik_node.test: a dropped queue landed 6.7 mm short of the composed pose)."""
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
     twist = np.array([0.02, 0, 0.08, 0, 0.2, 0])
     for now in (0.0, 0.05, 0.1):
-        assert queue.submit(cmd(twist), now, HOME, fk(HOME)).success
+        assert queue.submit(cmd(twist), now, HOME).success
     end_s, end_q, end_pose = queue.end_s, queue._points[-1][1].copy(), queue._end_pose.copy()
     late, late_v = queue.expected(0.2 - 0.04), queue.velocity(0.2 - 0.04)  # the arm 40 ms behind
     assert np.max(np.abs(late - queue.expected(0.2))) > queue.config.max_tracking_error_rad
@@ -375,8 +373,7 @@ def test_an_arm_late_to_start_starts_as_from_rest(executor):
     the motion was due. The plan waits for it, starting ``start_lead_s`` from now as any motion
     from rest does, so the trajectory sent next never asks it to catch up."""
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
-    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME).success
     end_pose = queue._end_pose.copy()
     assert queue.check_tracking(HOME, 0.08, np.zeros(6), now_s=0.09) == ""
     lead = queue.config.start_lead_s
@@ -391,9 +388,8 @@ def test_a_braking_arm_is_stopped_not_late(executor):
     protective stop braking): not moving as the plan moves there, so the queue is dropped, never
     shifted (a shift would give the stopped arm less time than planned for the rest)."""
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
     for now in (0.0, 0.05, 0.1):
-        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME)
     braking = queue.velocity(0.15) * 0.0
     braking[np.argmax(np.abs(queue.velocity(0.15)))] = 0.02 * np.sign(queue.velocity(0.15)).max()
     assert "left the queued motion" in queue.check_tracking(queue.expected(0.15), 0.2, braking, now_s=0.2)
@@ -403,9 +399,8 @@ def test_a_path_that_doubles_back_is_matched_on_the_leg_the_arm_is_on(executor):
     """Forward then back: an arm late on the forward leg is near a point of the return leg
     too; the match must move as the arm moves (forward), never the return leg's."""
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
-    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME))  # forward 0.05-0.15 s
-    queue.submit(cmd([0, 0, -0.1, 0, 0, 0]), 0.05, HOME, fk(HOME))  # back 0.15-0.25 s
+    queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME)  # forward 0.05-0.15 s
+    queue.submit(cmd([0, 0, -0.1, 0, 0, 0]), 0.05, HOME)  # back 0.15-0.25 s
     # The arm 0.11875 s late on the forward leg (between two points of the 2.5 ms look-back grid),
     # where the plan returns 0.02 s ago (on the grid: the closer point by position alone).
     t_arm, stamp = 0.100625, 0.219375
@@ -418,11 +413,10 @@ def test_a_path_that_doubles_back_is_matched_on_the_leg_the_arm_is_on(executor):
 
 def test_the_lag_budget_is_per_motion_from_rest(executor):
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
-    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME).success
     assert queue.check_tracking(HOME, 0.08, np.zeros(6), now_s=0.09) == "" and queue.lag_s > 0
     later = 5.0  # the motion long over: the next one starts from rest with the whole budget
-    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, fk(HOME)).success
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME).success
     assert queue.lag_s == 0.0
 
 
@@ -443,7 +437,7 @@ def run_late_stream(executor, rate_hz, twist, n, late_s, stale_s, velocities=Tru
             follower.set_trajectory([TrajectoryPoint(tt, qq) for tt, qq in points], elapsed_s=t - stamp)
         while sent < n and t + 1e-9 >= sent * period and t + 1e-9 >= free_at:
             stamp, q, v = ([e for e in log if e[0] <= t - stale_s + 1e-12] or log[:1])[-1]
-            plan = queue.submit(cmd(twist, step=sent), t, q, executor.kin.fk(q), joints_stamp_s=stamp,
+            plan = queue.submit(cmd(twist, step=sent), t, q, joints_stamp_s=stamp,
                                 velocities=v if velocities else None)
             plans.append(plan)
             sent += 1
@@ -506,8 +500,7 @@ def test_camera_speed_holds_with_late_trajectories_and_stale_joints(executor, pl
 
 def test_a_trajectory_sent_after_slow_planning_starts_its_new_motion_a_lead_later(executor):
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
-    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME))  # from rest: motion due at 0.05
+    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME)  # from rest: motion due at 0.05
     assert plan.success
     traj = queue.trajectory(0.07)  # sent 70 ms later
     lead = queue.config.start_lead_s
@@ -533,22 +526,21 @@ def test_a_trajectory_sent_after_slow_planning_starts_its_new_motion_a_lead_late
 
 def test_a_motion_from_rest_waits_for_a_measurement_of_the_arm_at_rest(executor):
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
-    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME), joints_stamp_s=0.0, velocities=np.zeros(6)).success
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, joints_stamp_s=0.0, velocities=np.zeros(6)).success
     end = queue.end_s
     later = end + queue.config.settle_s + 0.01  # the queue idle
     # The newest joint_states predates the motion's end: where the arm is now is unknown.
-    stale = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, fk(HOME), joints_stamp_s=end - 0.01, velocities=np.zeros(6))
+    stale = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, joints_stamp_s=end - 0.01, velocities=np.zeros(6))
     assert not stale.success and stale.code == "settling" and "newest joint_states" in stale.reason
     # Measured after the end but still moving (a trajectory that ran late): not from there either.
-    moving = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, fk(HOME), joints_stamp_s=later,
+    moving = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, HOME, joints_stamp_s=later,
                           velocities=np.array([0, 0, 0.05, 0, 0, 0]))
     assert not moving.success and moving.code == "settling" and "0.050 rad/s" in moving.reason
     q_end = queue.expected(end)
-    ok = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, q_end, fk(q_end), joints_stamp_s=later, velocities=np.zeros(6))
+    ok = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), later, q_end, joints_stamp_s=later, velocities=np.zeros(6))
     assert ok.success, ok.reason
     # Without a stamp (the in-process callers, which pass the true joints) nothing is refused.
-    assert MotionQueue(executor).submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME, fk(HOME)).success
+    assert MotionQueue(executor).submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.0, HOME).success
 
 
 @pytest.mark.parametrize("dropped", [False, True])
@@ -557,10 +549,9 @@ def test_a_clock_that_goes_back_forgets_the_queue_of_the_old_clock(executor, dro
     horizon) from the old clock would keep the queue busy, or motion from rest waiting to
     settle, until the new clock passed them. A jump back forgets them; a small step back does not."""
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
     for now in (100.0, 100.05, 100.1):
         assert queue.note_clock(now) is None
-        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME)
     if dropped:  # the arm left the plan: the dropped motion's horizon now guards a restart
         assert queue.check_tracking(queue.expected(100.15) + 0.01, 100.15, None, now_s=100.15)
     assert queue.note_clock(100.15 - queue.CLOCK_JUMP_BACK_S / 2) is None  # a wall clock stepped a little
@@ -571,7 +562,7 @@ def test_a_clock_that_goes_back_forgets_the_queue_of_the_old_clock(executor, dro
     assert why and "clock went back" in why and queue.clock_resets == 1
     assert not queue.busy(restart)
     assert queue.from_rest_refusal(restart, np.zeros(6)) is None
-    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), restart, HOME, fk(HOME), joints_stamp_s=restart, velocities=np.zeros(6))
+    plan = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), restart, HOME, joints_stamp_s=restart, velocities=np.zeros(6))
     assert plan.success, plan.reason
     assert queue.trajectory(restart)[0][0] == pytest.approx(queue.config.start_lead_s, abs=1e-6)  # starts now, not at 100 s
     assert queue.note_clock(restart + 0.01) is None and queue.clock_resets == 1
@@ -579,15 +570,14 @@ def test_a_clock_that_goes_back_forgets_the_queue_of_the_old_clock(executor, dro
 
 def test_after_a_resync_the_dropped_motion_is_given_max_lag_s_to_end(executor):
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
     for now in (0.0, 0.05, 0.1):
-        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME, fk(HOME))
+        queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), now, HOME)
     end = queue.end_s
     assert "left the queued motion" in queue.check_tracking(queue.expected(0.15), 0.2, None, now_s=0.2)
     until = end + queue.config.max_lag_s
-    early = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.2, HOME, fk(HOME), joints_stamp_s=until - 0.01, velocities=np.zeros(6))
+    early = queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), 0.2, HOME, joints_stamp_s=until - 0.01, velocities=np.zeros(6))
     assert not early.success and early.code == "settling"
-    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), until + 0.01, HOME, fk(HOME), joints_stamp_s=until,
+    assert queue.submit(cmd([0, 0, 0.1, 0, 0, 0]), until + 0.01, HOME, joints_stamp_s=until,
                         velocities=np.zeros(6)).success
 
 
@@ -595,10 +585,9 @@ def test_a_lag_shift_moves_what_was_sent_with_it(executor):
     """After the plan shifts later for a late arm, the motion sent before is still 'sent': the
     next trajectory carries it unchanged (no hold inserted in the middle of a motion under way)."""
     queue = MotionQueue(executor)
-    fk = executor.kin.fk
     twist = np.array([0.02, 0, 0.08, 0, 0.2, 0])
     for now in (0.0, 0.05, 0.1):
-        assert queue.submit(cmd(twist), now, HOME, fk(HOME)).success
+        assert queue.submit(cmd(twist), now, HOME).success
         queue.trajectory(now)
     # Near the end of the queued motion, the arm 40 ms behind: the last pieces, shifted past
     # where the sent motion ended, start sooner than a lead from now.

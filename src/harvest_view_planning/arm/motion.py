@@ -489,10 +489,11 @@ class MotionQueue:
                                   np.zeros(6), False, code="settling")
         return None
 
-    def submit(self, cmd: ViewCommand, now_s: float, joints: np.ndarray, camera_pose: np.ndarray | None = None,
-               joints_stamp_s: float | None = None, velocities: np.ndarray | None = None) -> MotionPlan:
-        """Plan ``cmd`` behind the queued motion (or from ``joints``/``camera_pose``, measured,
-        when idle) and queue it. Never raises for a bad command: success=False with the reason.
+    def submit(self, cmd: ViewCommand, now_s: float, joints: np.ndarray, joints_stamp_s: float | None = None,
+               velocities: np.ndarray | None = None) -> MotionPlan:
+        """Plan ``cmd`` behind the queued motion (or from the measured ``joints`` and their camera
+        pose, by forward kinematics, when idle) and queue it. Never raises for a bad command:
+        success=False with the reason.
 
         With ``joints_stamp_s`` (and ``velocities``) a motion from rest starts only from a
         measurement of the arm at rest after the last motion sent (:meth:`from_rest_refusal`)."""
@@ -517,7 +518,8 @@ class MotionQueue:
                                   code="queue_full", start_s=start_s)
             start_q, start_pose = self._points[-1][1], self._end_pose
         else:
-            start_s, start_q, start_pose = now_s + cfg.start_lead_s, np.asarray(joints, dtype=float), camera_pose
+            # from rest: the start pose is that of the measured joints (plan_path's forward kinematics)
+            start_s, start_q, start_pose = now_s + cfg.start_lead_s, np.asarray(joints, dtype=float), None
         plan = self.executor.plan_path(cmd, start_q, start_pose, now_s=now_s, waypoints=cfg.waypoints)
         plan.start_s = start_s
         if not plan.success:
