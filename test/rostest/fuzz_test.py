@@ -37,6 +37,7 @@ from harvest_view_planning.msg import IkStatus, PlannerState, TargetVisibility, 
 from harvest_view_planning.arm.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import ResetScene, StartEpisode
+from waiting import wait_until
 
 TIMEOUT_S = 60.0  # guards every wait against a hang; nothing is timed
 LIMITS = MotionLimits()
@@ -49,12 +50,8 @@ EPISODE = dict(SCENE, demonstrator="fuzz")
 
 
 def until(cond, what, timeout_s=TIMEOUT_S):
-    """Wait (wall clock) for ``cond()``; fail naming ``what`` if it never holds."""
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline or rospy.is_shutdown():
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
+    """:func:`waiting.wait_until` with this test's default timeout, ``what`` first."""
+    wait_until(cond, timeout_s, what)
 
 
 @dataclass

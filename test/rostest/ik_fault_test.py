@@ -17,17 +17,9 @@ from rosgraph_msgs.msg import Log
 
 from harvest_view_planning.experiments.evaluate import read_results
 from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
+from waiting import wait_until as until
 
 FIRST, SECOND = 1000003, 1000004
-
-
-def until(cond, timeout_s, what):
-    """Wait for ``cond()`` (the timeout only guards against a hang)."""
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline or rospy.is_shutdown():
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
 
 
 def pid_of(node: str) -> int:

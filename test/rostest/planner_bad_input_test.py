@@ -3,7 +3,6 @@
 why once, sends nothing meanwhile, and plans again on the next usable frame; planner/start while
 an episode runs is refused (see planner_bad_input.test)."""
 import threading
-import time
 import unittest
 
 import numpy as np
@@ -17,18 +16,10 @@ from std_srvs.srv import Trigger
 from harvest_view_planning.msg import PlannerState, ViewAction
 from harvest_view_planning.arm.robot import BASE_FRAME, CAMERA_FRAME
 from harvest_view_planning.ros import conversions as conv
+from waiting import wait_until as until
 
 W, H = 128, 96  # the shipped policy's input size
 HOLD_TICKS = 20  # control ticks (10 Hz) the refusal must hold for
-
-
-def until(cond, timeout_s=60.0, what="condition"):
-    """Wait for ``cond()`` (the timeout only guards against a hang)."""
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline or rospy.is_shutdown():
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 class PlannerBadInputTest(unittest.TestCase):
