@@ -231,4 +231,11 @@ MUTATIONS = [
     Mutation("collect_image_size_ignored", "hvp collect --image-size records at the camera config's size",
              (("src/harvest_view_planning/experiments/collect.py", "image_size=spec.image_size))", "image_size=None))"),),
              ("test/unit/test_image_size.py::test_hvp_collect_image_size_records_the_same_demonstration_at_that_size",)),
+    Mutation("thinking_time_uncounted", "a planner's CPU time beyond the control period is not added to its times",
+             (("src/harvest_view_planning/episodes/episode.py", "                compute_overflow += compute - dt\n",
+               "                pass\n"),),
+             ("test/unit/test_closed_loop.py::test_a_planners_thinking_beyond_the_period_is_added_to_its_times_and_recorded",)),
+    Mutation("act_no_warm_up", "the learned planner's first network call (about 0.1 s of CPU) falls in the first episode",
+             (("src/harvest_view_planning/act/policy.py", "        self._warm_up()\n", ""),),
+             ("test/unit/test_closed_loop.py::test_a_new_planner_has_run_the_network_once_and_starts_a_fresh_episode",)),
 ]

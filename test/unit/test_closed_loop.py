@@ -1,6 +1,8 @@
 """The honest protocol and the closed-loop tools: the validation split, input ablations, two
 success figures, DART demonstrations, deeper expert goals, the done head, Δp dropout and image
 augmentation, the refusal back-off."""
+import time
+
 import numpy as np
 import pytest
 import torch
@@ -13,7 +15,7 @@ from harvest_view_planning.experiments.collect import NoisyExpert
 from harvest_view_planning.world.config import TEST_SEED_OFFSET, VAL_SEED_OFFSET, SceneConfig
 from harvest_view_planning.episodes.episode import EpisodeRunner, Observation, RunnerConfig
 from harvest_view_planning.errors import HvpError, SceneError
-from harvest_view_planning.experiments.evaluate import EvalSpec, evaluate
+from harvest_view_planning.experiments.evaluate import EvalSpec, episode_row, evaluate
 from harvest_view_planning.planners.expert import ExpertConfig, ScriptedExpert
 from harvest_view_planning.arm.motion import MotionExecutor
 from harvest_view_planning.world.sim import Simulator
@@ -120,6 +122,34 @@ def test_a_planner_stop_ends_the_episode_and_is_judged_on_the_view_it_stopped_in
     assert m["time_to_stop_s"] == pytest.approx(0.3)
 
 
+class _Slow(_StopAfter):
+    """_StopAfter that spends ``cpu_s`` of its own CPU time on every step."""
+
+    name = "slow"
+
+    def __init__(self, n, cpu_s):
+        super().__init__(n)
+        self.cpu_s = cpu_s
+
+    def act(self, obs):
+        c0 = time.thread_time()
+        while time.thread_time() - c0 < self.cpu_s:
+            pass
+        return super().act(obs)
+
+
+def test_a_planners_thinking_beyond_the_period_is_added_to_its_times_and_recorded(sim):
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=20, stop_on_success=False))
+    cfg = SceneConfig(crop="pepper", occlusion="heavy")
+    quick = runner.run(_StopAfter(3), TEST_SEED_OFFSET, cfg, 0).metadata
+    slow_episode = runner.run(_Slow(3, 0.15), TEST_SEED_OFFSET, cfg, 0)
+    slow = slow_episode.metadata
+    assert quick["compute_overflow_s"] == 0.0 and quick["time_to_stop_s"] == pytest.approx(0.3)
+    assert slow["stop_step"] == 3 and slow["compute_overflow_s"] >= 3 * 0.05  # three steps before the stop
+    assert slow["time_to_stop_s"] == pytest.approx(0.3 + slow["compute_overflow_s"])
+    assert episode_row(slow_episode)["compute_overflow_s"] == slow["compute_overflow_s"]  # in episodes.csv
+
+
 def test_running_on_after_the_first_ideal_view_keeps_the_reached_figure(sim):
     seed, cfg = TEST_SEED_OFFSET + 1, SceneConfig(crop="pepper", occlusion="medium")
     ends = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig()).run(ScriptedExpert(), seed, cfg, 1)
@@ -177,6 +207,20 @@ def _obs(step=0, ok=True):
     rng = np.random.default_rng(step)
     return Observation(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), np.full((24, 32), 0.4, np.float32),
                        np.zeros(6), step, 0.1 * step, last_action_ok=ok)
+
+
+def test_a_new_planner_has_run_the_network_once_and_starts_a_fresh_episode():
+    """The warm-up pass (torch's first call costs about 0.1 s of CPU, which the runner would count
+    as the first episode's thinking time) leaves nothing behind: the first step is a fresh one's."""
+    policy = _policy(temporal_ensemble=True)
+    calls = []
+    policy.model.image_proj.register_forward_hook(lambda *a: calls.append(1))
+    planner = ActPlanner(policy)
+    assert len(calls) == 1
+    first = planner.act(_obs(0))
+    planner.act(_obs(1))
+    planner.reset()
+    assert np.array_equal(planner.act(_obs(0)), first)
 
 
 @pytest.mark.parametrize("bias, stops", [(10.0, True), (-10.0, False)])

@@ -28,8 +28,17 @@ EVAL = dict(planner="random", scenes=4, max_steps=8)  # random: its walks draw f
 
 
 def rows_of(folder: Path) -> list[dict]:
+    """The rows without their measurements: the times to the ideal view and to the stop less the
+    planner's CPU time beyond the period that the runner added to them (``compute_overflow_s``,
+    which a first torch call or a busy core can make differ between two runs)."""
+    rows = []
     with open(folder / "episodes.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in csv.DictReader(f)]
+        for r in csv.DictReader(f):
+            overflow = float(r.pop("compute_overflow_s"))
+            for key in ("time_s", "time_to_stop_s"):
+                r[key] = f"{float(r[key]) - overflow:.9f}"
+            rows.append({k: v for k, v in r.items() if k not in WALL_CLOCK})
+    return rows
 
 
 def hdf5_contents(folder: Path) -> dict:
@@ -40,6 +49,10 @@ def hdf5_contents(folder: Path) -> dict:
             items = {}
             f.visititems(lambda name, obj: items.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
             attrs = {k: v for k, v in f.attrs.items() if k not in WALL_CLOCK}
+            overflow = float(attrs.pop("compute_overflow_s", 0.0))  # as in rows_of
+            for key in ("time_to_ideal_s", "time_to_stop_s"):
+                if key in attrs:
+                    attrs[key] = round(float(attrs[key]) - overflow, 9)
         out[path.name] = (items, attrs)
     return out
 

@@ -428,7 +428,19 @@ class ActPlanner:
         #: what the stop rule saw at the last act(): P(ideal view) (None without a done head) and
         #: the policy's own twist norm (before any refusal back-off)
         self.last_step: dict = {}
+        self._warm_up()
         self._clear_episode()
+
+    def _warm_up(self) -> None:
+        """One forward pass on a blank frame, then a fresh episode: torch's first call in a process
+        costs about 0.1 s of CPU (measured: 118 ms, then 20 ms), which would otherwise count as the
+        first episode's thinking time (its ``compute_overflow_s``) and make one process's rows
+        differ from another's."""
+        w, h = self.image_size
+        with _torch_threads(self.num_threads):
+            self.policy.select_action(np.zeros((h, w, 3), np.uint8), np.full((h, w), np.nan, np.float32),
+                                      np.zeros(6))
+        self.policy.reset()
 
     @property
     def image_size(self) -> tuple[int, int]:

@@ -307,6 +307,9 @@ class EpisodeRunner:
             "initial_visible_fraction": float(log.visible_fraction[0]),
             "final_visible_fraction": float(log.visible_fraction[-1]),
             "wall_time_per_step_s": float(np.mean(wall_steps)) if wall_steps else 0.0,
+            # the planner's CPU time beyond each period, added to time_to_ideal_s and time_to_stop_s
+            # (a measurement: it can differ between two runs of the same episode)
+            "compute_overflow_s": float(compute_overflow),
             "image_width": int(sim.config.camera.policy_width), "image_height": int(sim.config.camera.policy_height),
             "scene_attempt": int(scene.attempt),
         }

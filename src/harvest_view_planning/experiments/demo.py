@@ -144,6 +144,8 @@ class EpisodeTrace:
                                          else self.visible_fraction[0]),
             "final_visible_fraction": self.visible_fraction[-1],
             "wall_time_per_step_s": float(np.mean(self.compute_s)) if self.compute_s else 0.0,
+            # nothing added: on the ROS path the clock runs on while the planner thinks
+            "compute_overflow_s": 0.0,
             "stop_reason": self.stop_reason, "fault": self.fault,
             "stopped": bool(self.stopped), "stop_step": int(self.stop_step),
             # judged on the closing view: the arm has finished its last command after the stop

@@ -54,6 +54,7 @@ def episode_row(ep) -> dict:
         "joint_travel_rad": float(np.sum(np.abs(np.diff(ep.joints, axis=0)))),
         "ik_failures": m["ik_failures"], "initial_visible_fraction": m["initial_visible_fraction"],
         "final_visible_fraction": m["final_visible_fraction"], "wall_time_per_step_s": m["wall_time_per_step_s"],
+        "compute_overflow_s": m.get("compute_overflow_s", 0.0),  # older episodes: none recorded
         # '' or why the episode was cut short by a fault of the graph (a dead ik_node), not by the planner
         "fault": m.get("fault", ""),
     }

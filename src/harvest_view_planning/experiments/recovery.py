@@ -78,7 +78,8 @@ class TakeoverPlanner:
 
 def slice_episode(ep: Episode, start: int) -> Episode:
     """The steps from ``start`` on, as an episode of its own (times from zero)."""
-    meta = {"takeover_step": int(start), "steps": int(ep.length - start - 1)}
+    # its times count steps only: no thinking time of the whole episode's carried into them
+    meta = {"takeover_step": int(start), "steps": int(ep.length - start - 1), "compute_overflow_s": 0.0}
     if ep.metadata.get("success_step", -1) >= 0:
         meta["success_step"] = int(ep.metadata["success_step"] - start)
         meta["time_to_ideal_s"] = float(meta["success_step"] / float(ep.metadata.get("control_rate_hz", 10.0)))
