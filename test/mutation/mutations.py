@@ -238,4 +238,8 @@ MUTATIONS = [
     Mutation("act_no_warm_up", "the learned planner's first network call (about 0.1 s of CPU) falls in the first episode",
              (("src/harvest_view_planning/act/policy.py", "        self._warm_up()\n", ""),),
              ("test/unit/test_closed_loop.py::test_a_new_planner_has_run_the_network_once_and_starts_a_fresh_episode",)),
+    Mutation("ik_sends_to_no_controller", "ik_node accepts actions while no controller subscribes: their trajectories are lost",
+             (("src/harvest_view_planning/ros/ik_node.py", "        if self.pub_cmd.get_num_connections() == 0:\n",
+               "        if False:\n"),),
+             ("test/rostest/test_rostests.py::test_rostest[ik_tf_lag]",)),
 ]

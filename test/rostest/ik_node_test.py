@@ -21,7 +21,7 @@ from harvest_view_planning.msg import IkStatus, ViewAction
 from harvest_view_planning.arm.robot import ARM_JOINTS, CAMERA_FRAME, default_robot
 from harvest_view_planning.ros import conversions as conv
 from harvest_view_planning.srv import SolveIK
-from waiting import wait_until
+from waiting import wait_for_ik_node, wait_until
 
 TIMEOUT = 60.0
 LIMITS = MotionLimits()
@@ -48,6 +48,7 @@ class IkNodeTest(unittest.TestCase):
         rospy.wait_for_message("joint_states", JointState, timeout=TIMEOUT)
         while cls.pub.get_num_connections() == 0:
             rospy.sleep(0.1)
+        wait_for_ik_node(cls.pub, cls.statuses, TIMEOUT)
 
     @classmethod
     def _on_joints(cls, msg):

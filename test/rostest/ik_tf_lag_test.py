@@ -34,10 +34,12 @@ class IkTfLagTest(unittest.TestCase):
         cls.tf = tf2_ros.TransformBroadcaster()
         cls.pub_action = rospy.Publisher("view_planner/action", ViewAction, queue_size=10)
         cls.trajectories, cls.statuses = [], []
-        rospy.Subscriber("arm_controller/command", JointTrajectory, cls.trajectories.append, queue_size=None)
+        cls.controller = controller = rospy.Subscriber("arm_controller/command", JointTrajectory,
+                                                       cls.trajectories.append, queue_size=None)
         rospy.Subscriber("view_planner/ik_status", IkStatus, cls.statuses.append, queue_size=None)
-        wait_until(lambda: cls.pub_js.get_num_connections() > 0 and cls.pub_action.get_num_connections() > 0,
-                   TIMEOUT, what="ik_node to subscribe")
+        # ik_node refuses actions until a controller (this test) is connected to its trajectories
+        wait_until(lambda: cls.pub_js.get_num_connections() > 0 and cls.pub_action.get_num_connections() > 0
+                   and controller.get_num_connections() > 0, TIMEOUT, what="ik_node to subscribe and connect")
 
     def arm(self, q, stamp, with_tf=True):
         """joint_states for ``q`` at rest, stamped ``stamp``, and (unless told not to) its tf."""
@@ -73,6 +75,35 @@ class IkTfLagTest(unittest.TestCase):
         self.assertGreater(np.linalg.norm(want[:3, 3] - stale[:3, 3]), 0.005)  # the two are told apart
         self.assertLess(np.linalg.norm(end[:3, 3] - want[:3, 3]), 5e-4,
                         f"ended {np.linalg.norm(end[:3, 3] - stale[:3, 3]) * 1000:.1f} mm from the stale tf's target")
+
+    def test_b_without_a_controller_actions_are_refused_and_nothing_is_sent(self):
+        """A trajectory published while nothing subscribes is lost (rospy delivers to connected
+        subscribers only), so its IkStatus must not say it runs."""
+        self.controller.unregister()
+        sent = len(self.trajectories)
+
+        def send(source):
+            self.arm(Q1, rospy.Time.now())
+            msg = ViewAction()
+            msg.header.stamp, msg.header.frame_id, msg.duration, msg.source = rospy.Time.now(), CAMERA_FRAME, 0.1, source
+            msg.twist.linear.z = 0.02
+            self.pub_action.publish(msg)
+            rospy.sleep(0.2)
+
+        def refused():  # once ik_node has seen the connection close
+            send("alone")
+            return any(s.source == "alone" and not s.success for s in self.statuses)
+        wait_until(refused, TIMEOUT, what="a refusal without a controller")
+        verdict = next(s for s in self.statuses if s.source == "alone" and not s.success)
+        self.assertIn("no controller subscribes to", verdict.reason)
+        self.assertEqual(len(self.trajectories), sent)
+        type(self).controller = rospy.Subscriber("arm_controller/command", JointTrajectory, self.trajectories.append,
+                                                 queue_size=None)
+
+        def accepted():
+            send("back")
+            return any(s.source == "back" and s.success for s in self.statuses)
+        wait_until(accepted, TIMEOUT, what="an action accepted once a controller is back")
 
 
 if __name__ == "__main__":

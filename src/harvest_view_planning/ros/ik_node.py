@@ -27,7 +27,9 @@ its path and moving as planned (a trajectory that reached the controller late) s
 later, up to ``queue/max_lag_s``; one that left it (stopped, moved by someone else, a reset)
 drops the queue, and the next action starts from the measured pose (logged). Every ViewAction
 received gets an IkStatus (the subscriber queue is unbounded, so none is lost silently).
-Refusals are logged once per reason, then counted.
+Refusals are logged once per reason, then counted. While nothing subscribes to
+``arm_controller/command`` (the controller not up yet, or gone) every action is refused: a
+trajectory published then would be lost while its IkStatus said it runs.
 """
 from __future__ import annotations
 
@@ -162,6 +164,11 @@ class IkNode:
         measured = self._measured
         if measured is None:
             return MotionPlan(False, "no joint_states yet", np.zeros(6), False, code="no_joints")
+        if self.pub_cmd.get_num_connections() == 0:
+            # rospy delivers to connected subscribers only: a controller that subscribes later
+            # (sim_node does once its scene is built) never sees what was published before
+            return MotionPlan(False, f"no controller subscribes to {self.pub_cmd.resolved_name} (yet): "
+                              "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
         joints, stamp_s, velocities, rest_v = measured
         if q.busy(now):
             resync = q.check_tracking(joints, stamp_s, velocities, now_s=now)
