@@ -68,6 +68,14 @@ def assert_same_hdf5(a: dict, b: dict) -> None:
             assert same(aa[key], ab[key]), (name, key)
 
 
+def summary_results(summary: dict) -> str:
+    """A collection's summary without its measurements: the wall time, the worker count, and the
+    mean time to the ideal view (a mean of times with the thinking time in them; the episodes'
+    times are compared net of it, in their files)."""
+    skip = ("out", "wall_time_s", "workers", "mean_time_to_ideal_s")
+    return json.dumps({k: v for k, v in summary.items() if k not in skip}, sort_keys=True)
+
+
 def same(x, y) -> bool:
     """Equal values, NaN equal to NaN (an episode that never reached an ideal view has no time)."""
     x, y = np.asarray(x), np.asarray(y)
@@ -135,9 +143,7 @@ def test_collection_on_workers_writes_the_in_process_files(cluster, tmp_path):
     two = collect(CollectSpec(**spec, out=tmp_path / "two"), progress=False, workers=2, address=cluster.address)
     assert_same_hdf5(hdf5_contents(tmp_path / "one"), hdf5_contents(tmp_path / "two"))
     assert len(hdf5_contents(tmp_path / "two")) == 4
-    def results(summary):
-        return json.dumps({k: v for k, v in summary.items() if k not in ("out", "wall_time_s", "workers")}, sort_keys=True)
-    assert results(one) == results(two)
+    assert summary_results(one) == summary_results(two)
 
 
 def test_detector_confidence_on_workers_gives_the_in_process_table(cluster, tmp_path):
@@ -242,9 +248,7 @@ def test_dagger_and_recovery_collections_on_workers_write_the_in_process_files(c
     written = hdf5_contents(tmp_path / "two")
     assert len(written) >= 1, two  # something to compare
     assert_same_hdf5(hdf5_contents(tmp_path / "one"), written)
-    def results(summary):
-        return json.dumps({k: v for k, v in summary.items() if k not in ("out", "wall_time_s", "workers")}, sort_keys=True)
-    assert results(one) == results(two) and two["workers"] == 2
+    assert summary_results(one) == summary_results(two) and two["workers"] == 2
 
 
 def test_stop_tuning_rollouts_on_workers_are_the_in_process_ones(cluster, tmp_path):

@@ -19,6 +19,14 @@ def test_expert_takes_over_at_the_seeded_step_and_the_slice_is_its_part(sim):
     np.testing.assert_array_equal(part.camera_pose[0], ep.camera_pose[6])
     assert part.metadata["takeover_step"] == 6
     assert part.metadata["success_step"] == ep.metadata["success_step"] - 6
+    # Its times count from the takeover, in steps: the stop's too (here one the expert would have
+    # declared two steps before the end, after 0.7 s of thinking time), and none of the thinking.
+    stopped = slice_episode(ep.rows(slice(None), stop_step=ep.length - 2, time_to_stop_s=9.9, stopped=True,
+                                    compute_overflow_s=0.7), 6).metadata
+    assert stopped["stop_step"] == ep.length - 8 and stopped["time_to_stop_s"] == (ep.length - 8) / 10.0
+    assert stopped["time_to_ideal_s"] == stopped["success_step"] / 10.0 and stopped["compute_overflow_s"] == 0.0
+    early = slice_episode(ep.rows(slice(None), stop_step=3, time_to_stop_s=0.3, stopped=True), 6).metadata
+    assert early["stop_step"] == -1 and not early["stopped"]  # a stop before the takeover is not the segment's
     # The random walk moved the camera away from the start before the expert took over.
     assert np.linalg.norm(ep.camera_pose[6][:3, 3] - ep.camera_pose[0][:3, 3]) > 0.005
 

@@ -78,11 +78,17 @@ class TakeoverPlanner:
 
 def slice_episode(ep: Episode, start: int) -> Episode:
     """The steps from ``start`` on, as an episode of its own (times from zero)."""
-    # its times count steps only: no thinking time of the whole episode's carried into them
+    # its times count steps from the takeover only: no thinking time of the whole episode's
+    rate = float(ep.metadata.get("control_rate_hz", 10.0))
     meta = {"takeover_step": int(start), "steps": int(ep.length - start - 1), "compute_overflow_s": 0.0}
     if ep.metadata.get("success_step", -1) >= 0:
         meta["success_step"] = int(ep.metadata["success_step"] - start)
-        meta["time_to_ideal_s"] = float(meta["success_step"] / float(ep.metadata.get("control_rate_hz", 10.0)))
+        meta["time_to_ideal_s"] = float(meta["success_step"] / rate)
+    stop = int(ep.metadata.get("stop_step", -1))
+    if stop >= start:
+        meta["stop_step"], meta["time_to_stop_s"] = stop - start, float((stop - start) / rate)
+    elif stop >= 0:  # stopped before the takeover: not a stop of this segment
+        meta.update(stop_step=-1, time_to_stop_s=float("nan"), stopped=False, stopped_at_ideal=False)
     part = ep.rows(slice(start, None), **meta)
     return replace(part, time_s=part.time_s - ep.time_s[start])
 
