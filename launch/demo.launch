@@ -17,6 +17,8 @@
   planner_node and demo_node are required, so the launch ends with any of them. An episode in
   which ik_node dies is ended as a fault within ik_timeout and counted in summary.json's
   "faults", not judged as the planner's failure; the next episode waits for ik_node to be back.
+  So is an episode in which ik_node loses its controller (nothing subscribes to command_topic:
+  it refuses every action, and ik_timeout after the first such refusal the episode is a fault).
 -->
 <launch>
   <arg name="episodes" default="3" doc="number of episodes"/>
@@ -40,6 +42,7 @@
   <arg name="episode_timeout" default="180" doc="wall-clock seconds after which an episode is ended as failed"/>
   <arg name="end_on_ideal" default="false" doc="end each episode at the first ideal view (judges only 'reached'); default: run on until the planner stops or max_steps, judging both 'reached' and 'stopped at ideal' (rvp always ends at the first ideal view)"/>
   <arg name="ik_timeout" default="1.0" doc="wall seconds a command may wait for ik_node's IkStatus before planner_node and demo_node end the episode as a fault; 0 = do not watch"/>
+  <arg name="command_topic" default="arm_controller/command" doc="where ik_node sends its joint trajectories (sim_node's controller listens on arm_controller/command; another topic needs something that forwards them, else ik_node refuses every action and the episode ends as a fault)"/>
   <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph, demo_node included, stays up until Ctrl-C, e.g. for a rostest)"/>
 
   <include file="$(find harvest_view_planning)/launch/sim.launch">
@@ -49,7 +52,9 @@
     <arg name="height" value="$(arg height)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
   </include>
-  <include file="$(find harvest_view_planning)/launch/ik.launch"/>
+  <include file="$(find harvest_view_planning)/launch/ik.launch">
+    <arg name="command_topic" value="$(arg command_topic)"/>
+  </include>
   <include file="$(find harvest_view_planning)/launch/planner.launch">
     <arg name="planner" value="$(arg planner)"/>
     <arg name="checkpoint" value="$(arg checkpoint)"/>

@@ -2,7 +2,13 @@
 """rostest: kill -9 of ik_node mid-episode is reported as a fault, not as the planner's failure,
 and the respawned ik_node serves the next episode. ``~detector`` says whose watch is on:
 ``planner`` (ik_fault.test: planner_node notices, demo_node reads its fault state) or ``demo``
-(ik_fault_demo.test: planner_node's watch is off, demo_node notices on its own)."""
+(ik_fault_demo.test: planner_node's watch is off, demo_node notices on its own).
+
+``~break: controller`` (ik_controller_fault.test): ik_node lives, its arm controller goes. ik_node
+sends its trajectories to ``relay/command``, which this node forwards to sim_node's
+``arm_controller/command``; mid-episode it drops that subscription, so ik_node refuses every
+action ("no controller subscribes to ...") and the episode must end as a fault all the same;
+the relay is back for the second episode."""
 import os
 import signal
 import time
@@ -16,6 +22,8 @@ import rostest
 from rosgraph_msgs.msg import Log
 
 from harvest_view_planning.experiments.evaluate import read_results
+from trajectory_msgs.msg import JointTrajectory
+
 from harvest_view_planning.msg import IkStatus, PlannerState, ViewAction
 from waiting import wait_until as until
 
@@ -42,19 +50,35 @@ class IkFaultTest(unittest.TestCase):
         rospy.Subscriber("view_planner/action", ViewAction, lambda m: cls._arrive(cls.actions, m), queue_size=None)
         rospy.Subscriber("view_planner/ik_status", IkStatus, lambda m: cls._arrive(cls.answers, m), queue_size=None)
         rospy.Subscriber("/rosout", Log, lambda m: cls.log.append((m.name, m.msg)), queue_size=None)
+        cls.breaks = rospy.get_param("~break", "kill")
+        if cls.breaks == "controller":
+            cls.to_sim = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
+            cls._relay()
         started = time.time()
-        # A few commands into the first episode, ik_node having answered them, kill it for real.
+        # A few commands into the first episode, ik_node having answered them, break it for real.
         until(lambda: any(a.step >= 3 for a in cls.actions) and cls.answers, 200.0, "the first episode's commands")
         cls.killed_pid = pid_of("/ik_node")
-        os.kill(cls.killed_pid, signal.SIGKILL)
+        if cls.breaks == "controller":
+            cls.relay.unregister()
+        else:
+            os.kill(cls.killed_pid, signal.SIGKILL)
         cls.t_kill, cls.t_kill_wall = rospy.Time.now(), time.monotonic()
         if cls.detector == "planner":
             until(lambda: cls._fault(), 60.0, "planner_node's fault state")
+        if cls.breaks == "controller":
+            if cls.detector == "demo":
+                until(lambda: any("the episode ends as a fault" in m for n, m in cls.log if n == "/demo_node"), 60.0,
+                      "demo_node's fault line")
+            cls._relay()  # the controller back for the second episode
         summary = cls.out / "summary.json"
         until(lambda: summary.is_file() and summary.stat().st_mtime > started, 240.0, "demo_node's summary.json")
         until(lambda: any("episodes reached the ideal view" in m for n, m in cls.log if n == "/demo_node"), 30.0,
               "demo_node's closing summary line (written after summary.json)")
         cls.rows, cls.summary = read_results(cls.out)
+
+    @classmethod
+    def _relay(cls):
+        cls.relay = rospy.Subscriber("relay/command", JointTrajectory, cls.to_sim.publish, queue_size=10)
 
     @classmethod
     def _arrive(cls, into, msg):
@@ -92,7 +116,12 @@ class IkFaultTest(unittest.TestCase):
         self.assertEqual(len(own), 1 if self.detector == "demo" else 0, own)
 
     def test_3_ik_node_respawned_and_served_the_next_episode(self):
-        self.assertNotEqual(pid_of("/ik_node"), self.killed_pid)
+        if self.breaks == "controller":  # the same ik_node, which said why it could not move the arm
+            self.assertEqual(pid_of("/ik_node"), self.killed_pid)
+            self.assertIn("cannot move the arm", self.rows[0]["fault"])
+            self.assertIn("no controller subscribes to /relay/command", self.rows[0]["fault"])
+        else:
+            self.assertNotEqual(pid_of("/ik_node"), self.killed_pid)
         self.assertEqual(self.rows[1]["fault"], "")
         self.assertTrue(any(self.arrived[id(a)] > self.t_kill_wall for a in self.answers),
                         "no IkStatus from the respawned ik_node")

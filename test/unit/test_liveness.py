@@ -6,7 +6,7 @@ import pytest
 from harvest_view_planning.errors import ConfigError
 from harvest_view_planning.experiments.evaluate import summarise
 from harvest_view_planning.common.images import rgbd_problem
-from harvest_view_planning.common.liveness import AnswerWatch
+from harvest_view_planning.common.liveness import NO_CONTROLLER, AnswerWatch
 
 
 def test_an_unanswered_command_is_a_fault_only_once_the_peer_answered_and_the_deadline_passed():
@@ -32,6 +32,31 @@ def test_the_answer_topic_losing_its_publisher_is_a_fault():
     w.peers(1)
     w.peers(0)
     assert "ik_node is gone" in w.fault(0.0)
+
+
+def test_answers_that_say_no_controller_listens_are_a_fault_once_they_last_the_timeout():
+    no_ctrl = f"{NO_CONTROLLER} /arm_controller/command (yet): a trajectory sent now would be lost"
+    w = AnswerWatch(timeout_s=1.0)
+    w.sent(0, 0.0)
+    w.answered(0, 0.0, no_ctrl)  # the controller subscribes a moment late: not yet a fault
+    w.sent(1, 0.1)
+    w.answered(1, 0.1, no_ctrl)
+    assert w.fault(0.9) is None
+    w.sent(2, 0.2)
+    w.answered(2, 0.2, "")  # executed: the run is over
+    assert w.fault(5.0) is None
+    w.answered(3, 5.0, "IK found no solution (swing 2.6 rad)")  # an ordinary refusal is the planner's
+    assert w.fault(9.0) is None
+    w.answered(4, 9.0, no_ctrl)  # the controller is gone
+    w.answered(5, 9.5, no_ctrl)
+    assert w.fault(9.9) is None
+    why = w.fault(10.1)
+    assert "ik_node cannot move the arm" in why and "1.1 s of wall time" in why and "/arm_controller/command" in why
+    w.start()
+    assert w.fault(20.0) is None  # a new episode starts afresh
+    off = AnswerWatch(timeout_s=0)  # not watched
+    off.answered(0, 0.0, no_ctrl)
+    assert off.fault(100.0) is None
 
 
 def test_timeout_zero_never_faults_and_negative_is_refused():

@@ -14,10 +14,25 @@ trip it at all.
 after a (re)connection can be lost while the subscriber connects, which is not a fault. Once armed,
 an unanswered command older than ``timeout_s`` is one, and so is the executor's answer topic
 losing its last publisher (the node's connection closed).
+
+An executor can also be alive and unable to execute anything: ik_node answers every command with
+a refusal starting :data:`NO_CONTROLLER` while nothing subscribes to its trajectory topic (the
+arm's controller is gone, or not up yet). Such answers keep the watch armed but do not count as
+the executor working: once every answer for ``timeout_s`` of wall time has been one, the episode is
+a fault too (the arm's, not the planner's failure). A shorter run of them is the start-up race of a
+controller that subscribes a moment late.
 """
 from __future__ import annotations
 
 from ..errors import ConfigError
+
+#: How ik_node's refusal begins when no controller subscribes to its trajectory topic.
+NO_CONTROLLER = "no controller subscribes to"
+
+
+def cannot_execute(reason: str) -> bool:
+    """An executor's refusal that says it can execute nothing now (not that this command was bad)."""
+    return str(reason).startswith(NO_CONTROLLER)
 
 
 class AnswerWatch:
@@ -42,15 +57,21 @@ class AnswerWatch:
         self.armed = False  # the peer answered in this episode
         self._had_peer = False  # the answer topic had a publisher during this episode
         self._peer_count = 0
+        self._unable: tuple[float, str] | None = None  # (wall time, reason) of the first of a run of "cannot execute"
 
     def sent(self, step: int, now_s: float) -> None:
         self._pending.setdefault(int(step), now_s)
 
-    def answered(self, step: int) -> None:
-        """An answer to ``step`` arrived (answers to earlier steps are implied: they come in order)."""
+    def answered(self, step: int, now_s: float = 0.0, reason: str = "") -> None:
+        """An answer to ``step`` arrived at wall time ``now_s`` (answers to earlier steps are implied:
+        they come in order); ``reason``: its refusal reason, if any."""
         self.armed = True
         for s in [s for s in self._pending if s <= int(step)]:
             del self._pending[s]
+        if not cannot_execute(reason):
+            self._unable = None
+        elif self._unable is None:
+            self._unable = (now_s, str(reason))
 
     def peers(self, count: int) -> None:
         """How many publishers the answer topic has now."""
@@ -64,6 +85,10 @@ class AnswerWatch:
             return None
         if self._had_peer and self._peer_count == 0:
             return f"{self.peer} is gone: nothing publishes {self.topic} any more"
+        if self._unable is not None and now_s - self._unable[0] > self.timeout_s:
+            since, reason = self._unable
+            return (f"{self.peer} cannot move the arm: every answer for {now_s - since:.1f} s of wall time "
+                    f"was \"{reason}\"")
         if self.armed and self._pending:
             step, t = min(self._pending.items(), key=lambda kv: kv[1])
             waited = now_s - t

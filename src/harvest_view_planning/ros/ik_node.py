@@ -49,6 +49,7 @@ from ..world.config import ConfigError, from_dict
 from ..errors import HvpError
 from ..arm.kinematics import IkConfig
 from ..common.lograte import ReasonLog
+from ..common.liveness import NO_CONTROLLER
 from ..arm.motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
 from ..arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
@@ -167,7 +168,7 @@ class IkNode:
         if self.pub_cmd.get_num_connections() == 0:
             # rospy delivers to connected subscribers only: a controller that subscribes later
             # (sim_node does once its scene is built) never sees what was published before
-            return MotionPlan(False, f"no controller subscribes to {self.pub_cmd.resolved_name} (yet): "
+            return MotionPlan(False, f"{NO_CONTROLLER} {self.pub_cmd.resolved_name} (yet): "
                               "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
         joints, stamp_s, velocities, rest_v = measured
         if q.busy(now):
