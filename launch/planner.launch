@@ -6,7 +6,9 @@
 
   planner_node does not respawn: a restarted one (with autostart) would begin a new episode from
   wherever the arm stopped. When ik_node stops answering (each action's IkStatus is due within
-  ik_timeout seconds of wall time), the episode ends in state "fault" and no further actions go out.
+  ik_timeout seconds of wall time), or when it refuses every action for ik_timeout because nothing
+  subscribes to its command_topic (the arm's driver down or gone), the episode ends in state
+  "fault" and no further actions go out.
 -->
 <launch>
   <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline: also reads camera/color/camera_info, joint_states, view_planner/ik_status) or random (a seeded random walk)"/>
