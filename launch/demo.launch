@@ -17,8 +17,9 @@
   planner_node and demo_node are required, so the launch ends with any of them. An episode in
   which ik_node dies is ended as a fault within ik_timeout and counted in summary.json's
   "faults", not judged as the planner's failure; the next episode waits for ik_node to be back.
-  So is an episode in which ik_node loses its controller (nothing subscribes to command_topic:
-  it refuses every action, and ik_timeout after the first such refusal the episode is a fault).
+  So is an episode in which ik_node loses its controller (nothing subscribes to command_topic
+  any more: it refuses every action), at its first such refusal after an executed action, or
+  after ik_timeout of them when none was executed.
 -->
 <launch>
   <arg name="episodes" default="3" doc="number of episodes"/>

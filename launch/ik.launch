@@ -14,7 +14,8 @@
   episode it dies in is not resumed: planner_node and demo_node notice the missing IkStatus
   within ik_timeout (1 s) and end it as a fault; the next episode starts once it is back. While
   nothing subscribes to command_topic it refuses every action ("no controller subscribes to
-  ..."): a trajectory then would be lost; for ik_timeout of such answers the episode is a fault.
+  ..."): a trajectory then would be lost. planner_node and demo_node end such an episode as a
+  fault too (their ik_timeout parameter).
 -->
 <launch>
   <arg name="config" default="$(find harvest_view_planning)/config/ik.yaml" doc="ik_node parameter file (limits, IK solver)"/>

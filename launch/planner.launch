@@ -6,9 +6,11 @@
 
   planner_node does not respawn: a restarted one (with autostart) would begin a new episode from
   wherever the arm stopped. When ik_node stops answering (each action's IkStatus is due within
-  ik_timeout seconds of wall time), or when it refuses every action for ik_timeout because nothing
-  subscribes to its command_topic (the arm's driver down or gone), the episode ends in state
-  "fault" and no further actions go out.
+  ik_timeout seconds of wall time), or when it refuses actions because nothing subscribes to its
+  command_topic (the controller's node gone, its subscription closed: at once after an executed
+  action, after ik_timeout of them before one), the episode ends in state "fault" and no further
+  actions go out. A controller that keeps its subscription but executes nothing (a stopped one)
+  cannot be told from here.
 -->
 <launch>
   <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline: also reads camera/color/camera_info, joint_states, view_planner/ik_status) or random (a seeded random walk)"/>

@@ -65,11 +65,13 @@ class IkFaultTest(unittest.TestCase):
         cls.t_kill, cls.t_kill_wall = rospy.Time.now(), time.monotonic()
         if cls.detector == "planner":
             until(lambda: cls._fault(), 60.0, "planner_node's fault state")
+        cls.t_relay_wall = None
         if cls.breaks == "controller":
             if cls.detector == "demo":
                 until(lambda: any("the episode ends as a fault" in m for n, m in cls.log if n == "/demo_node"), 60.0,
                       "demo_node's fault line")
             cls._relay()  # the controller back for the second episode
+            cls.t_relay_wall = time.monotonic()
         summary = cls.out / "summary.json"
         until(lambda: summary.is_file() and summary.stat().st_mtime > started, 240.0, "demo_node's summary.json")
         until(lambda: any("episodes reached the ideal view" in m for n, m in cls.log if n == "/demo_node"), 30.0,
@@ -118,8 +120,10 @@ class IkFaultTest(unittest.TestCase):
     def test_3_ik_node_respawned_and_served_the_next_episode(self):
         if self.breaks == "controller":  # the same ik_node, which said why it could not move the arm
             self.assertEqual(pid_of("/ik_node"), self.killed_pid)
-            self.assertIn("cannot move the arm", self.rows[0]["fault"])
+            self.assertIn("lost the arm's controller in the episode", self.rows[0]["fault"])
             self.assertIn("no controller subscribes to /relay/command", self.rows[0]["fault"])
+            self.assertTrue(any(a.success and self.arrived[id(a)] > self.t_relay_wall for a in self.answers),
+                            "no action executed once the controller was back")
         else:
             self.assertNotEqual(pid_of("/ik_node"), self.killed_pid)
         self.assertEqual(self.rows[1]["fault"], "")

@@ -13,12 +13,12 @@ def test_an_unanswered_command_is_a_fault_only_once_the_peer_answered_and_the_de
     w = AnswerWatch(timeout_s=1.0)
     w.sent(0, now_s=0.0)  # lost while the subscriber connected: not armed yet
     assert w.fault(5.0) is None
-    w.answered(0)
+    w.answered(0, 5.0)
     w.sent(1, now_s=5.0)
     assert w.fault(5.9) is None
     why = w.fault(6.1)
     assert "ik_node did not answer step 1 within 1.0 s" in why and "wall time" in why
-    w.answered(1)
+    w.answered(1, 6.2)
     assert w.fault(9.0) is None
     w.start()  # a new episode forgets the old one
     w.sent(0, now_s=10.0)
@@ -34,34 +34,47 @@ def test_the_answer_topic_losing_its_publisher_is_a_fault():
     assert "ik_node is gone" in w.fault(0.0)
 
 
-def test_answers_that_say_no_controller_listens_are_a_fault_once_they_last_the_timeout():
-    no_ctrl = f"{NO_CONTROLLER} /arm_controller/command (yet): a trajectory sent now would be lost"
+NO_CTRL = f"{NO_CONTROLLER} /arm_controller/command (not up yet, or gone): a trajectory sent now would be lost"
+
+
+def test_before_any_executed_action_a_second_of_no_controller_answers_is_a_fault_a_shorter_run_is_not():
     w = AnswerWatch(timeout_s=1.0)
-    w.sent(0, 0.0)
-    w.answered(0, 0.0, no_ctrl)  # the controller subscribes a moment late: not yet a fault
-    w.sent(1, 0.1)
-    w.answered(1, 0.1, no_ctrl)
-    assert w.fault(0.9) is None
-    w.sent(2, 0.2)
-    w.answered(2, 0.2, "")  # executed: the run is over
-    assert w.fault(5.0) is None
-    w.answered(3, 5.0, "IK found no solution (swing 2.6 rad)")  # an ordinary refusal is the planner's
-    assert w.fault(9.0) is None
-    w.answered(4, 9.0, no_ctrl)  # the controller is gone
-    w.answered(5, 9.5, no_ctrl)
-    assert w.fault(9.9) is None
-    why = w.fault(10.1)
-    assert "ik_node cannot move the arm" in why and "1.1 s of wall time" in why and "/arm_controller/command" in why
+    w.answered(0, 0.0, NO_CTRL)  # the controller subscribes a moment late: not yet a fault
+    w.answered(1, 0.1, NO_CTRL)
+    assert w.fault(5.0) is None  # silence after them is not a run of them (unanswered commands are the pending check's)
+    w.answered(2, 0.2, "IK failed: swing")  # an ordinary refusal: a controller listens, the run is over
+    w.answered(3, 3.0, NO_CTRL)
+    w.answered(4, 3.9, NO_CTRL)
+    assert w.fault(3.95) is None
+    w.answered(5, 4.0, NO_CTRL)
+    why = w.fault(4.0)
+    assert "ik_node cannot move the arm" in why and "1.0 s of wall time" in why and "/arm_controller/command" in why
     w.start()
     assert w.fault(20.0) is None  # a new episode starts afresh
     off = AnswerWatch(timeout_s=0)  # not watched
-    off.answered(0, 0.0, no_ctrl)
+    off.answered(0, 0.0, NO_CTRL)
+    off.answered(1, 9.0, NO_CTRL)
     assert off.fault(100.0) is None
+
+
+def test_after_an_executed_action_one_no_controller_answer_is_a_fault_at_once():
+    w = AnswerWatch(timeout_s=1.0)
+    w.answered(0, 0.0, NO_CTRL)  # the start-up race
+    w.answered(1, 0.1)  # executed
+    w.answered(2, 0.2, "IK failed: swing")
+    assert w.fault(0.3) is None
+    w.answered(3, 0.3, NO_CTRL)  # the controller was there and is gone
+    assert "ik_node lost the arm's controller in the episode" in w.fault(0.3)
+    w.answered(4, 0.4)  # a fault stays one for the episode
+    assert w.fault(0.4) is not None
+    w.start()
+    w.answered(0, 1.0, NO_CTRL)  # a new episode: the race again, not a loss
+    assert w.fault(1.0) is None
 
 
 def test_timeout_zero_never_faults_and_negative_is_refused():
     w = AnswerWatch(timeout_s=0)
-    w.answered(0)
+    w.answered(0, 0.0)
     w.sent(1, 0.0)
     w.peers(1)
     w.peers(0)

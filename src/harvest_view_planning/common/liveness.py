@@ -17,10 +17,13 @@ losing its last publisher (the node's connection closed).
 
 An executor can also be alive and unable to execute anything: ik_node answers every command with
 a refusal starting :data:`NO_CONTROLLER` while nothing subscribes to its trajectory topic (the
-arm's controller is gone, or not up yet). Such answers keep the watch armed but do not count as
-the executor working: once every answer for ``timeout_s`` of wall time has been one, the episode is
-a fault too (the arm's, not the planner's failure). A shorter run of them is the start-up race of a
-controller that subscribes a moment late.
+controller's node gone, its subscription closed, or not up yet). Such answers keep the watch
+armed but do not count as the executor working. After an executed action in the episode one of
+them is a fault at once: the controller was there and is gone. Before any, a run of them from
+the first to the latest lasting ``timeout_s`` of wall time is a fault (the controller never came,
+or the trajectory topic is wrong); a shorter run is the start-up race of a controller that
+subscribes a moment late. A controller that keeps its subscription while it executes nothing (a
+stopped one) cannot be told from here.
 """
 from __future__ import annotations
 
@@ -57,21 +60,29 @@ class AnswerWatch:
         self.armed = False  # the peer answered in this episode
         self._had_peer = False  # the answer topic had a publisher during this episode
         self._peer_count = 0
-        self._unable: tuple[float, str] | None = None  # (wall time, reason) of the first of a run of "cannot execute"
+        self._executed = False  # an action was executed in this episode
+        self._unable: list | None = None  # [first, latest wall time, reason] of a run of "cannot execute"
+        self._lost = ""  # a "cannot execute" after an executed action: the controller went
 
     def sent(self, step: int, now_s: float) -> None:
         self._pending.setdefault(int(step), now_s)
 
-    def answered(self, step: int, now_s: float = 0.0, reason: str = "") -> None:
+    def answered(self, step: int, now_s: float, refusal: str | None = None) -> None:
         """An answer to ``step`` arrived at wall time ``now_s`` (answers to earlier steps are implied:
-        they come in order); ``reason``: its refusal reason, if any."""
+        they come in order); ``refusal``: None when the action was executed, else the reason it was not."""
         self.armed = True
         for s in [s for s in self._pending if s <= int(step)]:
             del self._pending[s]
-        if not cannot_execute(reason):
+        if refusal is None:
+            self._executed = True
+        if refusal is None or not cannot_execute(refusal):
             self._unable = None
+        elif self._executed:
+            self._lost = self._lost or str(refusal)
         elif self._unable is None:
-            self._unable = (now_s, str(reason))
+            self._unable = [now_s, now_s, str(refusal)]
+        else:
+            self._unable[1] = now_s
 
     def peers(self, count: int) -> None:
         """How many publishers the answer topic has now."""
@@ -85,10 +96,12 @@ class AnswerWatch:
             return None
         if self._had_peer and self._peer_count == 0:
             return f"{self.peer} is gone: nothing publishes {self.topic} any more"
-        if self._unable is not None and now_s - self._unable[0] > self.timeout_s:
-            since, reason = self._unable
-            return (f"{self.peer} cannot move the arm: every answer for {now_s - since:.1f} s of wall time "
-                    f"was \"{reason}\"")
+        if self._lost:
+            return f"{self.peer} lost the arm's controller in the episode: \"{self._lost}\""
+        if self._unable is not None and self._unable[1] - self._unable[0] >= self.timeout_s:
+            first, latest, reason = self._unable
+            return (f"{self.peer} cannot move the arm: its answers for {latest - first:.1f} s of wall time "
+                    f"all said \"{reason}\"")
         if self.armed and self._pending:
             step, t = min(self._pending.items(), key=lambda kv: kv[1])
             waited = now_s - t

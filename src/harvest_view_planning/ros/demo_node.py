@@ -12,8 +12,9 @@ planner may know of the episode: the crop it looks for, a seed), and watches:
 An episode ends when the planner stops, after ``max_steps`` commands or after
 ``episode_timeout_s`` of wall time, or as a *fault* when ik_node stops answering (a command
 without its IkStatus ``ik_timeout_s`` of wall time after ik_node last answered in the episode, or
-ik_node's publisher gone, or every IkStatus for ``ik_timeout_s`` saying that no controller
-subscribes to its trajectories; or planner_node's own ``fault`` state): a faulted episode is written
+ik_node's publisher gone, or its IkStatus saying that no controller subscribes to its
+trajectories, once an action was executed in the episode, or for ``ik_timeout_s`` on end before
+that; or planner_node's own ``fault`` state): a faulted episode is written
 with its ``fault`` in episodes.csv and counted in summary.json's ``faults``, not judged as the
 planner's failure. Before each episode it waits for ik_node (a publisher on
 ``view_planner/ik_status``; ik.launch respawns it). A judged episode is judged twice, as ``hvp evaluate`` judges it: reached
@@ -187,7 +188,7 @@ class DemoNode:
             if tr is None or self._t0 is None:
                 return
             if msg.source == self._source:
-                self.watch.answered(msg.step, time.monotonic(), "" if msg.success else msg.reason)
+                self.watch.answered(msg.step, time.monotonic(), None if msg.success else msg.reason)
             if msg.success:
                 return
             tr.add_ik_failure(msg.reason)

@@ -168,7 +168,7 @@ class IkNode:
         if self.pub_cmd.get_num_connections() == 0:
             # rospy delivers to connected subscribers only: a controller that subscribes later
             # (sim_node does once its scene is built) never sees what was published before
-            return MotionPlan(False, f"{NO_CONTROLLER} {self.pub_cmd.resolved_name} (yet): "
+            return MotionPlan(False, f"{NO_CONTROLLER} {self.pub_cmd.resolved_name} (not up yet, or gone): "
                               "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
         joints, stamp_s, velocities, rest_v = measured
         if q.busy(now):

@@ -17,9 +17,9 @@ With ``autostart`` the first episode starts as soon as images and tf arrive.
 A dead ik_node is noticed: every action is due its IkStatus on ``view_planner/ik_status`` within
 ``ik_timeout_s`` of wall time (see :mod:`~harvest_view_planning.common.liveness` for why wall time) once
 ik_node has answered in this episode, ik_node's publisher must not vanish, and ik_node must not
-answer every action for ``ik_timeout_s`` with "no controller subscribes to ..." (the arm's driver
-gone: nothing would move it); otherwise the episode ends in state ``fault`` with the reason and no
-further actions go out.
+refuse actions with "no controller subscribes to ..." (nothing would move the arm) once one was
+executed in the episode, nor, before that, for ``ik_timeout_s`` on end; otherwise the episode ends
+in state ``fault`` with the reason and no further actions go out.
 
 Bad input never crashes the node: images of another size are resized (same aspect); frames that
 cannot drive the planner (empty, smaller than its input, colour and depth of different sizes,
@@ -191,7 +191,7 @@ class PlannerNode:
                     self._t0 is not None and msg.header.stamp < self._t0):
                 return
             self._last_ok = bool(msg.success)
-            self.watch.answered(msg.step, time.monotonic(), "" if msg.success else msg.reason)
+            self.watch.answered(msg.step, time.monotonic(), None if msg.success else msg.reason)
 
     def _episode_settings(self):
         """The crop (CropSpec) and seed of this episode: demo_node's per-episode parameters, else the node's."""
