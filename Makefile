@@ -114,7 +114,7 @@ model: setup
 	./env.sh hvp collect --dagger runs/train_800_s1/policy_last.pt --episodes 135 --crop all --seed 2000 --disturbance sway+offset --workers 2 --out data/crops_dagger_moving_s2000
 	./env.sh hvp collect --dagger runs/train_800_s1/policy_last.pt --episodes 100 --crop pepper --seed 2200 --workers 2 --out data/pepper_dagger_s2200
 	OMP_NUM_THREADS=2 ./env.sh hvp train --init runs/train_800_s1/policy_last.pt $(DONE_DATA) --config config/experiments/act_done_crops.yaml --out runs/done_crops_c_s1 --seed 1
-	./env.sh scripts/ship_checkpoint runs/done_crops_c_s1/policy_last.pt models/act_pepper.pt done_threshold=0.6 done_patience=4 done_max_twist=0.0 refusal_hold_steps=4
+	./env.sh scripts/ship_checkpoint runs/done_crops_c_s1/policy_last.pt models/act_pepper.pt done_threshold=0.5 done_patience=2 done_max_twist=0.0 done_run_on=4 refusal_hold_steps=4
 	cp runs/done_crops_c_s1/metrics.json models/act_pepper.metrics.json
 
 clean:

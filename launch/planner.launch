@@ -19,7 +19,7 @@
   <arg name="max_steps" default="50" doc="step budget of one episode (commands at the control rate)"/>
   <arg name="max_views" default="50" doc="rvp: planning iterations per episode, each followed by an open-loop move (give it max_steps of about 1200)"/>
   <arg name="crop" default="pepper" doc="rvp: the crop whose fruit colour and size it looks for (view_planner/episode/crop overrides it per episode)"/>
-  <arg name="autostart" default="true" doc="start as soon as images and tf arrive (else call planner/start)"/>
+  <arg name="autostart" default="true" doc="start as soon as images and tf arrive (else call planner/start); once only: an episode that ends (done, aborted, or a fault such as no controller on ik_node's command_topic for ik_timeout) waits for planner/start (or planner/reset: back to idle, from which autostart starts the next)"/>
   <arg name="use_stop_rule" default="true" doc="end the episode when the planner's actions stay small"/>
   <arg name="color_topic" default="camera/color/image_raw" doc="colour image (rgb8 or bgr8)"/>
   <arg name="depth_topic" default="camera/aligned_depth_to_color/image_raw" doc="depth aligned to colour (32FC1 m or 16UC1 mm)"/>
