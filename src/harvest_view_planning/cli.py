@@ -92,6 +92,38 @@ def cmd_ik(args) -> int:
 
 
 # --------------------------------------------------------------------------- hvp demo
+def demo_report(result: dict) -> list[str]:
+    """``hvp demo``'s closing lines: one per episode, then the summary; both success figures
+    (reached, and stopped itself in an ideal view) when the episodes ran on to the planner's stop."""
+    s = result["summary"]
+    lines = []
+    judged_stop = bool(s.get("run_on", True))  # the episodes ran on to the planner's own stop (as hvp report reads it)
+    for r in result["rows"]:
+        verdict = f"ideal view after {r['time_s']:.1f} s" if r["success"] else "no ideal view"
+        if r.get("fault"):
+            verdict = f"FAULT, not judged: {r['fault']}"
+        elif judged_stop:
+            verdict += (f"; stopped itself at {r['time_to_stop_s']:.1f} s, "
+                        f"{'in an ideal view' if r['stopped_at_ideal'] else 'not in an ideal view'}"
+                        if r["stopped"] else "; did not stop itself")
+        lines.append(f"  scene {r['seed']} ({r['crop']}, {r['occlusion']}) viewpoint {r['viewpoint']}: {verdict}, "
+                     f"{r['steps']} steps, visible {r['initial_visible_fraction']:.2f} -> "
+                     f"{r['final_visible_fraction']:.2f}")
+    lo, hi = s["success_rate_ci95"]
+    mean_t = f"{s['mean_time_s']:.2f} s" if s.get("mean_time_s") is not None else "-"
+    stops = ""
+    if judged_stop:
+        t_stop = s.get("mean_time_to_stop_s")
+        stops = (f"; {s['stopped_at_ideal']}/{s['episodes']} stopped themselves in an ideal view"
+                 + (f" (mean {t_stop:.2f} s)" if t_stop is not None else ""))
+    faults = f"; {s['faults']} more cut short by a fault of the graph (not judged)" if s.get("faults") else ""
+    lines.append(f"{s['planner']} through ROS: {s['successes']}/{s['episodes']} episodes reached the ideal view "
+                 f"(95 % CI {lo:.0%}-{hi:.0%}), mean time {mean_t} sim, {s['mean_steps']:.1f} steps{stops}, "
+                 f"path {s['mean_path_length_m']:.3f} m, IK failures {s['ik_failures']}{faults}; "
+                 f"{result['wall_time_s']} s wall")
+    return lines
+
+
 def cmd_demo(args) -> int:
     """The demo through the ROS graph (launch/demo.launch); ``--in-process`` for the old
     headless one (every crop's initial scene, then ACT in-process)."""
@@ -112,15 +144,8 @@ def cmd_demo(args) -> int:
         print_json(result)
         return 0
     info("")
-    for r in result["rows"]:
-        verdict = f"ideal view after {r['time_s']:.1f} s" if r["success"] else "no ideal view"
-        info(f"  scene {r['seed']} ({r['crop']}, {r['occlusion']}) viewpoint {r['viewpoint']}: {verdict}, "
-             f"{r['steps']} steps, visible {r['initial_visible_fraction']:.2f} -> {r['final_visible_fraction']:.2f}")
-    lo, hi = s["success_rate_ci95"]
-    mean_t = f"{s['mean_time_s']:.2f} s" if s.get("mean_time_s") is not None else "-"
-    info(f"{s['planner']} through ROS: {s['successes']}/{s['episodes']} episodes reached the ideal view "
-         f"(95 % CI {lo:.0%}-{hi:.0%}), mean time {mean_t} sim, {s['mean_steps']:.1f} steps, "
-         f"path {s['mean_path_length_m']:.3f} m, IK failures {s['ik_failures']}; {result['wall_time_s']} s wall")
+    for line in demo_report(result):
+        info(line)
     info(f"wrote {result['out']}: episode_NN_scene_S.png (before/after), trajectories.png, episodes.csv, "
          f"summary.json, roslaunch.log" + (", bags/" if args.record else ""))
     return 0

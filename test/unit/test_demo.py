@@ -148,3 +148,27 @@ def test_a_new_demo_run_removes_the_last_runs_results_and_nothing_else(tmp_path)
     gone = clear_demo_results(tmp_path)
     assert sorted(p.name for p in gone) == sorted(old)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(kept)
+
+
+def test_hvp_demo_reports_both_success_figures_and_the_faults(tmp_path):
+    """`hvp demo`'s closing lines, from the files demo_node writes (read back as the CLI reads
+    them): each episode's reach and its own stop, the count stopped in an ideal view, and the
+    faulted episode named, not judged."""
+    from harvest_view_planning.cli import demo_report
+    stopped = _trace(True)
+    stopped.run_on, stopped.stopped, stopped.stop_step, stopped.time_to_stop_s = True, True, 3, 0.4
+    missed = _trace(False)
+    missed.run_on = True
+    faulted = _trace(False)
+    faulted.run_on, faulted.fault = True, "ik_node lost the arm's controller in the episode: \"no controller ...\""
+    rows = [episode_row(t.to_episode()) for t in (stopped, missed, faulted)]
+    write_results(tmp_path, rows, {"planner": "act", "run_on": True, **summarise(rows)})  # as demo_node writes it
+    back, summary = read_results(tmp_path)
+    lines = demo_report({"rows": back, "summary": summary, "wall_time_s": 12.0})
+    assert "ideal view after 0.3 s; stopped itself at 0.4 s, in an ideal view" in lines[0]
+    assert "no ideal view; did not stop itself" in lines[1]
+    assert "FAULT, not judged: ik_node lost the arm's controller" in lines[2]
+    assert ("1/2 episodes reached the ideal view" in lines[3] and "1/2 stopped themselves in an ideal view (mean 0.40 s)" in lines[3]
+            and "1 more cut short by a fault of the graph (not judged)" in lines[3])
+    summary["run_on"] = False  # ended at the first ideal view: the stop was not judged
+    assert "stopped" not in " ".join(demo_report({"rows": back, "summary": summary, "wall_time_s": 1.0}))
