@@ -212,12 +212,18 @@ class IkNodeTest(unittest.TestCase):
         # Reached after the queue drained, the tail of a burst that took ik_node longer than
         # limits/max_age_s (0.5 s) to read is refused as stale (CI: 241 of 1000 at 0.59 s old).
         stale = [s for s in statuses if s.reason.startswith("stale command")]
+        # A loaded machine can put the arm more than max_tracking_error_rad behind the plan in a
+        # way the lag check does not match (CI: 4.2 mrad, once in a 1 kHz burst): ik_node drops
+        # the queue and holds the rest of the burst until the arm has settled.
+        settling = [s for s in statuses if s.reason.startswith("waiting for the arm to settle")]
         self.assertGreater(len(ok), 0)
-        self.assertEqual(len(ok) + len(dropped) + len(stale), n, [s.reason for s in statuses if not s.success][:3])
+        self.assertEqual(len(ok) + len(dropped) + len(stale) + len(settling), n,
+                         [s.reason for s in statuses if not s.success][:3])
         self.assertEqual(max(s.dropped for s in statuses) - self.dropped_before, len(dropped))  # counted
-        rospy.loginfo("%s: %d actions, %d run, %d dropped, %d stale; camera peak %.4f m/s %.4f rad/s, joints %.3f rad/s",
-                      source, n, len(ok), len(dropped), len(stale), v, w, float(np.max(qd)))
-        return ok, dropped + stale
+        rospy.loginfo("%s: %d actions, %d run, %d dropped, %d stale, %d held while the arm settled; camera peak "
+                      "%.4f m/s %.4f rad/s, joints %.3f rad/s", source, n, len(ok), len(dropped), len(stale),
+                      len(settling), v, w, float(np.max(qd)))
+        return ok, dropped + stale + settling
 
     def send(self, twist, duration=0.1, step=0, frame=CAMERA_FRAME, stamp=None, source=None):
         msg = ViewAction()
@@ -239,7 +245,7 @@ class IkNodeTest(unittest.TestCase):
     def test_6_a_1khz_burst_does_not_speed_the_camera_up(self):
         # Once 1.33 m/s and 3.2 rad/s, and 759 of 1000 dropped silently by the subscriber queue.
         ok, refused = self.check_burst("khz", [-0.3, -0.2, -1.0, -0.5, -1.0, -2.0], 1000)
-        self.assertGreater(len(refused), 900)  # dropped behind the queue, or stale
+        self.assertGreater(len(refused), 900)  # dropped behind the queue, stale, or held while the arm settled
 
     def test_7_a_rotation_burst_stays_within_the_angular_limit(self):
         self.check_burst("spin", [0, 0, 0, 0, 0, 3.0], 300)
