@@ -300,12 +300,10 @@ def ros_image_size(args) -> tuple[int, int]:
         width = args.width or args.height * 4 // 3
         return width, args.height or width * 3 // 4
     if args.planner == "act":
-        from types import SimpleNamespace
-
         from .act.policy import load_checkpoint
-        from .episodes.episode import observation_size
+        from .episodes.episode import observation_size_of
         c = load_checkpoint(args.checkpoint).config  # its input size only: no planner, no network run
-        size = observation_size(SimpleNamespace(image_size=(c.image_width, c.image_height)))
+        size = observation_size_of((c.image_width, c.image_height))
         if size is not None:
             return size
     return 128, 96

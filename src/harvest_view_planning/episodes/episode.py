@@ -201,7 +201,11 @@ def observation_size(planner) -> tuple[int, int] | None:
     an ACT policy's) where that is larger than the camera config's policy size, so that it sees
     what it was trained on (demonstrations recorded at its size: ``hvp collect --image-size``);
     else None (the config's size, which a smaller policy resizes down as its training did)."""
-    size = getattr(planner, "image_size", None)
+    return observation_size_of(getattr(planner, "image_size", None))
+
+
+def observation_size_of(size) -> tuple[int, int] | None:
+    """:func:`observation_size` for a policy input size (width, height), or None for none."""
     if size is None:
         return None
     cam = SimConfig().camera
