@@ -18,7 +18,8 @@ def _both(planner, tmp_path, seed=0):
 
 def test_random_walk_follows_the_same_path_in_process_and_through_ros(tmp_path):
     """The random walk ignores images: both paths send the same twists, so the camera paths
-    must nearly coincide (the ROS path differs only by message timing at the IK node)."""
+    must coincide (the ROS path differs only by message timing at the IK node: where along the
+    path each row is sampled)."""
     import numpy as np
     a, b, _, _ = _both("random", tmp_path)
     assert (a["seed"], a["viewpoint"], a["success"], a["steps"]) == (b["seed"], b["viewpoint"], b["success"], b["steps"])
@@ -29,7 +30,26 @@ def test_random_walk_follows_the_same_path_in_process_and_through_ros(tmp_path):
         pa, pb = za[key], zb[key]
         np.testing.assert_allclose(za[f"target_{a['seed']}"], zb[f"target_{a['seed']}"], atol=1e-6)
     assert len(pa) == len(pb)
-    assert np.max(np.linalg.norm(pa - pb, axis=1)) < 0.01  # within 1 cm at every step
+    # Each ROS row is tf when demo_node sees command k arrive; at real_time_factor 0 the planner
+    # may send it while ik_node still executes command k-1 (a loaded machine: a step late). So
+    # row k must lie within 1 cm of the in-process path between its rows k-2 and k: on the same
+    # path, lagging by at most two steps, never ahead of it.
+    for k, p in enumerate(pb):
+        assert _distance_to_polyline(p, pa[max(0, k - 2):k + 1]) < 0.01, (k, p, pa[max(0, k - 2):k + 1])
+    assert np.linalg.norm(pa[-1] - pb[-1]) < 0.01  # and both end at the same place
+
+
+def _distance_to_polyline(p, points):
+    """Distance (m) from point p to the polyline through ``points`` (one point: to that point)."""
+    import numpy as np
+    if len(points) == 1:
+        return float(np.linalg.norm(p - points[0]))
+    best = np.inf
+    for a, b in zip(points[:-1], points[1:]):
+        ab = b - a
+        t = 0.0 if not np.any(ab) else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+        best = min(best, float(np.linalg.norm(p - (a + t * ab))))
+    return best
 
 
 def test_act_reaches_the_ideal_view_in_process_and_through_ros(tmp_path):
