@@ -14,8 +14,12 @@
   episode it dies in is not resumed: planner_node and demo_node notice the missing IkStatus
   within ik_timeout (1 s) and end it as a fault; the next episode starts once it is back. While
   nothing subscribes to command_topic it refuses every action ("no controller subscribes to
-  ..."): a trajectory then would be lost. planner_node and demo_node end such an episode as a
-  fault too (their ik_timeout parameter).
+  ..."): a trajectory then would be lost. A controller that subscribes and moves nothing (stopped:
+  ur_robot_driver without External Control, a protective stop) is told from joint_states: 1 s
+  after a trajectory asked the arm to move (follow/timeout_s in config/ik.yaml) it still stands,
+  and every action is refused ("the arm does not follow the trajectories on ..."), but one a
+  second (follow/probe_s), sent to see whether it follows again. planner_node and demo_node end
+  such an episode as a fault too (their ik_timeout parameter).
 -->
 <launch>
   <arg name="config" default="$(find harvest_view_planning)/config/ik.yaml" doc="ik_node parameter file (limits, IK solver)"/>

@@ -8,9 +8,9 @@
   wherever the arm stopped. When ik_node stops answering (each action's IkStatus is due within
   ik_timeout seconds of wall time), or when it refuses actions because nothing subscribes to its
   command_topic (the controller's node gone, its subscription closed: at once after an executed
-  action, after ik_timeout of them before one), the episode ends in state "fault" and no further
-  actions go out. A controller that keeps its subscription but executes nothing (a stopped one)
-  cannot be told from here.
+  action, after ik_timeout of them before one), or because the arm does not follow its
+  trajectories (a controller subscribed and stopped: ik_node tells it from joint_states, see
+  ik.launch), the episode ends in state "fault" and no further actions go out.
 -->
 <launch>
   <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline: also reads camera/color/camera_info, joint_states, view_planner/ik_status) or random (a seeded random walk)"/>

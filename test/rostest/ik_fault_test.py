@@ -8,7 +8,12 @@ and the respawned ik_node serves the next episode. ``~detector`` says whose watc
 sends its trajectories to ``relay/command``, which this node forwards to sim_node's
 ``arm_controller/command``; mid-episode it drops that subscription, so ik_node refuses every
 action ("no controller subscribes to ...") and the episode must end as a fault all the same;
-the relay is back for the second episode."""
+the relay is back for the second episode.
+
+``~break: stopped`` (ik_controller_stopped_demo.test): the relay keeps its subscription and
+forwards nothing, as a stopped controller that stays subscribed (ur_robot_driver without External
+Control): ik_node must tell it from joint_states ("the arm does not follow the trajectories on
+...") and the episode end as a fault; the relay forwards again for the second episode."""
 import os
 import signal
 import time
@@ -51,7 +56,8 @@ class IkFaultTest(unittest.TestCase):
         rospy.Subscriber("view_planner/ik_status", IkStatus, lambda m: cls._arrive(cls.answers, m), queue_size=None)
         rospy.Subscriber("/rosout", Log, lambda m: cls.log.append((m.name, m.msg)), queue_size=None)
         cls.breaks = rospy.get_param("~break", "kill")
-        if cls.breaks == "controller":
+        cls.forwarding = True
+        if cls.breaks in ("controller", "stopped"):
             cls.to_sim = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
             cls._relay()
         started = time.time()
@@ -60,17 +66,21 @@ class IkFaultTest(unittest.TestCase):
         cls.killed_pid = pid_of("/ik_node")
         if cls.breaks == "controller":
             cls.relay.unregister()
+        elif cls.breaks == "stopped":
+            cls.forwarding = False  # subscribed, and executing nothing
         else:
             os.kill(cls.killed_pid, signal.SIGKILL)
         cls.t_kill, cls.t_kill_wall = rospy.Time.now(), time.monotonic()
         if cls.detector == "planner":
             until(lambda: cls._fault(), 60.0, "planner_node's fault state")
         cls.t_relay_wall = None
-        if cls.breaks == "controller":
+        if cls.breaks in ("controller", "stopped"):
             if cls.detector == "demo":
                 until(lambda: any("the episode ends as a fault" in m for n, m in cls.log if n == "/demo_node"), 60.0,
                       "demo_node's fault line")
-            cls._relay()  # the controller back for the second episode
+            if cls.breaks == "controller":
+                cls._relay()  # the controller back for the second episode
+            cls.forwarding = True
             cls.t_relay_wall = time.monotonic()
         summary = cls.out / "summary.json"
         until(lambda: summary.is_file() and summary.stat().st_mtime > started, 240.0, "demo_node's summary.json")
@@ -80,7 +90,12 @@ class IkFaultTest(unittest.TestCase):
 
     @classmethod
     def _relay(cls):
-        cls.relay = rospy.Subscriber("relay/command", JointTrajectory, cls.to_sim.publish, queue_size=10)
+        cls.relay = rospy.Subscriber("relay/command", JointTrajectory, cls._forward, queue_size=10)
+
+    @classmethod
+    def _forward(cls, msg):
+        if cls.forwarding:
+            cls.to_sim.publish(msg)
 
     @classmethod
     def _arrive(cls, into, msg):
@@ -118,10 +133,11 @@ class IkFaultTest(unittest.TestCase):
         self.assertEqual(len(own), 1 if self.detector == "demo" else 0, own)
 
     def test_3_ik_node_respawned_and_served_the_next_episode(self):
-        if self.breaks == "controller":  # the same ik_node, which said why it could not move the arm
+        if self.breaks in ("controller", "stopped"):  # the same ik_node, which said why it could not move the arm
             self.assertEqual(pid_of("/ik_node"), self.killed_pid)
             self.assertIn("lost the arm's controller in the episode", self.rows[0]["fault"])
-            self.assertIn("no controller subscribes to /relay/command", self.rows[0]["fault"])
+            why = "no controller subscribes to" if self.breaks == "controller" else "the arm does not follow the trajectories on"
+            self.assertIn(f"{why} /relay/command", self.rows[0]["fault"])
             self.assertTrue(any(a.success and self.arrived[id(a)] > self.t_relay_wall for a in self.answers),
                             "no action executed once the controller was back")
         else:

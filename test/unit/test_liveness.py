@@ -110,3 +110,18 @@ def test_a_faulted_episode_is_counted_as_a_fault_not_a_failure():
     assert (s["episodes"], s["successes"], s["success_rate"], s["faults"]) == (1, 1, 1.0, 1)
     assert s["fault_episodes"] == [{"seed": 2, "fault": "ik_node did not answer step 3 within 1.0 s"}]
     assert summarise([_row(1, True), _row(2, False)])["success_rate"] == 0.5
+
+
+def test_an_arm_that_does_not_follow_is_a_fault_as_a_missing_controller_is():
+    """ik_node's refusal for a stopped controller (arm/follow.py) counts as "cannot execute"."""
+    from harvest_view_planning.arm.follow import FollowWatch
+    watch = FollowWatch(topic="/arm_controller/command")
+    watch.measured(np.zeros(6), 0.0)
+    watch.sent([np.full(6, 0.01)], 0.0)
+    reason = watch.measured(np.zeros(6), 1.0)
+    w = AnswerWatch(timeout_s=1.0)
+    w.answered(0, 0.0)  # executed
+    w.answered(1, 0.1, "IK failed: swing")
+    assert w.fault(0.1) is None
+    w.answered(2, 0.2, reason)
+    assert "the arm does not follow the trajectories on /arm_controller/command" in w.fault(0.2)

@@ -23,7 +23,8 @@ them is a fault at once: the controller was there and is gone. Before any, a run
 the first to the latest lasting ``timeout_s`` of wall time is a fault (the controller never came,
 or the trajectory topic is wrong); a shorter run is the start-up race of a controller that
 subscribes a moment late. A controller that keeps its subscription while it executes nothing (a
-stopped one) cannot be told from here.
+stopped one) is told by ik_node's :class:`~harvest_view_planning.arm.follow.FollowWatch` from
+joint_states: its refusals then start :data:`NOT_FOLLOWING`, and count the same way.
 """
 from __future__ import annotations
 
@@ -31,11 +32,13 @@ from ..errors import ConfigError
 
 #: How ik_node's refusal begins when no controller subscribes to its trajectory topic.
 NO_CONTROLLER = "no controller subscribes to"
+#: ... and when the arm stood still through trajectories that asked it to move (arm/follow.py).
+NOT_FOLLOWING = "the arm does not follow the trajectories on"
 
 
 def cannot_execute(reason: str) -> bool:
     """An executor's refusal that says it can execute nothing now (not that this command was bad)."""
-    return str(reason).startswith(NO_CONTROLLER)
+    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING))
 
 
 class AnswerWatch:

@@ -13,7 +13,7 @@ An episode ends when the planner stops, after ``max_steps`` commands or after
 ``episode_timeout_s`` of wall time, or as a *fault* when ik_node stops answering (a command
 without its IkStatus ``ik_timeout_s`` of wall time after ik_node last answered in the episode, or
 ik_node's publisher gone, or its IkStatus saying that no controller subscribes to its
-trajectories, once an action was executed in the episode, or for ``ik_timeout_s`` on end before
+trajectories or that the arm does not follow them, once an action was executed in the episode, or for ``ik_timeout_s`` on end before
 that; or planner_node's own ``fault`` state): a faulted episode is written
 with its ``fault`` in episodes.csv and counted in summary.json's ``faults``, not judged as the
 planner's failure. Before each episode it waits for ik_node (a publisher on

@@ -29,7 +29,12 @@ drops the queue, and the next action starts from the measured pose (logged). Eve
 received gets an IkStatus (the subscriber queue is unbounded, so none is lost silently).
 Refusals are logged once per reason, then counted. While nothing subscribes to
 ``arm_controller/command`` (the controller not up yet, or gone) every action is refused: a
-trajectory published then would be lost while its IkStatus said it runs.
+trajectory published then would be lost while its IkStatus said it runs. A controller that
+subscribes and executes nothing (stopped) is told from joint_states
+(:class:`~harvest_view_planning.arm.follow.FollowWatch`, config/ik.yaml's ``follow`` section):
+joint_states ``follow/timeout_s`` after a trajectory asked the arm to move that still show it
+where it stood mean every action is refused ("the arm does not follow the trajectories on ..."),
+but one every ``follow/probe_s``, sent to see whether it follows again; its first motion ends that.
 """
 from __future__ import annotations
 
@@ -49,7 +54,8 @@ from ..world.config import ConfigError, from_dict
 from ..errors import HvpError
 from ..arm.kinematics import IkConfig
 from ..common.lograte import ReasonLog
-from ..common.liveness import NO_CONTROLLER
+from ..common.liveness import NO_CONTROLLER, NOT_FOLLOWING
+from ..arm.follow import FollowConfig, FollowWatch
 from ..arm.motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
 from ..arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
@@ -62,6 +68,7 @@ class IkNodeConfig:
     camera_frame: str = CAMERA_FRAME
     limits: MotionLimits = field(default_factory=MotionLimits)
     queue: QueueConfig = field(default_factory=QueueConfig)
+    follow: FollowConfig = field(default_factory=FollowConfig)
     ik: IkConfig = field(default_factory=IkConfig)
     log_period_s: float = 10.0  # a repeating refusal is logged once, then counted once per this period
     # A ViewAction stamped ahead of this node's clock by up to this much waits (at most 1 s of wall
@@ -88,7 +95,7 @@ class IkNodeConfig:
         ik = from_dict(IkConfig, {"base_frame": base, "tip_frame": camera, **(params.get("ik") or {})})
         limits = from_dict(MotionLimits, {"camera_frame": camera, **(params.get("limits") or {})})
         return cls(base_frame=base, camera_frame=camera, limits=limits, queue=section(params, "queue", QueueConfig),
-                   ik=ik, log_period_s=float(params.get("log_period_s", cls.log_period_s)),
+                   follow=section(params, "follow", FollowConfig), ik=ik, log_period_s=float(params.get("log_period_s", cls.log_period_s)),
                    await_clock_s=float(params.get("await_clock_s", cls.await_clock_s)))
 
 
@@ -113,6 +120,7 @@ class IkNode:
         # hide a stopped arm).
         self._measured: tuple[np.ndarray, float, np.ndarray | None, np.ndarray | None] | None = None
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
+        self.follow = FollowWatch(config.follow, self.pub_cmd.resolved_name)
         # One IkStatus per action, bursts included: room for a second of them at 1 kHz.
         self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=1000)
         self.sub_js = rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
@@ -171,6 +179,14 @@ class IkNode:
             return MotionPlan(False, f"{NO_CONTROLLER} {self.pub_cmd.resolved_name} (not up yet, or gone): "
                               "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
         joints, stamp_s, velocities, rest_v = measured
+        verdict = self.follow.measured(joints, stamp_s)
+        if verdict.startswith(NOT_FOLLOWING):
+            rospy.logerr("ik_node: %s", verdict)
+        elif verdict:
+            rospy.loginfo("ik_node: %s", verdict)
+        why = self.follow.refusal(now)
+        if why:
+            return MotionPlan(False, why, np.zeros(6), False, code="not_following")
         if q.busy(now):
             resync = q.check_tracking(joints, stamp_s, velocities, now_s=now)
             if resync:
@@ -204,6 +220,7 @@ class IkNode:
             jumped = self.queue.note_clock(now)
             if jumped:
                 self._measured = None  # stamped on the old clock
+                self.follow.forget()
                 self.log = ReasonLog(self.config.log_period_s)  # its report times are the old clock's too
                 self._warn("clock", jumped)
             plan = self._plan(cmd, now)
@@ -215,10 +232,11 @@ class IkNode:
                 sent = rospy.Time.now()
                 traj.header = conv.header(sent, "")
                 traj.joint_names = list(ARM_JOINTS)
+                ahead = self.queue.trajectory(sent.to_sec())
                 traj.points = [JointTrajectoryPoint(positions=[float(v) for v in q],
-                                                    time_from_start=rospy.Duration.from_sec(t))
-                               for t, q in self.queue.trajectory(sent.to_sec())]
+                                                    time_from_start=rospy.Duration.from_sec(t)) for t, q in ahead]
                 self.pub_cmd.publish(traj)
+                self.follow.sent([q for _, q in ahead], sent.to_sec())
             elif plan.code == "queue_full":
                 self._warn(("queue_full", cmd.source),
                            f"ViewActions from {cmd.source or '?'} arrive faster than the arm runs them: {plan.reason}; "

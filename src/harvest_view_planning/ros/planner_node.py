@@ -17,7 +17,8 @@ With ``autostart`` the first episode starts as soon as images and tf arrive.
 A dead ik_node is noticed: every action is due its IkStatus on ``view_planner/ik_status`` within
 ``ik_timeout_s`` of wall time (see :mod:`~harvest_view_planning.common.liveness` for why wall time) once
 ik_node has answered in this episode, ik_node's publisher must not vanish, and ik_node must not
-refuse actions with "no controller subscribes to ..." (nothing would move the arm) once one was
+refuse actions with "no controller subscribes to ..." or "the arm does not follow the
+trajectories on ..." (nothing would move the arm) once one was
 executed in the episode, nor, before that, for ``ik_timeout_s`` on end; otherwise the episode ends
 in state ``fault`` with the reason and no further actions go out.
 
