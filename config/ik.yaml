@@ -25,10 +25,10 @@ queue:                         # ViewActions run back to back in time, never fas
   max_lag_s: 0.2               # joint_states on the planned path, moving as planned, up to this far behind (a late trajectory): plan shifted, not dropped
   history_s: 1.0               # how long past waypoints are kept to compare joint_states against
 follow:                        # a controller that subscribes and executes nothing (stopped): told from joint_states
-  timeout_s: 1.0               # joint_states this long after a trajectory asked the arm to move, still where it stood:
-                               # every action refused ('the arm does not follow the trajectories on ...'); 0 = never
+  timeout_s: 1.0               # joint_states this long after a trajectory asked the arm to move (their clock, and wall time),
+                               # still where it stood: actions refused ('the arm does not follow the trajectories on ...'); 0 = never
   tolerance_rad: 0.002         # a joint further than this from where the arm stood: it moved (and follows again)
-  probe_s: 1.0                 # while it does not follow, one action this often is sent all the same, to see if it does
+  retry_s: 1.0                 # refused this long, then actions are sent again, the arm given timeout_s again to show it moves
 ik:
   max_iterations: 500
   restarts: 12

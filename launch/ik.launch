@@ -17,8 +17,8 @@
   ..."): a trajectory then would be lost. A controller that subscribes and moves nothing (stopped:
   ur_robot_driver without External Control, a protective stop) is told from joint_states: 1 s
   after a trajectory asked the arm to move (follow/timeout_s in config/ik.yaml) it still stands,
-  and every action is refused ("the arm does not follow the trajectories on ..."), but one a
-  second (follow/probe_s), sent to see whether it follows again. planner_node and demo_node end
+  and every action is refused ("the arm does not follow the trajectories on ...") for a second
+  (follow/retry_s), then sent again to see whether it follows. planner_node and demo_node end
   such an episode as a fault too (their ik_timeout parameter).
 -->
 <launch>

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """rostest: a motion from rest composes onto the camera pose of the measured joints, whatever a
-lagging tf says (see ik_tf_lag.test)."""
+lagging tf says (see ik_tf_lag.test); without a controller, or with one that subscribes and never
+moves the arm (this test's), actions are refused, and each refusal ends as it should."""
 import threading
 import unittest
 
@@ -8,6 +9,7 @@ import numpy as np
 import rospy
 import rostest
 import tf2_ros
+from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -37,6 +39,8 @@ class IkTfLagTest(unittest.TestCase):
         cls.controller = controller = rospy.Subscriber("arm_controller/command", JointTrajectory,
                                                        cls.trajectories.append, queue_size=None)
         rospy.Subscriber("view_planner/ik_status", IkStatus, cls.statuses.append, queue_size=None)
+        cls.log = []
+        rospy.Subscriber("/rosout", Log, lambda m: cls.log.append((m.name, m.msg)), queue_size=None)
         # ik_node refuses actions until a controller (this test) is connected to its trajectories
         wait_until(lambda: cls.pub_js.get_num_connections() > 0 and cls.pub_action.get_num_connections() > 0
                    and controller.get_num_connections() > 0, TIMEOUT, what="ik_node to subscribe and connect")
@@ -104,6 +108,35 @@ class IkTfLagTest(unittest.TestCase):
             send("back")
             return any(s.source == "back" and s.success for s in self.statuses)
         wait_until(accepted, TIMEOUT, what="an action accepted once a controller is back")
+
+    def send(self, source, q):
+        self.arm(q, rospy.Time.now())
+        msg = ViewAction()
+        msg.header.stamp, msg.header.frame_id, msg.duration, msg.source = rospy.Time.now(), CAMERA_FRAME, 0.1, source
+        msg.twist.linear.z = 0.02
+        self.pub_action.publish(msg)
+        rospy.sleep(0.1)
+
+    def test_c_an_arm_that_stands_through_its_trajectories_is_told_and_its_first_motion_ends_it(self):
+        """This test's controller subscribes and never moves the arm (a stopped one): a second
+        after a trajectory asked the arm to move, joint_states still showing it at Q1, ik_node
+        refuses actions as 'the arm does not follow'; the arm moving (the controller back) ends it."""
+        why = "the arm does not follow the trajectories on /arm_controller/command"
+
+        def refused():  # among the queue's own refusals ('waiting for the arm to settle')
+            self.send("standing", Q1)
+            return any(s.source == "standing" and s.reason.startswith(why) for s in self.statuses)
+        wait_until(refused, TIMEOUT, what="a 'does not follow' refusal for an arm that stands")
+
+        def moving():
+            self.send("moved", Q1 + 0.01)
+            return any(n == "/ik_node" and "the arm moves again" in m for n, m in self.log)
+        wait_until(moving, TIMEOUT, what="ik_node seeing the arm move again")
+
+        def executed():  # after the queue's 'waiting for the arm to settle' for the motion it dropped
+            self.send("moved", Q1 + 0.01)
+            return any(s.source == "moved" and s.success for s in self.statuses)
+        wait_until(executed, TIMEOUT, what="an action executed once the arm moved")
 
 
 if __name__ == "__main__":

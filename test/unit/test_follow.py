@@ -11,52 +11,95 @@ Q0 = np.array([0.0, -1.5, 1.5, -1.5, -1.5, 0.0])
 STEP = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.02])  # one action's joint motion
 
 
-def test_joint_states_a_timeout_after_a_motion_was_asked_still_where_the_arm_stood_refuse_actions():
-    w = FollowWatch(FollowConfig(timeout_s=1.0, probe_s=1.0), topic="/arm_controller/command")
-    assert w.measured(Q0, 10.0) == "" and w.refusal(10.0) == ""
+def stuck_watch(**config) -> tuple[FollowWatch, str]:
+    """A watch that has just found the arm standing through a trajectory (stamps = wall times 10-11 s)."""
+    w = FollowWatch(FollowConfig(timeout_s=1.0, retry_s=1.0, **config), topic="/arm_controller/command")
+    w.measured(Q0, 10.0, 10.0)
     w.sent([Q0, Q0 + STEP], 10.0)
-    w.sent([Q0 + STEP, Q0 + 2 * STEP], 10.1)  # the first ask counts, not the latest
-    assert w.measured(Q0 + 1e-4, 10.99) == "" and w.refusal(10.99) == ""  # encoder noise is standing
-    line = w.measured(Q0, 11.0)
+    return w, w.measured(Q0, 11.0, 11.0)
+
+
+def test_joint_states_a_timeout_after_a_motion_was_asked_still_where_the_arm_stood_refuse_actions():
+    w = FollowWatch(FollowConfig(timeout_s=1.0), topic="/arm_controller/command")
+    assert w.measured(Q0, 10.0, 50.0) == "" and w.refusal(50.0) == ""
+    w.sent([Q0, Q0 + STEP], 50.0)
+    w.measured(Q0, 10.1, 50.1)
+    w.sent([Q0 + STEP, Q0 + 2 * STEP], 50.1)  # the first ask counts, not the latest
+    assert w.measured(Q0 + 1e-4, 10.99, 50.99) == "" and w.refusal(50.99) == ""  # encoder noise is standing
+    line = w.measured(Q0, 11.0, 51.0)
     assert line.startswith(f"{NOT_FOLLOWING} /arm_controller/command: joint_states 1.0 s after")
-    assert "External Control" in line and w.episodes == 1
-    # Refused, but for one action a probe_s: sent all the same, to see whether the arm follows again.
-    assert w.refusal(11.0) == ""  # the first probe
-    assert w.refusal(11.1) == line and w.refusal(11.99) == line
-    assert w.measured(Q0, 12.0) == ""  # still stuck: said once
-    assert w.refusal(12.0) == "" and w.refusal(12.1) == line
-    # The probe moved it: the controller is back.
-    assert w.measured(Q0 + STEP, 12.2) == "the arm moves again: actions are executed again"
-    assert w.refusal(12.2) == "" and w.refusal(12.3) == ""
+    assert "External Control" in line and w.refusal(51.0) == line
+    assert w.measured(Q0, 11.5, 51.5) == ""  # said once
+    assert w.refusal(51.99) == line
+
+
+def test_both_clocks_must_pass_the_timeout():
+    """Stamps a second on (a simulator at real_time_factor 0 ran on while a starved ik_node's
+    trajectory waited to go out) but a tenth of a wall second: not yet; and the other way round
+    (a driver's clock behind, joint_states a wall second late in their stamps)."""
+    w = FollowWatch(FollowConfig(timeout_s=1.0))
+    w.measured(Q0, 10.0, 50.0)
+    w.sent([Q0 + STEP], 50.0)
+    assert w.measured(Q0, 11.5, 50.1) == ""
+    assert w.measured(Q0, 10.5, 51.5) == ""
+    assert w.measured(Q0, 11.5, 51.5).startswith(NOT_FOLLOWING)
+
+
+def test_after_retry_s_actions_go_again_and_the_arm_has_timeout_s_to_show_it_follows():
+    w, line = stuck_watch()
+    assert w.refusal(11.0) == line and w.refusal(11.99) == line
+    assert w.refusal(12.0) == ""  # retried: the refusal is lifted
+    w.sent([Q0, Q0 + STEP], 12.0)
+    # The next actions are not refused while the trial's motion is too small to show yet.
+    assert w.measured(Q0 + 1e-3, 12.1, 12.1) == "" and w.refusal(12.1) == ""
+    # The controller is back: the first motion ends it.
+    assert w.measured(Q0 + STEP, 12.2, 12.2) == "the arm moves again: actions are executed again"
+    assert w.refusal(12.3) == "" and not w.retrying
+
+
+def test_an_arm_that_still_stands_after_the_retry_is_refused_again():
+    w, line = stuck_watch()
+    assert w.refusal(12.0) == ""
+    w.sent([Q0 + STEP], 12.0)
+    assert w.measured(Q0, 12.9, 12.9) == "" and w.refusal(12.9) == ""
+    again = w.measured(Q0, 13.0, 13.0)
+    assert again.startswith(NOT_FOLLOWING) and w.retrying  # ik_node logs it rate-limited
+    assert w.refusal(13.5) == again and w.refusal(14.0) == ""
 
 
 def test_an_arm_that_follows_late_or_a_planner_that_holds_still_is_no_fault():
     w = FollowWatch(FollowConfig(timeout_s=1.0))
-    w.measured(Q0, 0.0)
+    w.measured(Q0, 0.0, 0.0)
     w.sent([Q0, Q0 + STEP], 0.0)
-    assert w.measured(Q0, 0.9) == ""
-    assert w.measured(Q0 + STEP / 4, 0.95) == ""  # late, but it moved: a new standing point, nothing asked of it
-    assert w.measured(Q0 + STEP / 4, 5.0) == "" and w.refusal(5.0) == ""
+    assert w.measured(Q0, 0.9, 0.9) == ""
+    assert w.measured(Q0 + STEP / 4, 0.95, 0.95) == ""  # late, but it moved: a new standing point, nothing asked of it
+    assert w.measured(Q0 + STEP / 4, 5.0, 5.0) == "" and w.refusal(5.0) == ""
     # Trajectories that ask for less than twice the tolerance ask nothing (a zero twist, a hold).
     w.sent([Q0 + STEP / 4, Q0 + STEP / 4 + 0.003], 5.0)
-    assert w.measured(Q0 + STEP / 4, 9.0) == "" and w.refusal(9.0) == ""
+    assert w.measured(Q0 + STEP / 4, 9.0, 9.0) == "" and w.refusal(9.0) == ""
+
+
+def test_what_was_asked_while_the_controller_went_is_no_evidence_against_the_next():
+    w = FollowWatch(FollowConfig(timeout_s=1.0))
+    w.measured(Q0, 0.0, 0.0)
+    w.sent([Q0 + STEP], 0.0)  # reported sent while the subscription closed: lost
+    w.controller_gone()
+    assert w.measured(Q0, 5.0, 5.0) == "" and w.refusal(5.0) == ""
 
 
 def test_forget_starts_again_and_timeout_zero_never_refuses():
-    w = FollowWatch(FollowConfig(timeout_s=0.5))
-    w.measured(Q0, 0.0)
-    w.sent([Q0 + STEP], 0.0)
-    assert w.measured(Q0, 0.5).startswith(NOT_FOLLOWING)
+    w, line = stuck_watch(tolerance_rad=0.002)
+    assert line.startswith(NOT_FOLLOWING)
     w.forget()  # a clock that went back: nothing of the old clock holds
-    assert w.stuck == "" and w.refusal(0.0) == ""
+    assert w.stuck == "" and w.refusal(11.0) == ""
     off = FollowWatch(FollowConfig(timeout_s=0))
-    off.measured(Q0, 0.0)
+    off.measured(Q0, 0.0, 0.0)
     off.sent([Q0 + STEP], 0.0)
-    assert off.measured(Q0, 100.0) == "" and off.refusal(100.0) == ""
+    assert off.measured(Q0, 100.0, 100.0) == "" and off.refusal(100.0) == ""
 
 
-@pytest.mark.parametrize("bad", [dict(timeout_s=-1), dict(probe_s=float("nan")), dict(tolerance_rad=0),
-                                 dict(timeout_s=True), dict(probe_s="1")])
+@pytest.mark.parametrize("bad", [dict(timeout_s=-1), dict(retry_s=float("nan")), dict(tolerance_rad=0),
+                                 dict(retry_s=0), dict(timeout_s=True), dict(retry_s="1")])
 def test_bad_settings_are_refused_with_their_name(bad):
     with pytest.raises(ConfigError, match=next(iter(bad))):
         FollowConfig(**bad)

@@ -116,9 +116,9 @@ def test_an_arm_that_does_not_follow_is_a_fault_as_a_missing_controller_is():
     """ik_node's refusal for a stopped controller (arm/follow.py) counts as "cannot execute"."""
     from harvest_view_planning.arm.follow import FollowWatch
     watch = FollowWatch(topic="/arm_controller/command")
-    watch.measured(np.zeros(6), 0.0)
+    watch.measured(np.zeros(6), 0.0, 0.0)
     watch.sent([np.full(6, 0.01)], 0.0)
-    reason = watch.measured(np.zeros(6), 1.0)
+    reason = watch.measured(np.zeros(6), 1.0, 1.0)
     w = AnswerWatch(timeout_s=1.0)
     w.answered(0, 0.0)  # executed
     w.answered(1, 0.1, "IK failed: swing")

@@ -33,8 +33,9 @@ trajectory published then would be lost while its IkStatus said it runs. A contr
 subscribes and executes nothing (stopped) is told from joint_states
 (:class:`~harvest_view_planning.arm.follow.FollowWatch`, config/ik.yaml's ``follow`` section):
 joint_states ``follow/timeout_s`` after a trajectory asked the arm to move that still show it
-where it stood mean every action is refused ("the arm does not follow the trajectories on ..."),
-but one every ``follow/probe_s``, sent to see whether it follows again; its first motion ends that.
+where it stood (and ``follow/timeout_s`` of wall time) mean every action is refused ("the arm
+does not follow the trajectories on ...") for ``follow/retry_s``; then actions are sent again to
+see whether it follows (refused again if it stands through them); its first motion ends that.
 """
 from __future__ import annotations
 
@@ -174,17 +175,21 @@ class IkNode:
         if measured is None:
             return MotionPlan(False, "no joint_states yet", np.zeros(6), False, code="no_joints")
         if self.pub_cmd.get_num_connections() == 0:
+            self.follow.controller_gone()
             # rospy delivers to connected subscribers only: a controller that subscribes later
             # (sim_node does once its scene is built) never sees what was published before
             return MotionPlan(False, f"{NO_CONTROLLER} {self.pub_cmd.resolved_name} (not up yet, or gone): "
                               "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
         joints, stamp_s, velocities, rest_v = measured
-        verdict = self.follow.measured(joints, stamp_s)
-        if verdict.startswith(NOT_FOLLOWING):
+        wall = time.monotonic()
+        verdict = self.follow.measured(joints, stamp_s, wall)
+        if verdict.startswith(NOT_FOLLOWING) and self.follow.retrying:
+            self._warn("not_following", verdict)  # again, after a retry: logged once, then counted
+        elif verdict.startswith(NOT_FOLLOWING):
             rospy.logerr("ik_node: %s", verdict)
         elif verdict:
             rospy.loginfo("ik_node: %s", verdict)
-        why = self.follow.refusal(now)
+        why = self.follow.refusal(wall)
         if why:
             return MotionPlan(False, why, np.zeros(6), False, code="not_following")
         if q.busy(now):
@@ -236,7 +241,7 @@ class IkNode:
                 traj.points = [JointTrajectoryPoint(positions=[float(v) for v in q],
                                                     time_from_start=rospy.Duration.from_sec(t)) for t, q in ahead]
                 self.pub_cmd.publish(traj)
-                self.follow.sent([q for _, q in ahead], sent.to_sec())
+                self.follow.sent([q for _, q in ahead], time.monotonic())
             elif plan.code == "queue_full":
                 self._warn(("queue_full", cmd.source),
                            f"ViewActions from {cmd.source or '?'} arrive faster than the arm runs them: {plan.reason}; "
