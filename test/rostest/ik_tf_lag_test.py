@@ -86,16 +86,8 @@ class IkTfLagTest(unittest.TestCase):
         self.controller.unregister()
         sent = len(self.trajectories)
 
-        def send(source):
-            self.arm(Q1, rospy.Time.now())
-            msg = ViewAction()
-            msg.header.stamp, msg.header.frame_id, msg.duration, msg.source = rospy.Time.now(), CAMERA_FRAME, 0.1, source
-            msg.twist.linear.z = 0.02
-            self.pub_action.publish(msg)
-            rospy.sleep(0.2)
-
         def refused():  # once ik_node has seen the connection close
-            send("alone")
+            self.send("alone", Q1, 0.2)
             return any(s.source == "alone" and not s.success for s in self.statuses)
         wait_until(refused, TIMEOUT, what="a refusal without a controller")
         verdict = next(s for s in self.statuses if s.source == "alone" and not s.success)
@@ -105,17 +97,19 @@ class IkTfLagTest(unittest.TestCase):
                                                  queue_size=None)
 
         def accepted():
-            send("back")
+            self.send("back", Q1, 0.2)
             return any(s.source == "back" and s.success for s in self.statuses)
         wait_until(accepted, TIMEOUT, what="an action accepted once a controller is back")
 
-    def send(self, source, q):
+    def send(self, source, q, wait_s=0.1):
+        """The arm at rest at ``q`` (joint_states), then an action 2 mm forward, then ``wait_s``
+        (0.2 s: no action queues behind another, the arm standing through both)."""
         self.arm(q, rospy.Time.now())
         msg = ViewAction()
         msg.header.stamp, msg.header.frame_id, msg.duration, msg.source = rospy.Time.now(), CAMERA_FRAME, 0.1, source
         msg.twist.linear.z = 0.02
         self.pub_action.publish(msg)
-        rospy.sleep(0.1)
+        rospy.sleep(wait_s)
 
     def test_c_an_arm_that_stands_through_its_trajectories_is_told_and_its_first_motion_ends_it(self):
         """This test's controller subscribes and never moves the arm (a stopped one): a second
