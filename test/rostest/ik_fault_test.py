@@ -135,8 +135,8 @@ class IkFaultTest(unittest.TestCase):
     def test_3_ik_node_respawned_and_served_the_next_episode(self):
         if self.breaks in ("controller", "stopped"):  # the same ik_node, which said why it could not move the arm
             self.assertEqual(pid_of("/ik_node"), self.killed_pid)
-            self.assertIn("lost the arm's controller in the episode", self.rows[0]["fault"])
-            why = "no controller subscribes to" if self.breaks == "controller" else "the arm does not follow the trajectories on"
+            why = ("lost the arm's controller in the episode: \"no controller subscribes to" if self.breaks == "controller"
+                   else "cannot move the arm: \"the arm does not follow the trajectories on")
             self.assertIn(f"{why} /relay/command", self.rows[0]["fault"])
             self.assertTrue(any(a.success and self.arrived[id(a)] > self.t_relay_wall for a in self.answers),
                             "no action executed once the controller was back")

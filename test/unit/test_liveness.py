@@ -124,4 +124,5 @@ def test_an_arm_that_does_not_follow_is_a_fault_as_a_missing_controller_is():
     w.answered(1, 0.1, "IK failed: swing")
     assert w.fault(0.1) is None
     w.answered(2, 0.2, reason)
-    assert "the arm does not follow the trajectories on /arm_controller/command" in w.fault(0.2)
+    assert w.fault(0.2).startswith('ik_node cannot move the arm: "the arm does not follow the trajectories on '
+                                   '/arm_controller/command')

@@ -24,7 +24,9 @@ the first to the latest lasting ``timeout_s`` of wall time is a fault (the contr
 or the trajectory topic is wrong); a shorter run is the start-up race of a controller that
 subscribes a moment late. A controller that keeps its subscription while it executes nothing (a
 stopped one) is told by ik_node's :class:`~harvest_view_planning.arm.follow.FollowWatch` from
-joint_states: its refusals then start :data:`NOT_FOLLOWING`, and count the same way.
+joint_states: its refusals then start :data:`NOT_FOLLOWING`, and count the same way (it finds
+that only after sending trajectories, so the first of them is a fault at once: "ik_node cannot
+move the arm: ...").
 """
 from __future__ import annotations
 
@@ -99,6 +101,8 @@ class AnswerWatch:
             return None
         if self._had_peer and self._peer_count == 0:
             return f"{self.peer} is gone: nothing publishes {self.topic} any more"
+        if self._lost.startswith(NOT_FOLLOWING):  # it executed actions: the arm never moved for them
+            return f"{self.peer} cannot move the arm: \"{self._lost}\""
         if self._lost:
             return f"{self.peer} lost the arm's controller in the episode: \"{self._lost}\""
         if self._unable is not None and self._unable[1] - self._unable[0] >= self.timeout_s:
