@@ -26,7 +26,8 @@ queue:                         # ViewActions run back to back in time, never fas
   history_s: 1.0               # how long past waypoints are kept to compare joint_states against
 follow:                        # a controller that subscribes and executes nothing (stopped): told from joint_states
   timeout_s: 1.0               # joint_states this long after a trajectory asked the arm to move (their clock, and wall time),
-                               # still where it stood: actions refused ('the arm does not follow the trajectories on ...'); 0 = never
+                               # still where it stood: actions refused ('the arm does not follow the trajectories on ...'); 0 = never;
+                               # must exceed queue start_lead_s + max_queue_s + max_lag_s (how late a motion sent may begin)
   tolerance_rad: 0.002         # a joint further than this from where the arm stood: it moved (and follows again)
   retry_s: 1.0                 # refused this long, then actions are sent again, the arm given timeout_s again to show it moves
 ik:

@@ -89,6 +89,13 @@ class IkNodeConfig:
             raise ConfigError(f"log_period_s must be > 0, got {self.log_period_s}")
         if not 0 <= self.await_clock_s <= 1.0:
             raise ConfigError(f"await_clock_s must be in [0, 1] s, got {self.await_clock_s}")
+        # A motion sent may begin up to start_lead_s + max_queue_s after it was sent, and run up
+        # to max_lag_s late: an arm that follows must get longer than that to show it moves.
+        late = self.queue.start_lead_s + self.queue.max_queue_s + self.queue.max_lag_s
+        if 0 < self.follow.timeout_s <= late:
+            raise ConfigError(f"follow/timeout_s ({self.follow.timeout_s} s) must exceed queue/start_lead_s + "
+                              f"max_queue_s + max_lag_s ({late:.2f} s), how late a following arm may start a "
+                              "motion sent to it (or be 0: not watched)")
 
     @classmethod
     def from_params(cls, params: dict) -> "IkNodeConfig":
