@@ -268,19 +268,29 @@ class IkNodeTest(unittest.TestCase):
     def test_9_a_constant_forward_stream_for_10s_stays_within_the_limits(self):
         # Once 0.16 m/s with joints at 2.8 rad/s near a singularity. Forward then back, so the
         # arm ends near where it began; IK may refuse near a singularity, never speed up.
+        # 'back' runs whatever 'fwd' found, so that the arm returns for test_9_b (in CI a failed
+        # 'fwd' once left it at the singularity, where 9_b's first action was refused as a swing).
+        failures = []
         for source, sign in (("fwd", 1.0), ("back", -1.0)):
             self.source = source
             statuses, moving = self.burst(source, [0, 0, sign * 0.3, 0, 0, 0], 100, rate_hz=10)
-            self.assert_within_limits(moving, expect_linear=0.9 * LIMITS.max_linear_speed_mps)
-            self.assertEqual(len(statuses), 100)
-            # A 10 Hz stream of 0.1 s actions keeps the queue short: an action is dropped only
-            # behind actions whose path ran longer than 0.1 s (stretched to the joint limits near
-            # the singularity; once 0.217 s queued in 'back'), never while the arm keeps pace.
-            ordered = sorted(statuses, key=lambda s: s.step)
-            for k, s in enumerate(ordered):
-                if s.reason.startswith("motion queue full"):
-                    stretched = [p for p in ordered[:k] if p.success and p.trajectory_duration_s > 0.1 + 1e-6]
-                    self.assertTrue(stretched, f"step {s.step} dropped ({s.reason}) behind actions of 0.1 s")
+            try:
+                self.check_stream(statuses, moving)
+            except AssertionError as err:
+                failures.append(f"{source}: {err}")
+        self.assertEqual(failures, [])
+
+    def check_stream(self, statuses, moving):
+        self.assert_within_limits(moving, expect_linear=0.9 * LIMITS.max_linear_speed_mps)
+        self.assertEqual(len(statuses), 100)
+        # A 10 Hz stream of 0.1 s actions keeps the queue short: an action is dropped only
+        # behind actions whose path ran longer than 0.1 s (stretched to the joint limits near
+        # the singularity; once 0.217 s queued in 'back'), never while the arm keeps pace.
+        ordered = sorted(statuses, key=lambda s: s.step)
+        for k, s in enumerate(ordered):
+            if s.reason.startswith("motion queue full"):
+                stretched = [p for p in ordered[:k] if p.success and p.trajectory_duration_s > 0.1 + 1e-6]
+                self.assertTrue(stretched, f"step {s.step} dropped ({s.reason}) behind actions of 0.1 s")
 
     def test_9_b_the_arm_stopped_under_the_queue_does_not_catch_up(self):
         # Someone stops the arm (an empty trajectory to the controller) while actions are queued:
