@@ -30,6 +30,8 @@ follow:                        # a controller that subscribes and executes nothi
                                # must exceed queue start_lead_s + max_queue_s + max_lag_s (how late a motion sent may begin)
   tolerance_rad: 0.002         # a joint further than this from where the arm stood: it moved (and follows again)
   retry_s: 1.0                 # refused this long, then actions are sent again, the arm given timeout_s again to show it moves
+  joint_states_timeout_s: 0.5  # no usable joint_states received for this long (this node's clock, and wall time): every action
+                               # refused ('no joint_states arrive on ...': a motion from the last ones could jerk an arm moved since); 0 = never
 ik:
   max_iterations: 500
   restarts: 12

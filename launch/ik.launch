@@ -18,8 +18,10 @@
   ur_robot_driver without External Control, a protective stop) is told from joint_states: 1 s
   after a trajectory asked the arm to move (follow/timeout_s in config/ik.yaml) it still stands,
   and every action is refused ("the arm does not follow the trajectories on ...") for a second
-  (follow/retry_s), then sent again to see whether it follows. planner_node and demo_node end
-  such an episode as a fault too (their ik_timeout parameter).
+  (follow/retry_s), then sent again to see whether it follows. So is every action once no usable
+  joint_states has arrived for 0.5 s (follow/joint_states_timeout_s: "no joint_states arrive on
+  ..."): a motion planned from the last ones would start where the arm was then. planner_node and
+  demo_node end such an episode as a fault too (their ik_timeout parameter).
 -->
 <launch>
   <arg name="config" default="$(find harvest_view_planning)/config/ik.yaml" doc="ik_node parameter file (limits, IK solver)"/>

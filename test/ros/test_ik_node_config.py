@@ -30,7 +30,7 @@ def test_the_follow_watch_reads_its_section_and_must_outwait_a_motion_sent_late(
     from harvest_view_planning import PACKAGE_ROOT
     shipped = yaml.safe_load((PACKAGE_ROOT / "config" / "ik.yaml").read_text())
     cfg = IkNodeConfig.from_params(shipped)
-    assert (cfg.follow.timeout_s, cfg.follow.retry_s) == (1.0, 1.0)
+    assert (cfg.follow.timeout_s, cfg.follow.retry_s, cfg.follow.joint_states_timeout_s) == (1.0, 1.0, 0.5)
     assert IkNodeConfig.from_params({"follow": {"timeout_s": 0}}).follow.timeout_s == 0
     with pytest.raises(ConfigError, match=r"follow/timeout_s \(0.4 s\) must exceed .* \(0.45 s\)"):
         IkNodeConfig.from_params({"follow": {"timeout_s": 0.4}})

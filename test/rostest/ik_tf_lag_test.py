@@ -102,9 +102,10 @@ class IkTfLagTest(unittest.TestCase):
         wait_until(accepted, TIMEOUT, what="an action accepted once a controller is back")
 
     def send(self, source, q, wait_s=0.1):
-        """The arm at rest at ``q`` (joint_states), then an action 2 mm forward, then ``wait_s``
-        (0.2 s: no action queues behind another, the arm standing through both)."""
-        self.arm(q, rospy.Time.now())
+        """The arm at rest at ``q`` (joint_states; none when ``q`` is None), then an action 2 mm
+        forward, then ``wait_s`` (0.2 s: no action queues behind another, the arm standing through both)."""
+        if q is not None:
+            self.arm(q, rospy.Time.now())
         msg = ViewAction()
         msg.header.stamp, msg.header.frame_id, msg.duration, msg.source = rospy.Time.now(), CAMERA_FRAME, 0.1, source
         msg.twist.linear.z = 0.02
@@ -131,6 +132,34 @@ class IkTfLagTest(unittest.TestCase):
             self.send("moved", Q1 + 0.01)
             return any(s.source == "moved" and s.success for s in self.statuses)
         wait_until(executed, TIMEOUT, what="an action executed once the arm moved")
+
+    def test_d_joint_states_that_stop_refuse_every_action_until_they_come_again(self):
+        """The arm's joint_states stop (a driver cut off): after follow/joint_states_timeout_s
+        (0.5 s) ik_node refuses every action and sends nothing, for a trajectory planned from
+        the last ones would start where the arm was then; the next joint_states ends it."""
+        why = "no joint_states arrive on /joint_states"
+        self.send("last", Q1 + 0.02)  # the last joint_states (the arm moved: no 'does not follow' evidence)
+
+        def refused():
+            self.send("silent", None)
+            return any(s.source == "silent" and s.reason.startswith(why) for s in self.statuses)
+        wait_until(refused, TIMEOUT, what="a refusal once joint_states stopped")
+        sent, answered = len(self.trajectories), len([s for s in self.statuses if s.source == "silent"])
+        self.send("silent", None)
+        wait_until(lambda: len([s for s in self.statuses if s.source == "silent"]) > answered, TIMEOUT,
+                   what="the next action's IkStatus")
+        last = [s for s in self.statuses if s.source == "silent"][-1]
+        self.assertTrue(last.reason.startswith(why), last.reason)
+        self.assertEqual(len(self.trajectories), sent)
+        lines = [m for n, m in self.log if n == "/ik_node" and why in m and "refused" not in m]
+        self.assertEqual(len(lines), 1, lines)  # the error line, once (then the rate-limited refusal line)
+
+        def executed():  # the arm (moved again) measured: after 'waiting for the arm to settle' for what was sent
+            self.send("back", Q1 + 0.03)
+            return any(s.source == "back" and s.success for s in self.statuses)
+        wait_until(executed, TIMEOUT, what="an action executed once joint_states came again")
+        wait_until(lambda: any(n == "/ik_node" and "joint_states arrive again" in m for n, m in self.log), TIMEOUT,
+                   what="ik_node's line that joint_states arrive again")
 
 
 if __name__ == "__main__":

@@ -3,8 +3,8 @@ that keeps its subscription and executes nothing is told from joint_states."""
 import numpy as np
 import pytest
 
-from harvest_view_planning.arm.follow import FollowConfig, FollowWatch
-from harvest_view_planning.common.liveness import NOT_FOLLOWING
+from harvest_view_planning.arm.follow import FollowConfig, FollowWatch, JointStatesWatch
+from harvest_view_planning.common.liveness import NO_JOINT_STATES, NOT_FOLLOWING
 from harvest_view_planning.errors import ConfigError
 
 Q0 = np.array([0.0, -1.5, 1.5, -1.5, -1.5, 0.0])
@@ -99,7 +99,38 @@ def test_forget_starts_again_and_timeout_zero_never_refuses():
 
 
 @pytest.mark.parametrize("bad", [dict(timeout_s=-1), dict(retry_s=float("nan")), dict(tolerance_rad=0),
-                                 dict(retry_s=0), dict(timeout_s=True), dict(retry_s="1")])
+                                 dict(retry_s=0), dict(timeout_s=True), dict(retry_s="1"),
+                                 dict(joint_states_timeout_s=-0.5)])
 def test_bad_settings_are_refused_with_their_name(bad):
     with pytest.raises(ConfigError, match=next(iter(bad))):
         FollowConfig(**bad)
+
+
+def test_joint_states_that_stop_for_the_timeout_on_both_clocks_refuse_actions_until_the_next():
+    """No joint_states for joint_states_timeout_s by the node's clock and by wall time: where
+    the arm is is unknown, every action is refused; the next joint_states ends it (said once)."""
+    w = JointStatesWatch(0.5, "/joint_states")
+    assert w.refusal(100.0, 100.0) == ""  # none yet: ik_node's own "no joint_states yet"
+    assert w.received(10.0, 50.0) == ""
+    assert w.refusal(10.49, 50.49) == ""
+    why = w.refusal(10.5, 50.6)
+    assert why.startswith(f"{NO_JOINT_STATES} /joint_states: the last came 0.60 s ago")
+    assert "joint_states_timeout_s 0.5 s" in why and w.silent
+    assert w.refusal(20.0, 60.0).startswith(NO_JOINT_STATES)
+    assert w.received(20.1, 60.1) == "joint_states arrive again on /joint_states: actions are executed again"
+    assert w.received(20.12, 60.12) == ""  # said once
+    assert w.refusal(20.2, 60.2) == "" and not w.silent
+
+
+def test_a_paused_clock_or_a_quick_wall_is_not_silence_and_timeout_zero_never_refuses():
+    """A simulator paused (its clock stopped with its joint_states: nothing moves) is no silence,
+    nor a node clock that ran on at real_time_factor 0 in a tenth of a wall second."""
+    w = JointStatesWatch(0.5)
+    w.received(10.0, 50.0)
+    assert w.refusal(10.0, 59.0) == ""  # paused clock
+    assert w.refusal(15.0, 50.1) == ""  # fast clock
+    w.forget()  # a clock that went back: the old arrivals are another clock's
+    assert w.refusal(1.0, 60.0) == ""
+    off = JointStatesWatch(0)
+    off.received(0.0, 0.0)
+    assert off.refusal(100.0, 100.0) == ""

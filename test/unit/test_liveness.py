@@ -126,3 +126,23 @@ def test_an_arm_that_does_not_follow_is_a_fault_as_a_missing_controller_is():
     w.answered(2, 0.2, reason)
     assert w.fault(0.2).startswith('ik_node cannot move the arm: "the arm does not follow the trajectories on '
                                    '/arm_controller/command')
+
+
+def test_joint_states_that_stopped_are_a_fault_as_a_stopped_arm_is():
+    """ik_node's refusal when no joint_states arrive (arm/follow.py JointStatesWatch) counts as
+    "cannot execute": at once after an executed action, and as a run before one."""
+    from harvest_view_planning.arm.follow import JointStatesWatch
+    js = JointStatesWatch(0.5, "/joint_states")
+    js.received(10.0, 10.0)
+    reason = js.refusal(10.6, 10.6)
+    after = AnswerWatch(timeout_s=1.0)
+    after.answered(0, 0.0)  # executed
+    after.answered(1, 0.1, reason)
+    assert after.fault(0.1) == f'ik_node cannot move the arm: "{reason}"'
+    before = AnswerWatch(timeout_s=1.0)
+    before.answered(0, 0.0, reason)
+    before.answered(1, 0.5, reason)
+    assert before.fault(0.5) is None
+    before.answered(2, 1.0, reason)
+    assert before.fault(1.0).startswith("ik_node cannot move the arm: its answers for 1.0 s of wall time all said "
+                                        '"no joint_states arrive on /joint_states')

@@ -25,8 +25,18 @@ planner whose episode had just begun). Standing through them, it is refused agai
 joint_states showing the arm moved ends it all.
 
 Trajectories that ask for no motion (a planner holding still, a zero twist) ask nothing: an arm
-that stands for them follows. Not seen: a driver that stops publishing joint_states too (its host
-cut off from the network): nothing new is measured, so nothing is found standing.
+that stands for them follows.
+
+A driver that stops publishing joint_states too (its host cut off from the network, its state
+broadcaster dead, joint_states that all hold NaN) leaves nothing new to measure, so nothing is
+found standing; and a motion from rest planned from the last joint_states would start where the
+arm was then: an arm moved since (by hand, by another node) would be brought back there in the
+trajectory's first tens of milliseconds, far faster than the limits. :class:`JointStatesWatch`
+refuses every action once no usable joint_states has arrived for ``joint_states_timeout_s`` by
+the receiver's clock and by wall time (both: a paused simulator stops its clock and its
+joint_states together, and nothing moves), with a reason starting :data:`NO_JOINT_STATES`, which
+the planners' watch reads as an executor that can execute nothing; the next joint_states ends
+it.
 """
 from __future__ import annotations
 
@@ -34,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..common.liveness import NOT_FOLLOWING
+from ..common.liveness import NO_JOINT_STATES, NOT_FOLLOWING
 from ..errors import ConfigError
 
 
@@ -45,9 +55,10 @@ class FollowConfig:
     timeout_s: float = 1.0  # joint_states this long after a trajectory asked the arm to move, still where it stood; 0 = never
     tolerance_rad: float = 0.002  # a joint further than this from where the arm stood: it moved
     retry_s: float = 1.0  # found not following, actions are refused this long, then sent again to see if it does
+    joint_states_timeout_s: float = 0.5  # no usable joint_states for this long (node clock and wall): actions refused; 0 = never
 
     def __post_init__(self):
-        for name in ("timeout_s", "tolerance_rad", "retry_s"):
+        for name in ("timeout_s", "tolerance_rad", "retry_s", "joint_states_timeout_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0 and np.isfinite(v)):
                 raise ConfigError(f"follow.{name} must be a number >= 0, got {v!r}")
@@ -129,3 +140,42 @@ class FollowWatch:
         while the subscription closed may have been lost, and is no evidence against the next
         controller."""
         self._asked = None
+
+
+class JointStatesWatch:
+    """Whether joint_states still arrive (see the module's docstring).
+
+    Call :meth:`received` for each usable joint_states (finite, every arm joint, not from another
+    clock) with the receiver's clock and a monotonic wall clock, and :meth:`refusal` before each
+    action. Times of arrival, not stamps: a driver's clock may be skewed from this node's."""
+
+    def __init__(self, timeout_s: float = 0.5, topic: str = "joint_states"):
+        self.timeout_s = float(timeout_s)
+        self.topic = topic
+        self.forget()
+
+    def forget(self) -> None:
+        """Start again (the caller's clock went back: its times are another clock's)."""
+        self._last: tuple[float, float] | None = None  # (node clock, wall) of the newest arrival
+        self.silent = False  # refusing since the last arrival
+
+    def received(self, clock_s: float, wall_s: float) -> str:
+        """A usable joint_states arrived; returns a line to log when that ends a silence ('' otherwise)."""
+        self._last = (clock_s, wall_s)
+        if self.silent:
+            self.silent = False
+            return f"joint_states arrive again on {self.topic}: actions are executed again"
+        return ""
+
+    def refusal(self, clock_s: float, wall_s: float) -> str:
+        """Why no action may be planned now from the last joint_states ('' when it may, or before
+        the first: ik_node refuses that as "no joint_states yet")."""
+        if self.timeout_s == 0 or self._last is None:
+            return ""
+        clock_age, wall_age = clock_s - self._last[0], wall_s - self._last[1]
+        if clock_age < self.timeout_s or wall_age < self.timeout_s:
+            return ""
+        self.silent = True
+        return (f"{NO_JOINT_STATES} {self.topic}: the last came {wall_age:.2f} s ago (follow/joint_states_timeout_s "
+                f"{self.timeout_s:g} s); where the arm is now is unknown, and a trajectory planned from the last "
+                "ones could jerk an arm that moved since (a driver stopped or cut off, joint_states all NaN?)")

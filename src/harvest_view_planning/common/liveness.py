@@ -27,6 +27,8 @@ stopped one) is told by ik_node's :class:`~harvest_view_planning.arm.follow.Foll
 joint_states: its refusals then start :data:`NOT_FOLLOWING`, and count the same way (it finds
 that only after sending trajectories, so the first of them is a fault at once: "ik_node cannot
 move the arm: ...").
+Nor can it once the arm's joint_states stop (:class:`~harvest_view_planning.arm.follow.JointStatesWatch`):
+its refusals then start :data:`NO_JOINT_STATES` and count the same way.
 """
 from __future__ import annotations
 
@@ -36,11 +38,13 @@ from ..errors import ConfigError
 NO_CONTROLLER = "no controller subscribes to"
 #: ... and when the arm stood still through trajectories that asked it to move (arm/follow.py).
 NOT_FOLLOWING = "the arm does not follow the trajectories on"
+#: ... and when no joint_states has arrived for a while: where the arm is is unknown (arm/follow.py).
+NO_JOINT_STATES = "no joint_states arrive on"
 
 
 def cannot_execute(reason: str) -> bool:
     """An executor's refusal that says it can execute nothing now (not that this command was bad)."""
-    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING))
+    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES))
 
 
 class AnswerWatch:
@@ -101,10 +105,10 @@ class AnswerWatch:
             return None
         if self._had_peer and self._peer_count == 0:
             return f"{self.peer} is gone: nothing publishes {self.topic} any more"
-        if self._lost.startswith(NOT_FOLLOWING):  # it executed actions: the arm never moved for them
-            return f"{self.peer} cannot move the arm: \"{self._lost}\""
-        if self._lost:
+        if self._lost.startswith(NO_CONTROLLER):
             return f"{self.peer} lost the arm's controller in the episode: \"{self._lost}\""
+        if self._lost:  # the arm never moved for the actions it executed, or its joint_states stopped
+            return f"{self.peer} cannot move the arm: \"{self._lost}\""
         if self._unable is not None and self._unable[1] - self._unable[0] >= self.timeout_s:
             first, latest, reason = self._unable
             return (f"{self.peer} cannot move the arm: its answers for {latest - first:.1f} s of wall time "

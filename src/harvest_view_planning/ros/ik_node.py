@@ -36,6 +36,9 @@ joint_states ``follow/timeout_s`` after a trajectory asked the arm to move that 
 where it stood (and ``follow/timeout_s`` of wall time) mean every action is refused ("the arm
 does not follow the trajectories on ...") for ``follow/retry_s``; then actions are sent again to
 see whether it follows (refused again if it stands through them); its first motion ends that.
+No usable joint_states for ``follow/joint_states_timeout_s`` (this node's clock and wall time)
+refuses every action too ("no joint_states arrive on ..."): a motion planned from the last ones
+would start where the arm was then; the next joint_states ends it.
 """
 from __future__ import annotations
 
@@ -56,7 +59,7 @@ from ..errors import HvpError
 from ..arm.kinematics import IkConfig
 from ..common.lograte import ReasonLog
 from ..common.liveness import NO_CONTROLLER, NOT_FOLLOWING
-from ..arm.follow import FollowConfig, FollowWatch
+from ..arm.follow import FollowConfig, FollowWatch, JointStatesWatch
 from ..arm.motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
 from ..arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
@@ -129,6 +132,7 @@ class IkNode:
         self._measured: tuple[np.ndarray, float, np.ndarray | None, np.ndarray | None] | None = None
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
         self.follow = FollowWatch(config.follow, self.pub_cmd.resolved_name)
+        self.joint_watch = JointStatesWatch(config.follow.joint_states_timeout_s, rospy.resolve_name("joint_states"))
         # One IkStatus per action, bursts included: room for a second of them at 1 kHz.
         self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=1000)
         self.sub_js = rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
@@ -162,6 +166,9 @@ class IkNode:
         if velocities is None and previous is not None and stamp > previous[1]:
             rest_v = (joints - previous[0]) / (stamp - previous[1])
         self._measured = (joints, stamp, velocities, rest_v)
+        line = self.joint_watch.received(now, time.monotonic())
+        if line:
+            rospy.loginfo("ik_node: %s", line)
 
     @property
     def _joints(self) -> np.ndarray | None:
@@ -189,6 +196,13 @@ class IkNode:
                               "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
         joints, stamp_s, velocities, rest_v = measured
         wall = time.monotonic()
+        # joint_states that stopped coming: where the arm is now is unknown (arm/follow.py)
+        was_silent = self.joint_watch.silent
+        why = self.joint_watch.refusal(now, wall)
+        if why:
+            if not was_silent:
+                rospy.logerr("ik_node: %s", why)
+            return MotionPlan(False, why, np.zeros(6), False, code="no_joint_states")
         verdict = self.follow.measured(joints, stamp_s, wall)
         if verdict.startswith(NOT_FOLLOWING) and self.follow.retrying:
             self._warn("not_following", verdict)  # again, after a retry: logged once, then counted
@@ -233,6 +247,7 @@ class IkNode:
             if jumped:
                 self._measured = None  # stamped on the old clock
                 self.follow.forget()
+                self.joint_watch.forget()
                 self.log = ReasonLog(self.config.log_period_s)  # its report times are the old clock's too
                 self._warn("clock", jumped)
             plan = self._plan(cmd, now)
