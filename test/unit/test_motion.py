@@ -253,6 +253,18 @@ def test_camera_speed_holds_whatever_the_rate(executor, rate_hz, twist, n):
     assert rotation_angle(got[:3, :3].T @ expected[:3, :3]) < 1e-6
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_stream_past_the_wrist_singularity_keeps_the_camera_within_its_limit_at_every_instant(executor, sign):
+    """The ik_node rostest's 10 s stream (10 Hz, 0.3 m/s forward, clamped to 0.1; then back)
+    drives the wrist to its singularity, where the joints run at their speed fraction: a
+    follower stepped at 1 ms (a controller interpolates that finely) must never see the camera
+    faster than the limit. Timing the pieces by their mean speeds alone let it run 2.3 % over."""
+    joints, _, accepted, _ = run_stream(executor, 10, [0.0, 0.0, sign * 0.3, 0.0, 0.0, 0.0], 100)
+    v, w, qd = camera_speeds(executor, joints, 0.001, every=1)
+    assert len(accepted) > 10 and np.max(qd) > 0.8 * JOINT.max()  # it did reach the singular region
+    assert v <= LIN * 1.001 and w <= ANG * 1.001, (v, w)
+
+
 @pytest.mark.parametrize("frame, twist", [
     (CAMERA_FRAME, [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), (CAMERA_FRAME, [0.6, -0.8, 0.0, 0.0, 0.0, 0.0]),
     (CAMERA_FRAME, [0.0, 0.0, 0.0, 0.0, 3.0, 0.0]), ("tool0", [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]),

@@ -220,15 +220,24 @@ class MotionExecutor:
     def segment_time(self, q0: np.ndarray, q1: np.ndarray, samples: int = 4) -> float:
         """Shortest time in which moving joint-linearly from ``q0`` to ``q1`` keeps every joint
         within ``joint_speed_fraction`` of its velocity limit and the camera within the speed
-        limits (checked on ``samples`` equal pieces of the path: FK is not linear in the joints)."""
+        limits at every instant, not only on average.
+
+        FK is not linear in the joints, so the camera's speed varies along the piece: the path is
+        cut into ``samples`` equal pieces, each piece's mean speed measured, and the peak taken as
+        the fastest piece's plus the largest change from one piece to the next (the mean of a
+        piece is its speed halfway; the change bounds how much faster its ends can be). The
+        fastest piece alone bounded the average only: near the wrist singularity a 10 Hz stream
+        at the limit ran 2.5 % over it between samples (a follower stepped at 0.5 ms), the
+        ik_node rostest's 10 s stream 2.2 % over between two joint_states."""
         lim = self.limits
         t = float(np.max(np.abs(q1 - q0) / (self.velocity_limits * lim.joint_speed_fraction)))
         poses = [self.kin.fk(q0 + (q1 - q0) * (k / samples)) for k in range(samples + 1)]
-        for a, b in zip(poses[:-1], poses[1:]):
-            dist = float(np.linalg.norm(b[:3, 3] - a[:3, 3]))
-            angle = rotation_angle(a[:3, :3].T @ b[:3, :3])
-            t = max(t, samples * dist / lim.max_linear_speed_mps, samples * angle / lim.max_angular_speed_rad_s)
-        return t
+        pairs = list(zip(poses[:-1], poses[1:]))
+        lin = samples * np.array([np.linalg.norm(b[:3, 3] - a[:3, 3]) for a, b in pairs])  # mean speeds x the time
+        ang = samples * np.array([rotation_angle(a[:3, :3].T @ b[:3, :3]) for a, b in pairs])
+        peak_lin = float(lin.max() + (np.abs(np.diff(lin)).max() if samples > 1 else 0.0))
+        peak_ang = float(ang.max() + (np.abs(np.diff(ang)).max() if samples > 1 else 0.0))
+        return max(t, peak_lin / lim.max_linear_speed_mps, peak_ang / lim.max_angular_speed_rad_s)
 
     def plan_path(self, cmd: ViewCommand, joints: np.ndarray, camera_pose: np.ndarray | None = None,
                   now_s: float | None = None, waypoints: int = 4) -> MotionPlan:
