@@ -44,6 +44,7 @@
   <arg name="end_on_ideal" default="false" doc="end each episode at the first ideal view (judges only 'reached'); default: run on until the planner stops or max_steps, judging both 'reached' and 'stopped at ideal' (rvp always ends at the first ideal view)"/>
   <arg name="ik_timeout" default="1.0" doc="wall seconds a command may wait for ik_node's IkStatus before planner_node and demo_node end the episode as a fault; 0 = do not watch"/>
   <arg name="command_topic" default="arm_controller/command" doc="where ik_node sends its joint trajectories (sim_node's controller listens on arm_controller/command; another topic needs something that forwards them, else ik_node refuses every action and the episode ends as a fault)"/>
+  <arg name="joint_states_topic" default="joint_states" doc="where ik_node reads the arm's joint states (sim_node publishes joint_states; another topic needs something that forwards them, else ik_node refuses every action and the episode ends as a fault)"/>
   <arg name="end_when_done" default="true" doc="end the whole launch when demo_node has written its results (false: the graph, demo_node included, stays up until Ctrl-C, e.g. for a rostest)"/>
 
   <include file="$(find harvest_view_planning)/launch/sim.launch">
@@ -55,6 +56,7 @@
   </include>
   <include file="$(find harvest_view_planning)/launch/ik.launch">
     <arg name="command_topic" value="$(arg command_topic)"/>
+    <arg name="joint_states_topic" value="$(arg joint_states_topic)"/>
   </include>
   <include file="$(find harvest_view_planning)/launch/planner.launch">
     <arg name="planner" value="$(arg planner)"/>

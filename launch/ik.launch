@@ -28,6 +28,7 @@
   <arg name="max_linear_speed" default="0.10" doc="camera speed limit, m/s"/>
   <arg name="max_angular_speed" default="0.5" doc="camera angular speed limit, rad/s"/>
   <arg name="command_topic" default="arm_controller/command" doc="where joint trajectories go"/>
+  <arg name="joint_states_topic" default="joint_states" doc="where the arm's joint states come from (ur_robot_driver and sim_node: joint_states); none usable for follow/joint_states_timeout_s (0.5 s) and every action is refused"/>
   <arg name="use_sim_time" default="keep" doc="true: every node follows /clock (a simulator, or a bag played with rosbag play --clock: replay.launch sets it); false: wall time (a real arm); keep: leave /use_sim_time as it is (sim.launch sets it true, so demo.launch keeps it)"/>
 
   <param if="$(eval arg('use_sim_time') != 'keep')" name="/use_sim_time" type="bool" value="$(arg use_sim_time)"/>
@@ -37,5 +38,6 @@
     <param name="limits/max_linear_speed_mps" value="$(arg max_linear_speed)"/>
     <param name="limits/max_angular_speed_rad_s" value="$(arg max_angular_speed)"/>
     <remap from="arm_controller/command" to="$(arg command_topic)"/>
+    <remap from="joint_states" to="$(arg joint_states_topic)"/>
   </node>
 </launch>

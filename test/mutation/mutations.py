@@ -312,7 +312,8 @@ MUTATIONS = [
              (("src/harvest_view_planning/common/liveness.py",
                "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES))",
                "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING))"),),
-             ("test/unit/test_liveness.py::test_joint_states_that_stopped_are_a_fault_as_a_stopped_arm_is",)),
+             ("test/unit/test_liveness.py::test_joint_states_that_stopped_are_a_fault_as_a_stopped_arm_is",
+              "test/rostest/test_rostests.py::test_rostest[ik_joint_states_silent]")),
     Mutation("camera_speed_mean_only", "ik_node times each piece of its path by the pieces' mean camera speeds: between "
              "samples, near the wrist singularity, the camera runs 2 % over its limit",
              ((MOTION, "        peak_lin = float(lin.max() + (np.abs(np.diff(lin)).max() if samples > 1 else 0.0))\n",

@@ -13,7 +13,12 @@ the relay is back for the second episode.
 ``~break: stopped`` (ik_controller_stopped_demo.test): the relay keeps its subscription and
 forwards nothing, as a stopped controller that stays subscribed (ur_robot_driver without External
 Control): ik_node must tell it from joint_states ("the arm does not follow the trajectories on
-...") and the episode end as a fault; the relay forwards again for the second episode."""
+...") and the episode end as a fault; the relay forwards again for the second episode.
+
+``~break: silent`` (ik_joint_states_silent.test): ik_node reads the arm's joint states from
+``relay/joint_states``, which this node forwards from sim_node's ``joint_states`` and stops
+forwarding mid-episode (a driver cut off): ik_node must refuse every action ("no joint_states
+arrive on ...") and the episode end as a fault; the relay forwards again for the second episode."""
 import os
 import signal
 import time
@@ -25,6 +30,7 @@ import rosgraph
 import rospy
 import rostest
 from rosgraph_msgs.msg import Log
+from sensor_msgs.msg import JointState
 
 from harvest_view_planning.experiments.evaluate import read_results
 from trajectory_msgs.msg import JointTrajectory
@@ -60,21 +66,24 @@ class IkFaultTest(unittest.TestCase):
         if cls.breaks in ("controller", "stopped"):
             cls.to_sim = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
             cls._relay()
+        elif cls.breaks == "silent":
+            cls.to_ik = rospy.Publisher("relay/joint_states", JointState, queue_size=10)
+            rospy.Subscriber("joint_states", JointState, cls._forward_joints, queue_size=10)
         started = time.time()
         # A few commands into the first episode, ik_node having answered them, break it for real.
         until(lambda: any(a.step >= 3 for a in cls.actions) and cls.answers, 200.0, "the first episode's commands")
         cls.killed_pid = pid_of("/ik_node")
         if cls.breaks == "controller":
             cls.relay.unregister()
-        elif cls.breaks == "stopped":
-            cls.forwarding = False  # subscribed, and executing nothing
+        elif cls.breaks in ("stopped", "silent"):
+            cls.forwarding = False  # subscribed, and executing (or publishing) nothing
         else:
             os.kill(cls.killed_pid, signal.SIGKILL)
         cls.t_kill, cls.t_kill_wall = rospy.Time.now(), time.monotonic()
         if cls.detector == "planner":
             until(lambda: cls._fault(), 60.0, "planner_node's fault state")
         cls.t_relay_wall = None
-        if cls.breaks in ("controller", "stopped"):
+        if cls.breaks in ("controller", "stopped", "silent"):
             if cls.detector == "demo":
                 until(lambda: any("the episode ends as a fault" in m for n, m in cls.log if n == "/demo_node"), 60.0,
                       "demo_node's fault line")
@@ -96,6 +105,11 @@ class IkFaultTest(unittest.TestCase):
     def _forward(cls, msg):
         if cls.forwarding:
             cls.to_sim.publish(msg)
+
+    @classmethod
+    def _forward_joints(cls, msg):
+        if cls.forwarding:
+            cls.to_ik.publish(msg)
 
     @classmethod
     def _arrive(cls, into, msg):
@@ -133,11 +147,12 @@ class IkFaultTest(unittest.TestCase):
         self.assertEqual(len(own), 1 if self.detector == "demo" else 0, own)
 
     def test_3_ik_node_respawned_and_served_the_next_episode(self):
-        if self.breaks in ("controller", "stopped"):  # the same ik_node, which said why it could not move the arm
+        if self.breaks in ("controller", "stopped", "silent"):  # the same ik_node, which said why it could not move the arm
             self.assertEqual(pid_of("/ik_node"), self.killed_pid)
-            why = ("lost the arm's controller in the episode: \"no controller subscribes to" if self.breaks == "controller"
-                   else "cannot move the arm: \"the arm does not follow the trajectories on")
-            self.assertIn(f"{why} /relay/command", self.rows[0]["fault"])
+            why = {"controller": "lost the arm's controller in the episode: \"no controller subscribes to /relay/command",
+                   "stopped": "cannot move the arm: \"the arm does not follow the trajectories on /relay/command",
+                   "silent": "cannot move the arm: \"no joint_states arrive on /relay/joint_states"}[self.breaks]
+            self.assertIn(why, self.rows[0]["fault"])
             self.assertTrue(any(a.success and self.arrived[id(a)] > self.t_relay_wall for a in self.answers),
                             "no action executed once the controller was back")
         else:
