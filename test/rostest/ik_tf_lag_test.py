@@ -134,28 +134,43 @@ class IkTfLagTest(unittest.TestCase):
         wait_until(executed, TIMEOUT, what="an action executed once the arm moved")
 
     def test_d_joint_states_that_stop_refuse_every_action_until_they_come_again(self):
-        """The arm's joint_states stop (a driver cut off): after follow/joint_states_timeout_s
-        (0.5 s) ik_node refuses every action and sends nothing, for a trajectory planned from
-        the last ones would start where the arm was then; the next joint_states ends it."""
+        """The arm's joint_states stop (a driver cut off) with the arm at rest after the last
+        motion sent, so that a motion from rest may start from them: an action 0.6 s later
+        (past follow/joint_states_timeout_s, 0.5 s) is refused and nothing sent, for where the
+        arm is now is unknown (without the watch it was planned from them and sent); the next
+        joint_states ends it."""
         why = "no joint_states arrive on /joint_states"
-        self.send("last", Q1 + 0.02)  # the last joint_states (the arm moved: no 'does not follow' evidence)
+        q = Q1 + 0.02  # the arm moved: no 'does not follow' evidence from before
 
-        def refused():
-            self.send("silent", None)
-            return any(s.source == "silent" and s.reason.startswith(why) for s in self.statuses)
-        wait_until(refused, TIMEOUT, what="a refusal once joint_states stopped")
-        sent, answered = len(self.trajectories), len([s for s in self.statuses if s.source == "silent"])
+        def accepted():
+            self.send("last", q)
+            return any(s.source == "last" and s.success for s in self.statuses)
+        wait_until(accepted, TIMEOUT, what="an action executed")
+        # The arm at rest at q until well after the last motion's end (lead 0.05 s + 0.1 s, and
+        # any queued), so that the last joint_states are ones a motion from rest may start from.
+        def settled():
+            self.arm(q, rospy.Time.now())
+            rospy.sleep(0.02)
+            last = max(s.header.stamp for s in self.statuses if s.source == "last")
+            return rospy.Time.now() > last + rospy.Duration(0.5)
+        wait_until(settled, TIMEOUT, what="the arm at rest after its last motion")
+        last_js = rospy.Time.now()
+        self.arm(q, last_js)  # the last joint_states: the arm at rest, after its last motion
+        # Silence, no action sent, past follow/joint_states_timeout_s: an action planned from the
+        # last joint_states now would start from joints 0.6 s old.
+        wait_until(lambda: rospy.Time.now() > last_js + rospy.Duration(0.6), TIMEOUT, what="0.6 s of silence")
+        sent = len(self.trajectories)
         self.send("silent", None)
-        wait_until(lambda: len([s for s in self.statuses if s.source == "silent"]) > answered, TIMEOUT,
-                   what="the next action's IkStatus")
-        last = [s for s in self.statuses if s.source == "silent"][-1]
-        self.assertTrue(last.reason.startswith(why), last.reason)
+        wait_until(lambda: any(s.source == "silent" for s in self.statuses), TIMEOUT, what="the action's IkStatus")
+        verdict = next(s for s in self.statuses if s.source == "silent")
+        self.assertTrue(verdict.reason.startswith(why), verdict.reason)
         self.assertEqual(len(self.trajectories), sent)
-        lines = [m for n, m in self.log if n == "/ik_node" and why in m and "refused" not in m]
-        self.assertEqual(len(lines), 1, lines)  # the error line, once (then the rate-limited refusal line)
+        errors = lambda: [m for n, m in self.log if n == "/ik_node" and why in m and "refused" not in m]  # noqa: E731
+        wait_until(lambda: errors(), TIMEOUT, what="ik_node's error line")
+        self.assertEqual(len(errors()), 1, errors())  # once (beside the rate-limited refusal line)
 
         def executed():  # the arm (moved again) measured: after 'waiting for the arm to settle' for what was sent
-            self.send("back", Q1 + 0.03)
+            self.send("back", q + 0.01)
             return any(s.source == "back" and s.success for s in self.statuses)
         wait_until(executed, TIMEOUT, what="an action executed once joint_states came again")
         wait_until(lambda: any(n == "/ik_node" and "joint_states arrive again" in m for n, m in self.log), TIMEOUT,

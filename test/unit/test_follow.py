@@ -106,31 +106,38 @@ def test_bad_settings_are_refused_with_their_name(bad):
         FollowConfig(**bad)
 
 
-def test_joint_states_that_stop_for_the_timeout_on_both_clocks_refuse_actions_until_the_next():
-    """No joint_states for joint_states_timeout_s by the node's clock and by wall time: where
-    the arm is is unknown, every action is refused; the next joint_states ends it (said once)."""
+def test_joint_states_older_than_the_timeout_on_both_clocks_refuse_actions_until_fresh_ones():
+    """Joints that arrived joint_states_timeout_s ago by the node's clock and by wall time:
+    where the arm is is unknown, every action is refused (said once); fresh ones end it (said
+    once); none at all is refused as none yet."""
     w = JointStatesWatch(0.5, "/joint_states")
-    assert w.refusal(100.0, 100.0) == ""  # none yet: ik_node's own "no joint_states yet"
-    assert w.received(10.0, 50.0) == ""
-    assert w.refusal(10.49, 50.49) == ""
-    why = w.refusal(10.5, 50.6)
+    why, line = w.verdict(None, 100.0, 100.0)
+    assert why.startswith(f"{NO_JOINT_STATES} /joint_states: none yet") and line == ""
+    assert w.verdict((10.0, 50.0), 10.49, 50.49) == ("", "")
+    why, line = w.verdict((10.0, 50.0), 10.5, 50.6)
     assert why.startswith(f"{NO_JOINT_STATES} /joint_states: the last came 0.60 s ago")
-    assert "joint_states_timeout_s 0.5 s" in why and w.silent
-    assert w.refusal(20.0, 60.0).startswith(NO_JOINT_STATES)
-    assert w.received(20.1, 60.1) == "joint_states arrive again on /joint_states: actions are executed again"
-    assert w.received(20.12, 60.12) == ""  # said once
-    assert w.refusal(20.2, 60.2) == "" and not w.silent
+    assert "joint_states_timeout_s 0.5 s" in why and line == why and w.silent
+    why, line = w.verdict((10.0, 50.0), 20.0, 60.0)
+    assert why.startswith(NO_JOINT_STATES) and line == ""  # said once
+    assert w.verdict((20.1, 60.1), 20.12, 60.12) == ("", "joint_states arrive again on /joint_states: actions are executed again")
+    assert w.verdict((20.1, 60.1), 20.2, 60.2) == ("", "") and not w.silent
+
+
+def test_the_age_judged_is_that_of_the_joints_given_not_of_a_newer_arrival():
+    """The caller passes the arrival of the very joints it plans from: joints read before a
+    fresh joint_states came in are judged by their own age (a plan from them was once possible
+    when the watch kept its own newest arrival)."""
+    w = JointStatesWatch(0.5)
+    assert w.verdict((10.0, 50.0), 12.0, 52.0)[0].startswith(NO_JOINT_STATES)
+    assert w.verdict((11.99, 51.99), 12.0, 52.0)[0] == ""  # the fresh ones, when they are the ones planned from
 
 
 def test_a_paused_clock_or_a_quick_wall_is_not_silence_and_timeout_zero_never_refuses():
     """A simulator paused (its clock stopped with its joint_states: nothing moves) is no silence,
     nor a node clock that ran on at real_time_factor 0 in a tenth of a wall second."""
     w = JointStatesWatch(0.5)
-    w.received(10.0, 50.0)
-    assert w.refusal(10.0, 59.0) == ""  # paused clock
-    assert w.refusal(15.0, 50.1) == ""  # fast clock
-    w.forget()  # a clock that went back: the old arrivals are another clock's
-    assert w.refusal(1.0, 60.0) == ""
+    assert w.verdict((10.0, 50.0), 10.0, 59.0) == ("", "")  # paused clock
+    assert w.verdict((10.0, 50.0), 15.0, 50.1) == ("", "")  # fast clock
     off = JointStatesWatch(0)
-    off.received(0.0, 0.0)
-    assert off.refusal(100.0, 100.0) == ""
+    assert off.verdict((0.0, 0.0), 100.0, 100.0) == ("", "")
+    assert off.verdict(None, 100.0, 100.0)[0].startswith(NO_JOINT_STATES)  # none at all is refused still

@@ -132,9 +132,7 @@ def test_joint_states_that_stopped_are_a_fault_as_a_stopped_arm_is():
     """ik_node's refusal when no joint_states arrive (arm/follow.py JointStatesWatch) counts as
     "cannot execute": at once after an executed action, and as a run before one."""
     from harvest_view_planning.arm.follow import JointStatesWatch
-    js = JointStatesWatch(0.5, "/joint_states")
-    js.received(10.0, 10.0)
-    reason = js.refusal(10.6, 10.6)
+    reason, _ = JointStatesWatch(0.5, "/joint_states").verdict((10.0, 10.0), 10.6, 10.6)
     after = AnswerWatch(timeout_s=1.0)
     after.answered(0, 0.0)  # executed
     after.answered(1, 0.1, reason)

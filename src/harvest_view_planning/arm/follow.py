@@ -143,11 +143,15 @@ class FollowWatch:
 
 
 class JointStatesWatch:
-    """Whether joint_states still arrive (see the module's docstring).
+    """Whether the joint_states a motion would be planned from are recent enough (see the
+    module's docstring).
 
-    Call :meth:`received` for each usable joint_states (finite, every arm joint, not from another
-    clock) with the receiver's clock and a monotonic wall clock, and :meth:`refusal` before each
-    action. Times of arrival, not stamps: a driver's clock may be skewed from this node's."""
+    Before each action, :meth:`verdict` is given when the joint_states it would start from
+    arrived: by the receiver's clock and by a monotonic wall clock, times of arrival, not stamps
+    (a driver's clock may be skewed from this node's). The caller keeps those times with the
+    joints themselves, replaced whole in one assignment, so that the age judged is that of the
+    joints planned from: a separate "newest arrival" could be a joint_states handled between
+    reading the joints and asking, and pass stale joints as fresh."""
 
     def __init__(self, timeout_s: float = 0.5, topic: str = "joint_states"):
         self.timeout_s = float(timeout_s)
@@ -155,27 +159,25 @@ class JointStatesWatch:
         self.forget()
 
     def forget(self) -> None:
-        """Start again (the caller's clock went back: its times are another clock's)."""
-        self._last: tuple[float, float] | None = None  # (node clock, wall) of the newest arrival
-        self.silent = False  # refusing since the last arrival
+        """Start again (the caller's clock went back)."""
+        self.silent = False  # refusing for old joint_states since the last verdict
 
-    def received(self, clock_s: float, wall_s: float) -> str:
-        """A usable joint_states arrived; returns a line to log when that ends a silence ('' otherwise)."""
-        self._last = (clock_s, wall_s)
-        if self.silent:
-            self.silent = False
-            return f"joint_states arrive again on {self.topic}: actions are executed again"
-        return ""
-
-    def refusal(self, clock_s: float, wall_s: float) -> str:
-        """Why no action may be planned now from the last joint_states ('' when it may, or before
-        the first: ik_node refuses that as "no joint_states yet")."""
-        if self.timeout_s == 0 or self._last is None:
-            return ""
-        clock_age, wall_age = clock_s - self._last[0], wall_s - self._last[1]
-        if clock_age < self.timeout_s or wall_age < self.timeout_s:
-            return ""
+    def verdict(self, received: tuple[float, float] | None, clock_s: float, wall_s: float) -> tuple[str, str]:
+        """(why no action may be planned now from joint_states that arrived at ``received`` =
+        (clock, wall), '' when one may; a line to log when that changes, '' otherwise). None:
+        no joint_states has arrived (since the clock went back)."""
+        if received is None:
+            return (f"{NO_JOINT_STATES} {self.topic}: none yet (is the arm's driver up, and publishing "
+                    "there?)"), ""
+        clock_age, wall_age = clock_s - received[0], wall_s - received[1]
+        if self.timeout_s == 0 or clock_age < self.timeout_s or wall_age < self.timeout_s:
+            if self.silent:
+                self.silent = False
+                return "", f"joint_states arrive again on {self.topic}: actions are executed again"
+            return "", ""
+        why = (f"{NO_JOINT_STATES} {self.topic}: the last came {wall_age:.2f} s ago (follow/joint_states_timeout_s "
+               f"{self.timeout_s:g} s); where the arm is now is unknown, and a trajectory planned from the last "
+               "ones could jerk an arm that moved since (a driver stopped or cut off, joint_states all NaN?)")
+        line = "" if self.silent else why
         self.silent = True
-        return (f"{NO_JOINT_STATES} {self.topic}: the last came {wall_age:.2f} s ago (follow/joint_states_timeout_s "
-                f"{self.timeout_s:g} s); where the arm is now is unknown, and a trajectory planned from the last "
-                "ones could jerk an arm that moved since (a driver stopped or cut off, joint_states all NaN?)")
+        return why, line

@@ -126,10 +126,10 @@ class IkNode:
         self._lock = threading.Lock()
         # The last joint_states as one tuple (positions, stamp s, velocities or None, velocities
         # for the rest check: measured, or from the last two joint_states when the driver
-        # publishes none), replaced whole: a reader never pairs one message's positions with
+        # publishes none, and (node clock, wall) of its arrival), replaced whole: a reader never pairs one message's positions with
         # another's velocities, and the callback never waits for a lock (stale joints would
         # hide a stopped arm).
-        self._measured: tuple[np.ndarray, float, np.ndarray | None, np.ndarray | None] | None = None
+        self._measured: tuple[np.ndarray, float, np.ndarray | None, np.ndarray | None, tuple[float, float]] | None = None
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
         self.follow = FollowWatch(config.follow, self.pub_cmd.resolved_name)
         self.joint_watch = JointStatesWatch(config.follow.joint_states_timeout_s, rospy.resolve_name("joint_states"))
@@ -165,10 +165,8 @@ class IkNode:
         rest_v = velocities
         if velocities is None and previous is not None and stamp > previous[1]:
             rest_v = (joints - previous[0]) / (stamp - previous[1])
-        self._measured = (joints, stamp, velocities, rest_v)
-        line = self.joint_watch.received(now, time.monotonic())
-        if line:
-            rospy.loginfo("ik_node: %s", line)
+        # ... with when it arrived (this node's clock, wall): the age judged is these joints' own
+        self._measured = (joints, stamp, velocities, rest_v, (now, time.monotonic()))
 
     @property
     def _joints(self) -> np.ndarray | None:
@@ -185,24 +183,21 @@ class IkNode:
 
     def _plan(self, cmd: ViewCommand, now: float) -> MotionPlan:
         q = self.queue
-        measured = self._measured
-        if measured is None:
-            return MotionPlan(False, "no joint_states yet", np.zeros(6), False, code="no_joints")
+        measured = self._measured  # read once: the joints planned from are the ones judged
+        # joint_states that never came, or stopped coming: where the arm is now is unknown (arm/follow.py)
+        why, line = self.joint_watch.verdict(None if measured is None else measured[4], now, time.monotonic())
+        if line:
+            (rospy.logerr if why else rospy.loginfo)("ik_node: %s", line)
+        if why:
+            return MotionPlan(False, why, np.zeros(6), False, code="no_joint_states")
         if self.pub_cmd.get_num_connections() == 0:
             self.follow.controller_gone()
             # rospy delivers to connected subscribers only: a controller that subscribes later
             # (sim_node does once its scene is built) never sees what was published before
             return MotionPlan(False, f"{NO_CONTROLLER} {self.pub_cmd.resolved_name} (not up yet, or gone): "
                               "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
-        joints, stamp_s, velocities, rest_v = measured
+        joints, stamp_s, velocities, rest_v, _ = measured
         wall = time.monotonic()
-        # joint_states that stopped coming: where the arm is now is unknown (arm/follow.py)
-        was_silent = self.joint_watch.silent
-        why = self.joint_watch.refusal(now, wall)
-        if why:
-            if not was_silent:
-                rospy.logerr("ik_node: %s", why)
-            return MotionPlan(False, why, np.zeros(6), False, code="no_joint_states")
         verdict = self.follow.measured(joints, stamp_s, wall)
         if verdict.startswith(NOT_FOLLOWING) and self.follow.retrying:
             self._warn("not_following", verdict)  # again, after a retry: logged once, then counted
