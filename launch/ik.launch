@@ -20,8 +20,10 @@
   and every action is refused ("the arm does not follow the trajectories on ...") for a second
   (follow/retry_s), then sent again to see whether it follows. So is every action once no usable
   joint_states has arrived for 0.5 s (follow/joint_states_timeout_s: "no joint_states arrive on
-  ..."): a motion planned from the last ones would start where the arm was then. planner_node and
-  demo_node end such an episode as a fault too (their ik_timeout parameter).
+  ..."): a motion planned from the last ones would start where the arm was then; and while two
+  nodes publish joint_states that disagree (follow/joint_states_agree_rad: "two nodes publish
+  ..."; a joint_state_publisher left running). planner_node and demo_node end such an episode as
+  a fault too (their ik_timeout parameter).
 -->
 <launch>
   <arg name="config" default="$(find harvest_view_planning)/config/ik.yaml" doc="ik_node parameter file (limits, IK solver)"/>

@@ -293,8 +293,8 @@ MUTATIONS = [
              ("test/unit/test_follow.py::test_an_arm_that_follows_late_or_a_planner_that_holds_still_is_no_fault",)),
     Mutation("not_following_not_a_fault", "the planners' watch reads ik_node's 'does not follow' refusals as ordinary ones",
              (("src/harvest_view_planning/common/liveness.py",
-               "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES))",
-               "    return str(reason).startswith((NO_CONTROLLER, NO_JOINT_STATES))"),),
+               "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES, JOINT_STATES_DISAGREE))",
+               "    return str(reason).startswith((NO_CONTROLLER, NO_JOINT_STATES, JOINT_STATES_DISAGREE))"),),
              ("test/unit/test_liveness.py::test_an_arm_that_does_not_follow_is_a_fault_as_a_missing_controller_is",
               "test/rostest/test_rostests.py::test_rostest[ik_controller_stopped_demo]")),
     Mutation("stale_joint_states_unseen", "ik_node plans from joint_states that stopped coming: a motion from rest starts "
@@ -310,8 +310,8 @@ MUTATIONS = [
              ("test/unit/test_follow.py::test_a_paused_clock_or_a_quick_wall_is_not_silence_and_timeout_zero_never_refuses",)),
     Mutation("stale_joint_states_not_a_fault", "the planners' watch reads ik_node's 'no joint_states' refusals as ordinary ones",
              (("src/harvest_view_planning/common/liveness.py",
-               "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES))",
-               "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING))"),),
+               "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES, JOINT_STATES_DISAGREE))",
+               "    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, JOINT_STATES_DISAGREE))"),),
              ("test/unit/test_liveness.py::test_joint_states_that_stopped_are_a_fault_as_a_stopped_arm_is",
               "test/rostest/test_rostests.py::test_rostest[ik_joint_states_silent]")),
     Mutation("camera_speed_mean_only", "ik_node times each piece of its path by the pieces' mean camera speeds: between "
@@ -319,4 +319,13 @@ MUTATIONS = [
              ((MOTION, "        peak_lin = float(lin.max() + (np.abs(np.diff(lin)).max() if samples > 1 else 0.0))\n",
                "        peak_lin = float(lin.max())\n"),),
              (f"{T_MOTION}::test_a_stream_past_the_wrist_singularity_keeps_the_camera_within_its_limit_at_every_instant",)),
+    Mutation("second_joint_states_publisher_unseen", "a second node publishing the arm's joint_states (a joint_state_publisher "
+             "left running) goes unnoticed: ik_node plans from positions the arm is not at (1.95 m/s in the simulator)",
+             (("src/harvest_view_planning/arm/follow.py", "                if off[i] > 0:\n", "                if False:\n"),),
+             ("test/unit/test_follow.py::test_a_second_publisher_that_disagrees_refuses_every_action_until_one_is_silent",
+              "test/rostest/test_rostests.py::test_rostest[ik_tf_lag]")),
+    Mutation("joint_states_disagree_not_a_fault", "the planners' watch reads ik_node's 'two nodes publish' refusals as ordinary ones",
+             (("src/harvest_view_planning/common/liveness.py",
+               "NO_JOINT_STATES, JOINT_STATES_DISAGREE))", "NO_JOINT_STATES))"),),
+             ("test/unit/test_liveness.py::test_two_publishers_that_disagree_are_a_fault_as_a_stopped_arm_is",)),
 ]

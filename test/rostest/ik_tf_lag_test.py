@@ -2,6 +2,7 @@
 """rostest: a motion from rest composes onto the camera pose of the measured joints, whatever a
 lagging tf says (see ik_tf_lag.test); without a controller, or with one that subscribes and never
 moves the arm (this test's), actions are refused, and each refusal ends as it should."""
+import subprocess
 import threading
 import unittest
 
@@ -165,16 +166,55 @@ class IkTfLagTest(unittest.TestCase):
         verdict = next(s for s in self.statuses if s.source == "silent")
         self.assertTrue(verdict.reason.startswith(why), verdict.reason)
         self.assertEqual(len(self.trajectories), sent)
-        errors = lambda: [m for n, m in self.log if n == "/ik_node" and why in m and "refused" not in m]  # noqa: E731
+        errors = lambda: [m for n, m in self.log if n == "/ik_node" and m.startswith(f"ik_node: {why}")]  # noqa: E731
         wait_until(lambda: errors(), TIMEOUT, what="ik_node's error line")
         self.assertEqual(len(errors()), 1, errors())  # once (beside the rate-limited refusal line)
 
         def executed():  # the arm (moved again) measured: after 'waiting for the arm to settle' for what was sent
-            self.send("back", q + 0.01)
-            return any(s.source == "back" and s.success for s in self.statuses)
+            self.send("resumed", q + 0.01)
+            return any(s.source == "resumed" and s.success for s in self.statuses)
         wait_until(executed, TIMEOUT, what="an action executed once joint_states came again")
         wait_until(lambda: any(n == "/ik_node" and "joint_states arrive again" in m for n, m in self.log), TIMEOUT,
                    what="ik_node's line that joint_states arrive again")
+
+    def test_e_a_second_publisher_that_disagrees_refuses_every_action_until_it_is_silent(self):
+        """A second node publishing the arm's joint_states beside this test's (zeros at 20 Hz, as
+        a joint_state_publisher left running would): ik_node planned from them jerked the arm
+        towards the zero pose (in the simulator the camera ran at 1.95 m/s). Every action is
+        refused and nothing sent; 2 s after that node stops, actions run again."""
+        why = "two nodes publish /joint_states for the arm, and they disagree"
+        names = ", ".join(ARM_JOINTS)
+        rogue = subprocess.Popen(["rostopic", "pub", "-r", "20", "-s", "/joint_states", "sensor_msgs/JointState",
+                                  f"{{header: {{stamp: now}}, name: [{names}], position: [0, 0, 0, 0, 0, 0]}}"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        q = Q1 + 0.04
+        try:
+            def refused():
+                self.send("rogue", q)
+                return any(s.source == "rogue" and s.reason.startswith(why) for s in self.statuses)
+            wait_until(refused, TIMEOUT, what="a refusal with a second joint_states publisher")
+            sent, answered = len(self.trajectories), len([s for s in self.statuses if s.source == "rogue"])
+            self.send("rogue", q)
+            wait_until(lambda: len([s for s in self.statuses if s.source == "rogue"]) > answered, TIMEOUT,
+                       what="the next action's IkStatus")
+            last = [s for s in self.statuses if s.source == "rogue"][-1]
+            self.assertTrue(last.reason.startswith(why), last.reason)
+            self.assertIn(rospy.get_name(), last.reason)  # both publishers named
+            self.assertIn("/rostopic_", last.reason)
+            self.assertEqual(len(self.trajectories), sent)
+        finally:
+            rogue.terminate()
+            rogue.wait(10)
+        errors = lambda: [m for n, m in self.log if n == "/ik_node" and m.startswith(f"ik_node: {why}")]  # noqa: E731
+        wait_until(lambda: errors(), TIMEOUT, what="ik_node's error line")
+        self.assertEqual(len(errors()), 1, errors())  # once (beside the rate-limited refusal line)
+
+        def executed():  # once the other publisher has been silent for 2 s
+            self.send("single", q + 0.01)
+            return any(s.source == "single" and s.success for s in self.statuses)
+        wait_until(executed, TIMEOUT, what="an action executed once the second publisher stopped")
+        wait_until(lambda: any(n == "/ik_node" and "has been silent for 2 s" in m for n, m in self.log), TIMEOUT,
+                   what="ik_node's line that the disagreement ended")
 
 
 if __name__ == "__main__":

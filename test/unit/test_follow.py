@@ -3,8 +3,8 @@ that keeps its subscription and executes nothing is told from joint_states."""
 import numpy as np
 import pytest
 
-from harvest_view_planning.arm.follow import FollowConfig, FollowWatch, JointStatesWatch
-from harvest_view_planning.common.liveness import NO_JOINT_STATES, NOT_FOLLOWING
+from harvest_view_planning.arm.follow import FollowConfig, FollowWatch, JointStatesSources, JointStatesWatch
+from harvest_view_planning.common.liveness import JOINT_STATES_DISAGREE, NO_JOINT_STATES, NOT_FOLLOWING
 from harvest_view_planning.errors import ConfigError
 
 Q0 = np.array([0.0, -1.5, 1.5, -1.5, -1.5, 0.0])
@@ -141,3 +141,40 @@ def test_a_paused_clock_or_a_quick_wall_is_not_silence_and_timeout_zero_never_re
     off = JointStatesWatch(0)
     assert off.verdict((0.0, 0.0), 100.0, 100.0) == ("", "")
     assert off.verdict(None, 100.0, 100.0)[0].startswith(NO_JOINT_STATES)  # none at all is refused still
+
+
+VEL = np.full(6, 3.14)  # the UR5e's joint velocity limits
+
+
+def test_a_second_publisher_that_disagrees_refuses_every_action_until_one_is_silent():
+    """A joint_state_publisher left running beside the driver (zeros at 10 Hz): two accounts of
+    the arm that cannot both be true. Named in the refusal, logged once; the rogue silent for
+    MEMORY_S ends it."""
+    s = JointStatesSources(0.05, VEL, "/joint_states", ["a", "b", "c", "d", "e", "f"])
+    for k in range(5):  # the driver at 500 Hz
+        assert s.received("/driver", Q0, 10.0 + 0.002 * k) == ""
+    assert s.refusal(10.01) == ("", "")
+    line = s.received("/joint_state_publisher", np.zeros(6), 10.011)
+    assert line.startswith(f"{JOINT_STATES_DISAGREE} /joint_states for the arm, and they disagree: "
+                           "/joint_state_publisher and /driver put b 1.500 rad apart")
+    why, _ = s.refusal(10.012)
+    assert why == line
+    assert s.received("/driver", Q0, 10.013) == ""  # said once
+    assert s.refusal(11.9)[0] == why  # the rogue silent 1.9 s: not yet
+    why, end = s.refusal(12.02)
+    assert why == "" and end.startswith("/joint_state_publisher has been silent for 2 s")
+    assert s.received("/driver", Q0, 12.03) == "" and s.refusal(12.04) == ("", "")
+
+
+def test_publishers_that_agree_within_what_the_arm_can_move_between_them_are_no_conflict():
+    """A relay or a second driver interface publishing the same arm: apart by at most
+    joint_states_agree_rad plus the joints' speed times the gap between their arrivals."""
+    s = JointStatesSources(0.05, VEL)
+    s.received("/driver", Q0, 10.0)
+    assert s.received("/relay", Q0 + 0.04, 10.001) == ""
+    assert s.received("/relay", Q0 + 0.05 + 3.14 * 0.1 - 1e-3, 10.1) == ""  # 0.1 s after the driver's
+    assert s.refusal(10.1) == ("", "")
+    assert s.received("/relay", Q0 + 0.5, 10.11).startswith(JOINT_STATES_DISAGREE)
+    off = JointStatesSources(0.0, VEL)  # 0: not checked
+    off.received("/driver", Q0, 10.0)
+    assert off.received("/rogue", np.zeros(6), 10.001) == "" and off.refusal(10.002) == ("", "")

@@ -144,3 +144,14 @@ def test_joint_states_that_stopped_are_a_fault_as_a_stopped_arm_is():
     before.answered(2, 1.0, reason)
     assert before.fault(1.0).startswith("ik_node cannot move the arm: its answers for 1.0 s of wall time all said "
                                         '"no joint_states arrive on /joint_states')
+
+
+def test_two_publishers_that_disagree_are_a_fault_as_a_stopped_arm_is():
+    from harvest_view_planning.arm.follow import JointStatesSources
+    s = JointStatesSources(0.05, np.full(6, 3.14), "/joint_states")
+    s.received("/driver", np.full(6, 1.0), 0.0)
+    reason = s.received("/joint_state_publisher", np.zeros(6), 0.001)
+    w = AnswerWatch(timeout_s=1.0)
+    w.answered(0, 0.0)  # executed
+    w.answered(1, 0.1, reason)
+    assert w.fault(0.1) == f'ik_node cannot move the arm: "{reason}"'

@@ -37,6 +37,17 @@ the receiver's clock and by wall time (both: a paused simulator stops its clock 
 joint_states together, and nothing moves), with a reason starting :data:`NO_JOINT_STATES`, which
 the planners' watch reads as an executor that can execute nothing; the next joint_states ends
 it.
+
+A second node that publishes the arm's joint_states (a ``joint_state_publisher`` left running
+beside the driver, a test publisher, a bag played on the live graph) makes ik_node plan from
+positions the arm is not at: measured in the simulator with one publishing zeros at 10 Hz beside
+sim_node, the camera ran at 1.95 m/s and 7.7 rad/s (limits 0.1 and 0.5), the arm jerked towards
+the zero pose at its joints' velocity limits. :class:`JointStatesSources` keeps each publisher's
+latest joints; two that differ on a joint by more than ``joint_states_agree_rad`` plus what the
+arm could have moved between their arrivals (the joints' velocity limits times the gap) are two
+accounts of the arm that cannot both be true, and every action is refused (a reason starting
+:data:`JOINT_STATES_DISAGREE`, a fault for the planners' watch) until one of them has been silent
+for :data:`JointStatesSources.MEMORY_S`.
 """
 from __future__ import annotations
 
@@ -44,7 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..common.liveness import NO_JOINT_STATES, NOT_FOLLOWING
+from ..common.liveness import JOINT_STATES_DISAGREE, NO_JOINT_STATES, NOT_FOLLOWING
 from ..errors import ConfigError
 
 
@@ -56,9 +67,10 @@ class FollowConfig:
     tolerance_rad: float = 0.002  # a joint further than this from where the arm stood: it moved
     retry_s: float = 1.0  # found not following, actions are refused this long, then sent again to see if it does
     joint_states_timeout_s: float = 0.5  # no usable joint_states for this long (node clock and wall): actions refused; 0 = never
+    joint_states_agree_rad: float = 0.05  # two publishers of the arm's joints further apart than this (+ motion): refused; 0 = not checked
 
     def __post_init__(self):
-        for name in ("timeout_s", "tolerance_rad", "retry_s", "joint_states_timeout_s"):
+        for name in ("timeout_s", "tolerance_rad", "retry_s", "joint_states_timeout_s", "joint_states_agree_rad"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0 and np.isfinite(v)):
                 raise ConfigError(f"follow.{name} must be a number >= 0, got {v!r}")
@@ -181,3 +193,58 @@ class JointStatesWatch:
         line = "" if self.silent else why
         self.silent = True
         return why, line
+
+
+class JointStatesSources:
+    """Whether two nodes publish the arm's joint_states and disagree (see the module's docstring).
+
+    Call :meth:`received` for every usable joint_states *before* it becomes the joints planned
+    from (a disagreement found then is already refused when a planner reads them), with the
+    publishing node's name and a monotonic wall clock, and :meth:`refusal` before each action."""
+
+    MEMORY_S = 2.0  # a publisher silent this long (wall) is forgotten, and a disagreement with it ends
+
+    def __init__(self, agree_rad: float, velocity_limits, topic: str = "joint_states", names=None):
+        self.agree_rad = float(agree_rad)
+        self.velocity_limits = np.asarray(velocity_limits, float)
+        self.topic = topic
+        self.names = list(names) if names is not None else [f"joint {i}" for i in range(len(self.velocity_limits))]
+        self._latest: dict[str, tuple[np.ndarray, float]] = {}  # publisher -> (joints, wall time)
+        self._conflict: tuple[str, str, str] | None = None  # (publisher, publisher, why)
+
+    def received(self, source: str, joints: np.ndarray, wall_s: float) -> str:
+        """A usable joint_states from ``source``; returns a line to log when a disagreement starts."""
+        joints = np.asarray(joints, float)
+        self._latest = {k: v for k, v in self._latest.items() if wall_s - v[1] < self.MEMORY_S}
+        line = ""
+        if self.agree_rad > 0 and self._conflict is None:
+            for other, (q, t) in self._latest.items():
+                if other == source:
+                    continue
+                slack = self.agree_rad + self.velocity_limits * abs(wall_s - t)
+                off = np.abs(joints - q) - slack
+                i = int(np.argmax(off))
+                if off[i] > 0:
+                    self._conflict = (source, other, (
+                        f"{JOINT_STATES_DISAGREE} {self.topic} for the arm, and they disagree: {source} and {other} "
+                        f"put {self.names[i]} {abs(joints[i] - q[i]):.3f} rad apart, further than it can move in "
+                        f"the {abs(wall_s - t) * 1000:.0f} ms between them; only the arm's driver may publish them "
+                        f"(a joint_state_publisher left running?): every action is refused until one of them has "
+                        f"been silent for {self.MEMORY_S:g} s"))
+                    line = self._conflict[2]
+                    break
+        self._latest[source] = (joints.copy(), wall_s)
+        return line
+
+    def refusal(self, wall_s: float) -> tuple[str, str]:
+        """(why no action may be planned now, '' when one may; a line to log when a disagreement
+        ends because one publisher went silent, '' otherwise)."""
+        if self._conflict is None:
+            return "", ""
+        a, b, why = self._conflict
+        gone = [s for s in (a, b) if s not in self._latest or wall_s - self._latest[s][1] >= self.MEMORY_S]
+        if not gone:
+            return why, ""
+        self._conflict = None
+        return "", (f"{gone[0]} has been silent for {self.MEMORY_S:g} s: joint_states on {self.topic} come from one "
+                    "node again, actions are executed again")

@@ -28,7 +28,8 @@ joint_states: its refusals then start :data:`NOT_FOLLOWING`, and count the same 
 that only after sending trajectories, so the first of them is a fault at once: "ik_node cannot
 move the arm: ...").
 Nor can it once the arm's joint_states stop (:class:`~harvest_view_planning.arm.follow.JointStatesWatch`):
-its refusals then start :data:`NO_JOINT_STATES` and count the same way.
+its refusals then start :data:`NO_JOINT_STATES` and count the same way; and so do those starting
+:data:`JOINT_STATES_DISAGREE`, when two nodes publish the arm's joint_states and disagree.
 """
 from __future__ import annotations
 
@@ -40,11 +41,13 @@ NO_CONTROLLER = "no controller subscribes to"
 NOT_FOLLOWING = "the arm does not follow the trajectories on"
 #: ... and when no joint_states has arrived for a while: where the arm is is unknown (arm/follow.py).
 NO_JOINT_STATES = "no joint_states arrive on"
+#: ... and when two nodes publish the arm's joint_states and disagree (arm/follow.py).
+JOINT_STATES_DISAGREE = "two nodes publish"
 
 
 def cannot_execute(reason: str) -> bool:
     """An executor's refusal that says it can execute nothing now (not that this command was bad)."""
-    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES))
+    return str(reason).startswith((NO_CONTROLLER, NOT_FOLLOWING, NO_JOINT_STATES, JOINT_STATES_DISAGREE))
 
 
 class AnswerWatch:

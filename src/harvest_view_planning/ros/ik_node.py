@@ -38,7 +38,9 @@ does not follow the trajectories on ...") for ``follow/retry_s``; then actions a
 see whether it follows (refused again if it stands through them); its first motion ends that.
 No usable joint_states for ``follow/joint_states_timeout_s`` (this node's clock and wall time)
 refuses every action too ("no joint_states arrive on ..."): a motion planned from the last ones
-would start where the arm was then; the next joint_states ends it.
+would start where the arm was then; the next joint_states ends it. So does a second node that
+publishes the arm's joint_states and disagrees with the first ("two nodes publish ..."), until
+one of them has been silent for 2 s.
 """
 from __future__ import annotations
 
@@ -59,7 +61,7 @@ from ..errors import HvpError
 from ..arm.kinematics import IkConfig
 from ..common.lograte import ReasonLog
 from ..common.liveness import NO_CONTROLLER, NOT_FOLLOWING
-from ..arm.follow import FollowConfig, FollowWatch, JointStatesWatch
+from ..arm.follow import FollowConfig, FollowWatch, JointStatesSources, JointStatesWatch
 from ..arm.motion import MotionExecutor, MotionLimits, MotionPlan, MotionQueue, QueueConfig, ViewCommand
 from ..arm.robot import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME
 from . import conversions as conv
@@ -133,6 +135,8 @@ class IkNode:
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
         self.follow = FollowWatch(config.follow, self.pub_cmd.resolved_name)
         self.joint_watch = JointStatesWatch(config.follow.joint_states_timeout_s, rospy.resolve_name("joint_states"))
+        self.sources = JointStatesSources(config.follow.joint_states_agree_rad, executor.velocity_limits,
+                                          rospy.resolve_name("joint_states"), ARM_JOINTS)
         # One IkStatus per action, bursts included: room for a second of them at 1 kHz.
         self.pub_status = rospy.Publisher("view_planner/ik_status", IkStatus, queue_size=1000)
         self.sub_js = rospy.Subscriber("joint_states", JointState, self._on_joints, queue_size=5)
@@ -159,6 +163,11 @@ class IkNode:
             self._warn("joint_states future", f"joint_states stamped {stamp:.3f} s, {stamp - now:.3f} s ahead of this "
                        "node's clock (measured before the clock went back?): ignored")
             return
+        # Two publishers that disagree are found before these joints can be planned from.
+        header = getattr(msg, "_connection_header", None) or {}
+        line = self.sources.received(header.get("callerid", "?"), joints, time.monotonic())
+        if line:
+            rospy.logerr("ik_node: %s", line)
         previous = self._measured
         # A driver without velocities: whether the arm is at rest (for a motion from rest) comes
         # from the last two positions; the tracking check still sees None (any departure drops).
@@ -190,6 +199,11 @@ class IkNode:
             (rospy.logerr if why else rospy.loginfo)("ik_node: %s", line)
         if why:
             return MotionPlan(False, why, np.zeros(6), False, code="no_joint_states")
+        why, line = self.sources.refusal(time.monotonic())  # two publishers that disagree (arm/follow.py)
+        if line:
+            rospy.loginfo("ik_node: %s", line)
+        if why:
+            return MotionPlan(False, why, np.zeros(6), False, code="joint_states_disagree")
         if self.pub_cmd.get_num_connections() == 0:
             self.follow.controller_gone()
             # rospy delivers to connected subscribers only: a controller that subscribes later
