@@ -33,7 +33,7 @@ follow:                        # a controller that subscribes and executes nothi
   joint_states_timeout_s: 0.5  # no usable joint_states received for this long (this node's clock, and wall time): every action
                                # refused ('no joint_states arrive on ...': a motion from the last ones could jerk an arm moved since); 0 = never
   joint_states_agree_rad: 0.05 # two nodes publishing the arm's joint_states further apart than this on a joint (plus what it can move
-                               # between them): every action refused ('two nodes publish ...') until one is silent 2 s; 0 = not checked
+                               # between them): every action refused ('two nodes publish ...') until the later one is silent 2 s; 0 = off
 ik:
   max_iterations: 500
   restarts: 12

@@ -328,4 +328,14 @@ MUTATIONS = [
              (("src/harvest_view_planning/common/liveness.py",
                "NO_JOINT_STATES, JOINT_STATES_DISAGREE))", "NO_JOINT_STATES))"),),
              ("test/unit/test_liveness.py::test_two_publishers_that_disagree_are_a_fault_as_a_stopped_arm_is",)),
+    Mutation("disagreement_ended_by_the_wrong_publisher", "the driver stopping beside a joint_state_publisher ends the "
+             "disagreement after 2 s, and ik_node plans from the publisher's joints",
+             (("src/harvest_view_planning/arm/follow.py", "            if not heard(newcomer):\n",
+               "            if not heard(newcomer) or not heard(incumbent):\n"),),
+             ("test/unit/test_follow.py::test_when_the_first_publisher_stops_and_the_later_one_goes_on_actions_stay_refused",
+              "test/rostest/test_rostests.py::test_rostest[ik_tf_lag]")),
+    Mutation("disagreement_gap_uncapped", "a publisher heard a while ago excuses any joints from a second one now",
+             (("src/harvest_view_planning/arm/follow.py", "self.velocity_limits * min(gap, self.MAX_GAP_S)",
+               "self.velocity_limits * gap"),),
+             ("test/unit/test_follow.py::test_a_publisher_heard_a_while_ago_is_no_excuse_for_a_wildly_different_one_now",)),
 ]

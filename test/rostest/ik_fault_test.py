@@ -55,7 +55,7 @@ class IkFaultTest(unittest.TestCase):
         cls.out = Path(rospy.get_param("~out_dir"))
         cls.detector = rospy.get_param("~detector")
         cls.states, cls.actions, cls.answers, cls.log = [], [], [], []
-        # Arrival order (wall clock), not stamps: each sim/reset starts simulated time again at 0.
+        # Arrival order (wall clock), not stamps.
         cls.arrived = {}
         rospy.Subscriber("view_planner/state", PlannerState, lambda m: cls._arrive(cls.states, m), queue_size=None)
         rospy.Subscriber("view_planner/action", ViewAction, lambda m: cls._arrive(cls.actions, m), queue_size=None)
@@ -151,7 +151,7 @@ class IkFaultTest(unittest.TestCase):
             self.assertEqual(pid_of("/ik_node"), self.killed_pid)
             why = {"controller": "lost the arm's controller in the episode: \"no controller subscribes to /relay/command",
                    "stopped": "cannot move the arm: \"the arm does not follow the trajectories on /relay/command",
-                   "silent": "cannot move the arm: \"no joint_states arrive on /relay/joint_states"}[self.breaks]
+                   "silent": "cannot move the arm: \"no joint_states arrive on /relay/joint_states: the last came"}[self.breaks]
             self.assertIn(why, self.rows[0]["fault"])
             self.assertTrue(any(a.success and self.arrived[id(a)] > self.t_relay_wall for a in self.answers),
                             "no action executed once the controller was back")

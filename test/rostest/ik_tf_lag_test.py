@@ -155,17 +155,9 @@ class IkTfLagTest(unittest.TestCase):
             last = max(s.header.stamp for s in self.statuses if s.source == "last")
             return rospy.Time.now() > last + rospy.Duration(0.5)
         wait_until(settled, TIMEOUT, what="the arm at rest after its last motion")
-        last_js = rospy.Time.now()
-        self.arm(q, last_js)  # the last joint_states: the arm at rest, after its last motion
-        # Silence, no action sent, past follow/joint_states_timeout_s: an action planned from the
-        # last joint_states now would start from joints 0.6 s old.
-        wait_until(lambda: rospy.Time.now() > last_js + rospy.Duration(0.6), TIMEOUT, what="0.6 s of silence")
-        sent = len(self.trajectories)
-        self.send("silent", None)
-        wait_until(lambda: any(s.source == "silent" for s in self.statuses), TIMEOUT, what="the action's IkStatus")
-        verdict = next(s for s in self.statuses if s.source == "silent")
-        self.assertTrue(verdict.reason.startswith(why), verdict.reason)
-        self.assertEqual(len(self.trajectories), sent)
+        # The last joint_states (the arm at rest, after its last motion), then silence past
+        # follow/joint_states_timeout_s: an action planned from them now would start from joints 0.6 s old.
+        self.refused_after_the_last_joint_states("silent", q, 0.6, why)
         errors = lambda: [m for n, m in self.log if n == "/ik_node" and m.startswith(f"ik_node: {why}")]  # noqa: E731
         wait_until(lambda: errors(), TIMEOUT, what="ik_node's error line")
         self.assertEqual(len(errors()), 1, errors())  # once (beside the rate-limited refusal line)
@@ -183,11 +175,9 @@ class IkTfLagTest(unittest.TestCase):
         towards the zero pose (in the simulator the camera ran at 1.95 m/s). Every action is
         refused and nothing sent; 2 s after that node stops, actions run again."""
         why = "two nodes publish /joint_states for the arm, and they disagree"
-        names = ", ".join(ARM_JOINTS)
-        rogue = subprocess.Popen(["rostopic", "pub", "-r", "20", "-s", "/joint_states", "sensor_msgs/JointState",
-                                  f"{{header: {{stamp: now}}, name: [{names}], position: [0, 0, 0, 0, 0, 0]}}"],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        rogue = self.rogue()
         q = Q1 + 0.04
+        before = len(self.trajectories)
         try:
             def refused():
                 self.send("rogue", q)
@@ -202,6 +192,10 @@ class IkTfLagTest(unittest.TestCase):
             self.assertIn(rospy.get_name(), last.reason)  # both publishers named
             self.assertIn("/rostopic_", last.reason)
             self.assertEqual(len(self.trajectories), sent)
+            # What was sent meanwhile (before the second publisher's first message) started at q,
+            # none from its zeros.
+            starts = [np.max(np.abs(np.array(t.points[0].positions) - q)) for t in self.trajectories[before:]]
+            self.assertTrue(all(d < 0.05 for d in starts), starts)
         finally:
             rogue.terminate()
             rogue.wait(10)
@@ -215,6 +209,51 @@ class IkTfLagTest(unittest.TestCase):
         wait_until(executed, TIMEOUT, what="an action executed once the second publisher stopped")
         wait_until(lambda: any(n == "/ik_node" and "has been silent for 2 s" in m for n, m in self.log), TIMEOUT,
                    what="ik_node's line that the disagreement ended")
+
+    def refused_after_the_last_joint_states(self, source, q, wait_s, why):
+        """This test's last joint_states (at rest at ``q``), ``wait_s`` without any, then one
+        action: it must be refused for ``why`` and nothing sent; returns its IkStatus."""
+        last_js = rospy.Time.now()
+        self.arm(q, last_js)
+        wait_until(lambda: rospy.Time.now() > last_js + rospy.Duration(wait_s), TIMEOUT, what=f"{wait_s} s")
+        sent = len(self.trajectories)
+        self.send(source, None)
+        wait_until(lambda: any(s.source == source for s in self.statuses), TIMEOUT, what="the action's IkStatus")
+        verdict = next(s for s in self.statuses if s.source == source)
+        self.assertTrue(verdict.reason.startswith(why), verdict.reason)
+        self.assertEqual(len(self.trajectories), sent)
+        return verdict
+
+    def rogue(self):
+        """A second node publishing the arm's joint_states: zeros at 20 Hz (rostopic pub)."""
+        names = ", ".join(ARM_JOINTS)
+        return subprocess.Popen(["rostopic", "pub", "-r", "20", "-s", "/joint_states", "sensor_msgs/JointState",
+                                 f"{{header: {{stamp: now}}, name: [{names}], position: [0, 0, 0, 0, 0, 0]}}"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def test_f_the_first_publisher_stopping_while_the_second_goes_on_trusts_neither(self):
+        """The arm's joint_states (this test's) stop while the second publisher goes on, as a
+        driver that dies beside a joint_state_publisher: its zeros are not trusted, actions stay
+        refused past 2 s; the second publisher stopping too, and the arm's coming back, end it."""
+        why = "two nodes publish /joint_states for the arm, and they disagree"
+        q = Q1 + 0.06
+        rogue = self.rogue()
+        try:
+            def refused():
+                self.send("pair", q)
+                return any(s.source == "pair" and s.reason.startswith(why) for s in self.statuses)
+            wait_until(refused, TIMEOUT, what="a refusal with a second joint_states publisher")
+            # this test's last joint_states: then only the second publisher's, for 2.5 s
+            verdict = self.refused_after_the_last_joint_states("orphan", q, 2.5, why)
+            self.assertIn(f"{rospy.get_name()} has stopped and /rostopic_", verdict.reason)
+        finally:
+            rogue.terminate()
+            rogue.wait(10)
+
+        def executed():  # once the second publisher has been silent for 2 s
+            self.send("pair_done", q + 0.01)
+            return any(s.source == "pair_done" and s.success for s in self.statuses)
+        wait_until(executed, TIMEOUT, what="an action executed once the second publisher stopped")
 
 
 if __name__ == "__main__":

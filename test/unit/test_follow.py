@@ -178,3 +178,40 @@ def test_publishers_that_agree_within_what_the_arm_can_move_between_them_are_no_
     off = JointStatesSources(0.0, VEL)  # 0: not checked
     off.received("/driver", Q0, 10.0)
     assert off.received("/rogue", np.zeros(6), 10.001) == "" and off.refusal(10.002) == ("", "")
+
+
+def test_when_the_first_publisher_stops_and_the_later_one_goes_on_actions_stay_refused():
+    """The driver dies while a joint_state_publisher goes on: which one was right cannot be told
+    from the messages, and planning from the later one's joints (never agreed with) would jerk
+    the arm. Refused until the later one has been silent for MEMORY_S."""
+    s = JointStatesSources(0.05, VEL, "/joint_states")
+    s.received("/driver", Q0, 10.0)
+    assert s.received("/rogue", Q0 + 0.5, 10.01).startswith(JOINT_STATES_DISAGREE)
+    for k in range(30):  # the rogue goes on at 10 Hz, the driver is gone
+        s.received("/rogue", Q0 + 0.5, 10.1 + 0.1 * k)
+    why, _ = s.refusal(13.0)
+    assert why.startswith(JOINT_STATES_DISAGREE) and "/driver has stopped and /rogue, which disagreed with it, goes on" in why
+    why, end = s.refusal(15.0)  # the rogue silent since 13.0
+    assert why == "" and end.startswith("/rogue has been silent for 2 s")
+
+
+def test_the_later_publisher_is_the_newcomer_whichever_message_shows_the_disagreement():
+    """A publisher that started first, then the driver: the driver is the later one, and the
+    first one stopping leaves actions refused, with advice to restart ik_node."""
+    s = JointStatesSources(0.05, VEL)
+    s.received("/joint_state_publisher", np.zeros(6), 10.0)
+    s.received("/driver", Q0, 10.5)  # the first message of the later one shows it
+    assert s.received("/joint_state_publisher", np.zeros(6), 10.51) == ""  # one line, already said
+    for k in range(30):
+        s.received("/driver", Q0, 10.6 + 0.1 * k)
+    why, _ = s.refusal(13.0)
+    assert "/joint_state_publisher has stopped and /driver, which disagreed with it, goes on" in why
+    assert "restart ik_node" in why
+
+
+def test_a_publisher_heard_a_while_ago_is_no_excuse_for_a_wildly_different_one_now():
+    """The motion allowed between two publishers' messages counts at most MAX_GAP_S: with the
+    driver's last message 0.5 s old, a second publisher 0.5 rad off is still a disagreement."""
+    s = JointStatesSources(0.05, VEL)
+    s.received("/driver", Q0, 10.0)
+    assert s.received("/rogue", Q0 + 0.5, 10.5).startswith(JOINT_STATES_DISAGREE)

@@ -44,13 +44,16 @@ positions the arm is not at: measured in the simulator with one publishing zeros
 sim_node, the camera ran at 1.95 m/s and 7.7 rad/s (limits 0.1 and 0.5), the arm jerked towards
 the zero pose at its joints' velocity limits. :class:`JointStatesSources` keeps each publisher's
 latest joints; two that differ on a joint by more than ``joint_states_agree_rad`` plus what the
-arm could have moved between their arrivals (the joints' velocity limits times the gap) are two
+arm could have moved between their arrivals (the joints' velocity limits times the gap, at most
+0.1 s of it: a publisher heard a while ago is no excuse for a wildly different one now) are two
 accounts of the arm that cannot both be true, and every action is refused (a reason starting
-:data:`JOINT_STATES_DISAGREE`, a fault for the planners' watch) until one of them has been silent
-for :data:`JointStatesSources.MEMORY_S`.
+:data:`JOINT_STATES_DISAGREE`, a fault for the planners' watch) until the later of the two has
+been silent for :data:`JointStatesSources.MEMORY_S` (the earlier one going silent instead ends
+nothing: which of them is right cannot be told, and the earlier is the one planned from so far).
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -200,51 +203,70 @@ class JointStatesSources:
 
     Call :meth:`received` for every usable joint_states *before* it becomes the joints planned
     from (a disagreement found then is already refused when a planner reads them), with the
-    publishing node's name and a monotonic wall clock, and :meth:`refusal` before each action."""
+    publishing node's name and a monotonic wall clock, and :meth:`refusal` before each action.
+    Thread-safe: rospy runs each publisher's callbacks in a thread of its own.
 
-    MEMORY_S = 2.0  # a publisher silent this long (wall) is forgotten, and a disagreement with it ends
+    Which of two disagreeing publishers is right cannot be told from their messages. The one
+    heard first (the *incumbent*, whose joints ik_node was planning from) is kept; the disagreement
+    ends when the other (the *newcomer*) has been silent for :data:`MEMORY_S`. If the incumbent
+    goes silent instead and the newcomer goes on (the driver died and a joint_state_publisher
+    stays), actions stay refused: planning from the newcomer's joints would jerk the arm, which
+    it never agreed with. A newcomer that is the driver (a publisher that was there before it)
+    needs that publisher stopped and ik_node restarted."""
+
+    MEMORY_S = 2.0  # a publisher silent this long (wall) is forgotten
+    MAX_GAP_S = 0.1  # the arm's motion allowed between two publishers' messages counts at most this gap
 
     def __init__(self, agree_rad: float, velocity_limits, topic: str = "joint_states", names=None):
         self.agree_rad = float(agree_rad)
         self.velocity_limits = np.asarray(velocity_limits, float)
         self.topic = topic
         self.names = list(names) if names is not None else [f"joint {i}" for i in range(len(self.velocity_limits))]
-        self._latest: dict[str, tuple[np.ndarray, float]] = {}  # publisher -> (joints, wall time)
-        self._conflict: tuple[str, str, str] | None = None  # (publisher, publisher, why)
+        self._lock = threading.Lock()
+        self._latest: dict[str, tuple[np.ndarray, float, float]] = {}  # publisher -> (joints, wall time, first heard)
+        self._conflict: tuple[str, str, str] | None = None  # (newcomer, incumbent, why)
 
     def received(self, source: str, joints: np.ndarray, wall_s: float) -> str:
         """A usable joint_states from ``source``; returns a line to log when a disagreement starts."""
         joints = np.asarray(joints, float)
-        self._latest = {k: v for k, v in self._latest.items() if wall_s - v[1] < self.MEMORY_S}
-        line = ""
-        if self.agree_rad > 0 and self._conflict is None:
-            for other, (q, t) in self._latest.items():
-                if other == source:
-                    continue
-                slack = self.agree_rad + self.velocity_limits * abs(wall_s - t)
-                off = np.abs(joints - q) - slack
-                i = int(np.argmax(off))
-                if off[i] > 0:
-                    self._conflict = (source, other, (
-                        f"{JOINT_STATES_DISAGREE} {self.topic} for the arm, and they disagree: {source} and {other} "
-                        f"put {self.names[i]} {abs(joints[i] - q[i]):.3f} rad apart, further than it can move in "
-                        f"the {abs(wall_s - t) * 1000:.0f} ms between them; only the arm's driver may publish them "
-                        f"(a joint_state_publisher left running?): every action is refused until one of them has "
-                        f"been silent for {self.MEMORY_S:g} s"))
-                    line = self._conflict[2]
-                    break
-        self._latest[source] = (joints.copy(), wall_s)
-        return line
+        with self._lock:
+            self._latest = {k: v for k, v in self._latest.items() if wall_s - v[1] < self.MEMORY_S}
+            first = self._latest[source][2] if source in self._latest else wall_s
+            line = ""
+            if self.agree_rad > 0 and self._conflict is None:
+                for other, (q, t, other_first) in self._latest.items():
+                    if other == source:
+                        continue
+                    gap = abs(wall_s - t)
+                    off = np.abs(joints - q) - (self.agree_rad + self.velocity_limits * min(gap, self.MAX_GAP_S))
+                    i = int(np.argmax(off))
+                    if off[i] > 0:
+                        newcomer, incumbent = (source, other) if first >= other_first else (other, source)
+                        self._conflict = (newcomer, incumbent, (
+                            f"{JOINT_STATES_DISAGREE} {self.topic} for the arm, and they disagree: {source} and {other} "
+                            f"put {self.names[i]} {abs(joints[i] - q[i]):.3f} rad apart, further than it can move in "
+                            f"the {gap * 1000:.0f} ms between them; only the arm's driver may publish them (a "
+                            f"joint_state_publisher left running?): every action is refused until {newcomer}, the "
+                            f"later of the two, has been silent for {self.MEMORY_S:g} s"))
+                        line = self._conflict[2]
+                        break
+            self._latest[source] = (joints.copy(), wall_s, first)
+            return line
 
     def refusal(self, wall_s: float) -> tuple[str, str]:
         """(why no action may be planned now, '' when one may; a line to log when a disagreement
-        ends because one publisher went silent, '' otherwise)."""
-        if self._conflict is None:
-            return "", ""
-        a, b, why = self._conflict
-        gone = [s for s in (a, b) if s not in self._latest or wall_s - self._latest[s][1] >= self.MEMORY_S]
-        if not gone:
+        ends because the newcomer went silent, '' otherwise)."""
+        with self._lock:
+            if self._conflict is None:
+                return "", ""
+            newcomer, incumbent, why = self._conflict
+            heard = lambda s: s in self._latest and wall_s - self._latest[s][1] < self.MEMORY_S  # noqa: E731
+            if not heard(newcomer):
+                self._conflict = None
+                return "", (f"{newcomer} has been silent for {self.MEMORY_S:g} s: joint_states on {self.topic} come "
+                            "from one node again, actions are executed again")
+            if not heard(incumbent):
+                return (f"{why}; {incumbent} has stopped and {newcomer}, which disagreed with it, goes on: its joints "
+                        f"are not trusted (if {newcomer} is the arm's driver, stop the other publisher and restart "
+                        "ik_node: rosnode kill /ik_node, it respawns)"), ""
             return why, ""
-        self._conflict = None
-        return "", (f"{gone[0]} has been silent for {self.MEMORY_S:g} s: joint_states on {self.topic} come from one "
-                    "node again, actions are executed again")

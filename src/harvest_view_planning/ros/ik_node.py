@@ -40,7 +40,7 @@ No usable joint_states for ``follow/joint_states_timeout_s`` (this node's clock 
 refuses every action too ("no joint_states arrive on ..."): a motion planned from the last ones
 would start where the arm was then; the next joint_states ends it. So does a second node that
 publishes the arm's joint_states and disagrees with the first ("two nodes publish ..."), until
-one of them has been silent for 2 s.
+the later of the two has been silent for 2 s.
 """
 from __future__ import annotations
 
@@ -254,7 +254,9 @@ class IkNode:
             now = rospy.Time.now().to_sec()
             jumped = self.queue.note_clock(now)
             if jumped:
-                self._measured = None  # stamped on the old clock
+                measured = self._measured
+                if measured is not None and measured[1] > now + 0.05:
+                    self._measured = None  # stamped on the old clock (ahead of the new one); new-clock ones are kept
                 self.follow.forget()
                 self.joint_watch.forget()
                 self.log = ReasonLog(self.config.log_period_s)  # its report times are the old clock's too
