@@ -10,8 +10,8 @@
   command_topic (the controller's node gone, its subscription closed: at once after an executed
   action, after ik_timeout of them before one), or because the arm does not follow its
   trajectories (a controller subscribed and stopped: ik_node tells it from joint_states, see
-  ik.launch), or because the arm's joint_states stopped, the episode ends in state "fault" and no
-  further actions go out.
+  ik.launch), or because the arm's joint_states stopped or two nodes publish them and disagree,
+  the episode ends in state "fault" and no further actions go out.
 -->
 <launch>
   <arg name="planner" default="act" doc="act (the learned policy), rvp (the RVP-style next-best-view baseline: also reads camera/color/camera_info, joint_states, view_planner/ik_status) or random (a seeded random walk)"/>
