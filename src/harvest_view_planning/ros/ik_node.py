@@ -128,9 +128,9 @@ class IkNode:
         self._lock = threading.Lock()
         # The last joint_states as one tuple (positions, stamp s, velocities or None, velocities
         # for the rest check: measured, or from the last two joint_states when the driver
-        # publishes none, and (node clock, wall) of its arrival), replaced whole: a reader never pairs one message's positions with
-        # another's velocities, and the callback never waits for a lock (stale joints would
-        # hide a stopped arm).
+        # publishes none, and (node clock, wall) of its arrival), replaced whole: a reader never
+        # pairs one message's positions with another's velocities or arrival, and the callback
+        # never waits for a lock (stale joints would hide a stopped arm).
         self._measured: tuple[np.ndarray, float, np.ndarray | None, np.ndarray | None, tuple[float, float]] | None = None
         self.pub_cmd = rospy.Publisher("arm_controller/command", JointTrajectory, queue_size=10)
         self.follow = FollowWatch(config.follow, self.pub_cmd.resolved_name)
