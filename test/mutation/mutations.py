@@ -318,8 +318,8 @@ MUTATIONS = [
               "test/rostest/test_rostests.py::test_rostest[ik_joint_states_silent]")),
     Mutation("camera_speed_mean_only", "ik_node times each piece of its path by the pieces' mean camera speeds: between "
              "samples, near the wrist singularity, the camera runs 2 % over its limit",
-             ((MOTION, "        peak_lin = float(lin.max() + (np.abs(np.diff(lin)).max() if samples > 1 else 0.0))\n",
-               "        peak_lin = float(lin.max())\n"),),
+             ((MOTION, "            return float(means.max() + (np.abs(np.diff(means)).max() if samples > 1 else 0.0))\n",
+               "            return float(means.max())\n"),),
              (f"{T_MOTION}::test_a_stream_past_the_wrist_singularity_keeps_the_camera_within_its_limit_at_every_instant",)),
     Mutation("second_joint_states_publisher_unseen", "a second node publishing the arm's joint_states (a joint_state_publisher "
              "left running) goes unnoticed: ik_node plans from positions the arm is not at (1.95 m/s in the simulator)",

@@ -233,11 +233,12 @@ class MotionExecutor:
         t = float(np.max(np.abs(q1 - q0) / (self.velocity_limits * lim.joint_speed_fraction)))
         poses = [self.kin.fk(q0 + (q1 - q0) * (k / samples)) for k in range(samples + 1)]
         pairs = list(zip(poses[:-1], poses[1:]))
+
+        def peak(means: np.ndarray) -> float:  # the fastest piece plus the largest change between pieces
+            return float(means.max() + (np.abs(np.diff(means)).max() if samples > 1 else 0.0))
         lin = samples * np.array([np.linalg.norm(b[:3, 3] - a[:3, 3]) for a, b in pairs])  # mean speeds x the time
         ang = samples * np.array([rotation_angle(a[:3, :3].T @ b[:3, :3]) for a, b in pairs])
-        peak_lin = float(lin.max() + (np.abs(np.diff(lin)).max() if samples > 1 else 0.0))
-        peak_ang = float(ang.max() + (np.abs(np.diff(ang)).max() if samples > 1 else 0.0))
-        return max(t, peak_lin / lim.max_linear_speed_mps, peak_ang / lim.max_angular_speed_rad_s)
+        return max(t, peak(lin) / lim.max_linear_speed_mps, peak(ang) / lim.max_angular_speed_rad_s)
 
     def plan_path(self, cmd: ViewCommand, joints: np.ndarray, camera_pose: np.ndarray | None = None,
                   now_s: float | None = None, waypoints: int = 4) -> MotionPlan:

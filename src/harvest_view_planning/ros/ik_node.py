@@ -164,8 +164,9 @@ class IkNode:
                        "node's clock (measured before the clock went back?): ignored")
             return
         # Two publishers that disagree are found before these joints can be planned from.
+        wall = time.monotonic()
         header = getattr(msg, "_connection_header", None) or {}
-        line = self.sources.received(header.get("callerid", "?"), joints, time.monotonic())
+        line = self.sources.received(header.get("callerid", "?"), joints, wall)
         if line:
             rospy.logerr("ik_node: %s", line)
         previous = self._measured
@@ -175,7 +176,7 @@ class IkNode:
         if velocities is None and previous is not None and stamp > previous[1]:
             rest_v = (joints - previous[0]) / (stamp - previous[1])
         # ... with when it arrived (this node's clock, wall): the age judged is these joints' own
-        self._measured = (joints, stamp, velocities, rest_v, (now, time.monotonic()))
+        self._measured = (joints, stamp, velocities, rest_v, (now, wall))
 
     @property
     def _joints(self) -> np.ndarray | None:
@@ -193,13 +194,14 @@ class IkNode:
     def _plan(self, cmd: ViewCommand, now: float) -> MotionPlan:
         q = self.queue
         measured = self._measured  # read once: the joints planned from are the ones judged
+        wall = time.monotonic()
         # joint_states that never came, or stopped coming: where the arm is now is unknown (arm/follow.py)
-        why, line = self.joint_watch.verdict(None if measured is None else measured[4], now, time.monotonic())
+        why, line = self.joint_watch.verdict(None if measured is None else measured[4], now, wall)
         if line:
             (rospy.logerr if why else rospy.loginfo)("ik_node: %s", line)
         if why:
             return MotionPlan(False, why, np.zeros(6), False, code="no_joint_states")
-        why, line = self.sources.refusal(time.monotonic())  # two publishers that disagree (arm/follow.py)
+        why, line = self.sources.refusal(wall)  # two publishers that disagree (arm/follow.py)
         if line:
             rospy.loginfo("ik_node: %s", line)
         if why:
@@ -211,7 +213,6 @@ class IkNode:
             return MotionPlan(False, f"{NO_CONTROLLER} {self.pub_cmd.resolved_name} (not up yet, or gone): "
                               "a trajectory sent now would be lost", np.zeros(6), False, code="no_controller")
         joints, stamp_s, velocities, rest_v, _ = measured
-        wall = time.monotonic()
         verdict = self.follow.measured(joints, stamp_s, wall)
         if verdict.startswith(NOT_FOLLOWING) and self.follow.retrying:
             self._warn("not_following", verdict)  # again, after a retry: logged once, then counted
