@@ -68,7 +68,7 @@ class IkFaultTest(unittest.TestCase):
             cls._relay()
         elif cls.breaks == "silent":
             cls.to_ik = rospy.Publisher("relay/joint_states", JointState, queue_size=10)
-            rospy.Subscriber("joint_states", JointState, cls._forward_joints, queue_size=10)
+            rospy.Subscriber("joint_states", JointState, cls._forward, callback_args=cls.to_ik, queue_size=10)
         started = time.time()
         # A few commands into the first episode, ik_node having answered them, break it for real.
         until(lambda: any(a.step >= 3 for a in cls.actions) and cls.answers, 200.0, "the first episode's commands")
@@ -99,17 +99,13 @@ class IkFaultTest(unittest.TestCase):
 
     @classmethod
     def _relay(cls):
-        cls.relay = rospy.Subscriber("relay/command", JointTrajectory, cls._forward, queue_size=10)
+        cls.relay = rospy.Subscriber("relay/command", JointTrajectory, cls._forward, callback_args=cls.to_sim,
+                                     queue_size=10)
 
     @classmethod
-    def _forward(cls, msg):
+    def _forward(cls, msg, to):
         if cls.forwarding:
-            cls.to_sim.publish(msg)
-
-    @classmethod
-    def _forward_joints(cls, msg):
-        if cls.forwarding:
-            cls.to_ik.publish(msg)
+            to.publish(msg)
 
     @classmethod
     def _arrive(cls, into, msg):

@@ -87,20 +87,22 @@ class IkTfLagTest(unittest.TestCase):
         self.controller.unregister()
         sent = len(self.trajectories)
 
-        def refused():  # once ik_node has seen the connection close
-            self.send("alone", Q1, 0.2)
-            return any(s.source == "alone" and not s.success for s in self.statuses)
-        wait_until(refused, TIMEOUT, what="a refusal without a controller")
+        # once ik_node has seen the connection close
+        self.send_until("alone", Q1, lambda s: not s.success, "a refusal without a controller", 0.2)
         verdict = next(s for s in self.statuses if s.source == "alone" and not s.success)
         self.assertIn("no controller subscribes to", verdict.reason)
         self.assertEqual(len(self.trajectories), sent)
         type(self).controller = rospy.Subscriber("arm_controller/command", JointTrajectory, self.trajectories.append,
                                                  queue_size=None)
 
-        def accepted():
-            self.send("back", Q1, 0.2)
-            return any(s.source == "back" and s.success for s in self.statuses)
-        wait_until(accepted, TIMEOUT, what="an action accepted once a controller is back")
+        self.send_until("back", Q1, lambda s: s.success, "an action accepted once a controller is back", 0.2)
+
+    def send_until(self, source, q, answered, what, wait_s=0.1):
+        """:meth:`send` again and again until an IkStatus of ``source`` satisfies ``answered``."""
+        def done():
+            self.send(source, q, wait_s)
+            return any(s.source == source and answered(s) for s in self.statuses)
+        wait_until(done, TIMEOUT, what=what)
 
     def send(self, source, q, wait_s=0.1):
         """The arm at rest at ``q`` (joint_states; none when ``q`` is None), then an action 2 mm
@@ -119,20 +121,17 @@ class IkTfLagTest(unittest.TestCase):
         refuses actions as 'the arm does not follow'; the arm moving (the controller back) ends it."""
         why = "the arm does not follow the trajectories on /arm_controller/command"
 
-        def refused():  # among the queue's own refusals ('waiting for the arm to settle')
-            self.send("standing", Q1)
-            return any(s.source == "standing" and s.reason.startswith(why) for s in self.statuses)
-        wait_until(refused, TIMEOUT, what="a 'does not follow' refusal for an arm that stands")
+        # among the queue's own refusals ('waiting for the arm to settle')
+        self.send_until("standing", Q1,
+                        lambda s: s.reason.startswith(why), "a 'does not follow' refusal for an arm that stands")
 
         def moving():
             self.send("moved", Q1 + 0.01)
             return any(n == "/ik_node" and "the arm moves again" in m for n, m in self.log)
         wait_until(moving, TIMEOUT, what="ik_node seeing the arm move again")
 
-        def executed():  # after the queue's 'waiting for the arm to settle' for the motion it dropped
-            self.send("moved", Q1 + 0.01)
-            return any(s.source == "moved" and s.success for s in self.statuses)
-        wait_until(executed, TIMEOUT, what="an action executed once the arm moved")
+        # after the queue's 'waiting for the arm to settle' for the motion it dropped
+        self.send_until("moved", Q1 + 0.01, lambda s: s.success, "an action executed once the arm moved")
 
     def test_d_joint_states_that_stop_refuse_every_action_until_they_come_again(self):
         """The arm's joint_states stop (a driver cut off) with the arm at rest after the last
@@ -143,10 +142,7 @@ class IkTfLagTest(unittest.TestCase):
         why = "no joint_states arrive on /joint_states"
         q = Q1 + 0.02  # the arm moved: no 'does not follow' evidence from before
 
-        def accepted():
-            self.send("last", q)
-            return any(s.source == "last" and s.success for s in self.statuses)
-        wait_until(accepted, TIMEOUT, what="an action executed")
+        self.send_until("last", q, lambda s: s.success, "an action executed")
         # The arm at rest at q until well after the last motion's end (lead 0.05 s + 0.1 s, and
         # any queued), so that the last joint_states are ones a motion from rest may start from.
         def settled():
@@ -162,10 +158,8 @@ class IkTfLagTest(unittest.TestCase):
         wait_until(lambda: errors(), TIMEOUT, what="ik_node's error line")
         self.assertEqual(len(errors()), 1, errors())  # once (beside the rate-limited refusal line)
 
-        def executed():  # the arm (moved again) measured: after 'waiting for the arm to settle' for what was sent
-            self.send("resumed", q + 0.01)
-            return any(s.source == "resumed" and s.success for s in self.statuses)
-        wait_until(executed, TIMEOUT, what="an action executed once joint_states came again")
+        # the arm (moved again) measured: after 'waiting for the arm to settle' for what was sent
+        self.send_until("resumed", q + 0.01, lambda s: s.success, "an action executed once joint_states came again")
         wait_until(lambda: any(n == "/ik_node" and "joint_states arrive again" in m for n, m in self.log), TIMEOUT,
                    what="ik_node's line that joint_states arrive again")
 
@@ -179,10 +173,8 @@ class IkTfLagTest(unittest.TestCase):
         q = Q1 + 0.04
         before = len(self.trajectories)
         try:
-            def refused():
-                self.send("rogue", q)
-                return any(s.source == "rogue" and s.reason.startswith(why) for s in self.statuses)
-            wait_until(refused, TIMEOUT, what="a refusal with a second joint_states publisher")
+            self.send_until("rogue", q,
+                            lambda s: s.reason.startswith(why), "a refusal with a second joint_states publisher")
             sent, answered = len(self.trajectories), len([s for s in self.statuses if s.source == "rogue"])
             self.send("rogue", q)
             wait_until(lambda: len([s for s in self.statuses if s.source == "rogue"]) > answered, TIMEOUT,
@@ -203,10 +195,8 @@ class IkTfLagTest(unittest.TestCase):
         wait_until(lambda: errors(), TIMEOUT, what="ik_node's error line")
         self.assertEqual(len(errors()), 1, errors())  # once (beside the rate-limited refusal line)
 
-        def executed():  # once the other publisher has been silent for 2 s
-            self.send("single", q + 0.01)
-            return any(s.source == "single" and s.success for s in self.statuses)
-        wait_until(executed, TIMEOUT, what="an action executed once the second publisher stopped")
+        # once the other publisher has been silent for 2 s
+        self.send_until("single", q + 0.01, lambda s: s.success, "an action executed once the second publisher stopped")
         wait_until(lambda: any(n == "/ik_node" and "has been silent for 2 s" in m for n, m in self.log), TIMEOUT,
                    what="ik_node's line that the disagreement ended")
 
@@ -239,10 +229,8 @@ class IkTfLagTest(unittest.TestCase):
         q = Q1 + 0.06
         rogue = self.rogue()
         try:
-            def refused():
-                self.send("pair", q)
-                return any(s.source == "pair" and s.reason.startswith(why) for s in self.statuses)
-            wait_until(refused, TIMEOUT, what="a refusal with a second joint_states publisher")
+            self.send_until("pair", q,
+                            lambda s: s.reason.startswith(why), "a refusal with a second joint_states publisher")
             # this test's last joint_states: then only the second publisher's, for 2.5 s
             verdict = self.refused_after_the_last_joint_states("orphan", q, 2.5, why)
             self.assertIn(f"{rospy.get_name()} has stopped and /rostopic_", verdict.reason)
@@ -250,10 +238,9 @@ class IkTfLagTest(unittest.TestCase):
             rogue.terminate()
             rogue.wait(10)
 
-        def executed():  # once the second publisher has been silent for 2 s
-            self.send("pair_done", q + 0.01)
-            return any(s.source == "pair_done" and s.success for s in self.statuses)
-        wait_until(executed, TIMEOUT, what="an action executed once the second publisher stopped")
+        # once the second publisher has been silent for 2 s
+        self.send_until("pair_done", q + 0.01,
+                        lambda s: s.success, "an action executed once the second publisher stopped")
 
 
 if __name__ == "__main__":
