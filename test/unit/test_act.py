@@ -337,6 +337,47 @@ def test_a_dataset_of_the_same_aspect_is_resized_frame_by_frame_as_the_policy_re
         assert np.array_equal(chunks.images[i, ..., :3], rgb) and np.array_equal(chunks.images[i, ..., 3], depth)
 
 
+def test_a_previous_frame_policy_sees_at_each_step_the_frames_training_stacked(tmp_path):
+    # previous_frame: the network reads this frame and the one before (this one again at an
+    # episode's first step); select_action must stack what ChunkDataset stacks, or the policy
+    # meets other inputs at inference than in training.
+    torch.manual_seed(0)
+    episodes = load_dataset(write_dataset(tmp_path, [4, 5]))
+    cfg = tiny(previous_frame=True, temporal_ensemble=False)
+    data = ChunkDataset(episodes, cfg)
+    assert data.previous.tolist() == [0, 0, 1, 2, 4, 4, 5, 6, 7]
+    batch = data.batch(np.arange(len(data)))
+    assert batch["image"].shape == (9, 8, H, W)
+    assert torch.equal(batch["image"][6, 4:], batch["image"][5, :4])  # row 6's previous frame is row 5's
+    assert torch.equal(batch["image"][4, 4:], batch["image"][4, :4])  # an episode's first step: itself
+    assert not torch.equal(batch["image"][6, 4:], batch["image"][6, :4])
+    stats = compute_stats(data.delta_pose, data.action.reshape(-1, 6))
+    policy = ACTPolicy(cfg, stats).eval()
+    chunk = policy.predict_action_chunk(batch["image"], batch["delta_pose"])[:, 0].numpy()  # (9, 6)
+    rows = iter(range(len(data)))
+    for ep in episodes:
+        policy.reset()  # the previous episode's last frame must not be this one's "before"
+        for i in range(ep.length):
+            im = ep.images[i]  # as recorded: RGB 0..255, depth in mm
+            got = policy.select_action(im[..., :3].astype(np.uint8), im[..., 3] * 1e-3, ep.delta_pose[i])
+            np.testing.assert_allclose(got, chunk[next(rows)], atol=1e-5)
+    with pytest.raises(ConfigError, match="previous_frame"):
+        tiny(previous_frame=True, done_head=True, done_head_input="own")
+
+
+def test_the_frames_of_one_sample_are_shifted_and_jittered_alike():
+    from harvest_view_planning.act.train import augment_images
+    cfg = tiny(augment_shift_px=4, augment_colour=0.2, augment_depth_noise_m=0.0)
+    x = np.random.default_rng(0).uniform(0.1, 0.9, (3, 4, H, W)).astype(np.float32)
+    two = augment_images(np.concatenate([x, x], axis=1), cfg, np.random.default_rng(1))
+    assert two.shape == (3, 8, H, W)
+    np.testing.assert_array_equal(two[:, :4], two[:, 4:])
+    assert not np.array_equal(two[:, :4], x)
+    # one frame: the same draws as before frames could be stacked, so older recipes train alike
+    one = augment_images(x, cfg, np.random.default_rng(1))
+    np.testing.assert_array_equal(one, two[:, :4])
+
+
 # --------------------------------------------------------------------------- training
 def test_overfits_two_short_episodes(tmp_path):
     data = write_dataset(tmp_path / "data", [6, 8])

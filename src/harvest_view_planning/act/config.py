@@ -97,6 +97,10 @@ class ACTConfig:
 
     # Inputs and augmentation (training only; a closed loop must read the image, not copy Δp)
     use_delta_pose: bool = True  # false: Δp is zero in training and at inference
+    # True: the network also sees the frame before this one (at an episode's first step, this one
+    # again), stacked as 4 more channels, so that how the camera moves can be read from the images
+    # themselves; with the first frame frozen it then sees a camera at rest
+    previous_frame: bool = False
     delta_pose_dropout: float = 0.0  # probability that a training sample's Δp is zeroed
     delta_pose_noise: float = 0.0  # Gaussian noise on Δp, in units of its dataset std
     augment_shift_px: int = 0  # random image shift (edge padding), up to this many pixels
@@ -156,7 +160,8 @@ class ACTConfig:
                f"act.hidden_dim ({self.hidden_dim}) must be divisible by act.n_heads ({self.n_heads})")
         require(self.hidden_dim % 4 == 0, f"act.hidden_dim must be a multiple of 4 (2-D sine positions), got {self.hidden_dim}")
         require(_is_int(self.seed) and self.seed >= 0, f"act.seed must be an integer >= 0, got {self.seed!r}")
-        for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose", "dagger_action_labels"):
+        for name in ("temporal_ensemble", "pre_norm", "done_head", "use_delta_pose", "previous_frame",
+                     "dagger_action_labels"):
             require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
                      "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "creep_floor_mps", "done_weight", "done_threshold", "done_min_visible", "done_max_twist", "visible_weight",
@@ -186,6 +191,8 @@ class ACTConfig:
                 f"act.done_head_input must be pool, grid, grid+layer3 or own, got {self.done_head_input!r}")
         require(not (self.done_head_input == "own" and self.visible_weight > 0),
                 "act.done_head_input: own has no visible-fraction head: set act.visible_weight to 0")
+        require(not (self.done_head_input == "own" and self.previous_frame),
+                "act.done_head_input: own reads one frame: set act.previous_frame to false")
         require(self.trained_parts in ("all", "done_head"),
                 f"act.trained_parts must be all or done_head, got {self.trained_parts!r}")
         require(self.trained_parts != "done_head" or (self.done_head and self.done_weight > 0),
@@ -195,6 +202,11 @@ class ACTConfig:
                 f"act.delta_pose_dropout must be in [0, 1], got {self.delta_pose_dropout!r}")
         for name in ("delta_pose_noise", "augment_colour", "augment_depth_noise_m"):
             require(0 <= getattr(self, name) <= 1, f"act.{name} must be in [0, 1], got {getattr(self, name)!r}")
+
+    @property
+    def input_channels(self) -> int:
+        """Channels of the network's input: one RGB-D frame, or two with ``previous_frame``."""
+        return self.image_channels * (2 if self.previous_frame else 1)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -235,7 +235,7 @@ class ACT(nn.Module):
         self.vae_latent_proj = nn.Linear(d, 2 * c.latent_dim)
         self.register_buffer("vae_pos", sine_positions_1d(c.chunk_size + 2, d)[None], persistent=False)  # (1, k+2, D)
         # Decoder
-        self.backbone = ResNetBackbone(c.image_channels, c.backbone_width, c.backbone_stride)
+        self.backbone = ResNetBackbone(c.input_channels, c.backbone_width, c.backbone_stride)
         self.image_proj = nn.Conv2d(self.backbone.out_channels, d, kernel_size=1)
         self.state_proj = nn.Linear(STATE_DIM, d)
         self.latent_proj = nn.Linear(c.latent_dim, d)

@@ -156,7 +156,8 @@ def compute_stats(delta_pose: np.ndarray, action: np.ndarray) -> dict[str, np.nd
 class ACTPolicy(nn.Module):
     """Network + normalisation + temporal ensemble. Tensors in and out of ``forward`` and
     ``predict_action_chunk`` are in physical units (Δp in m and rad, actions in m/s and rad/s);
-    images are the (B, 4, H, W) output of :func:`preprocess_rgbd`."""
+    images are the (B, 4, H, W) output of :func:`preprocess_rgbd` (with ``previous_frame``,
+    (B, 8, H, W): this frame's four channels, then the frame before's)."""
 
     def __init__(self, config: ACTConfig, stats: dict | None = None):
         super().__init__()
@@ -169,6 +170,7 @@ class ACTPolicy(nn.Module):
         self.ensembler = TemporalEnsembler(config.chunk_size, config.ensemble_decay, config.temporal_ensemble)
         self.extra: dict = {}  # what the checkpoint carried besides the weights
         self.last_done_probability: float | None = None  # P(ideal view) of the last select_action
+        self._previous_frame: np.ndarray | None = None  # (4, H, W): select_action's last frame this episode
 
     def train(self, mode: bool = True) -> "ACTPolicy":
         """nn.Module's mode switch; with ``trained_parts: done_head`` everything but the done
@@ -269,8 +271,9 @@ class ACTPolicy(nn.Module):
         return self._unnorm_action(pred), (torch.sigmoid(done) if done is not None else None)
 
     def reset(self) -> None:
-        """Start an episode: forget the chunks of the last one."""
+        """Start an episode: forget the chunks and (with ``previous_frame``) the frame of the last one."""
         self.ensembler.reset()
+        self._previous_frame = None
 
     def select_action(self, rgb: np.ndarray, depth: np.ndarray, delta_pose) -> np.ndarray:
         """One control step: preprocess, predict a chunk, ensemble. Switches to eval mode.
@@ -282,7 +285,12 @@ class ACTPolicy(nn.Module):
         """
         if self.training:
             self.eval()
-        image = torch.from_numpy(preprocess_rgbd(rgb, depth, self.config))[None]  # (1, 4, H, W)
+        frame = preprocess_rgbd(rgb, depth, self.config)  # (4, H, W)
+        if self.config.previous_frame:  # this frame and the one before (this one at the episode's start)
+            before = frame if self._previous_frame is None else self._previous_frame
+            self._previous_frame = frame
+            frame = np.concatenate([frame, before])  # (8, H, W)
+        image = torch.from_numpy(frame)[None]  # (1, C, H, W)
         dp = torch.from_numpy(_check_delta_pose(delta_pose))[None]  # (1, 6)
         chunk, done = self.predict_with_done(image, dp)
         self.last_done_probability = None if done is None else float(done[0])

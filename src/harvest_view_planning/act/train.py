@@ -62,14 +62,16 @@ class ChunkDataset:
         ``dagger_action_labels`` is off: it then trains the done head only); done (N,) float32, 1 where the observed view is
         ideal (ground truth; 0 for episodes recorded without it) and, with ``done_min_visible``,
         at least that visible; visible (N,) float32, the target's visible fraction (NaN for
-        episodes recorded without it); episode (N,) and step (N,) indices.
+        episodes recorded without it); episode (N,) and step (N,) indices; previous (N,), the index of the
+        sample one step before in the same episode (the sample itself at an episode's first step).
     """
 
     def __init__(self, episodes: list[EpisodeData], config: ACTConfig):
         self.config = config
         k = config.chunk_size
         cw, ch = config.image_width, config.image_height
-        images, dps, actions, pads, ep_idx, steps, dones, seens = [], [], [], [], [], [], [], []
+        images, dps, actions, pads, ep_idx, steps, dones, seens, prevs = [], [], [], [], [], [], [], [], []
+        start = 0  # index of this episode's first sample
         for i, ep in enumerate(episodes):
             t_len = ep.length
             imgs = ep.images
@@ -91,6 +93,8 @@ class ChunkDataset:
             pads.append(pad)
             ep_idx.append(np.full(t_len, i))
             steps.append(np.arange(t_len))
+            prevs.append(start + np.maximum(np.arange(t_len) - 1, 0))
+            start += t_len
             done = np.zeros(t_len, bool) if ep.ideal_view is None else ep.ideal_view.astype(bool)
             if config.done_min_visible > 0 and ep.visible_fraction is not None:
                 done &= ep.visible_fraction >= config.done_min_visible  # a stricter label: stop well inside
@@ -104,6 +108,7 @@ class ChunkDataset:
         self.is_pad = np.zeros((0, k), bool) if empty else np.concatenate(pads)
         self.episode = np.zeros(0, int) if empty else np.concatenate(ep_idx)
         self.step = np.zeros(0, int) if empty else np.concatenate(steps)
+        self.previous = np.zeros(0, int) if empty else np.concatenate(prevs)
         self.done = np.zeros(0, np.float32) if empty else np.concatenate(dones)
         self.visible = np.zeros(0, np.float32) if empty else np.concatenate(seens)
 
@@ -117,12 +122,14 @@ class ChunkDataset:
         image shift, colour and depth jitter, Δp dropout and noise (``dp_std``: Δp's std)."""
         idx = np.asarray(indices)
         image = images_to_input(self.images[idx], self.config)  # (B, 4, H, W)
+        if self.config.previous_frame:  # and the frame before, as select_action stacks them
+            image = np.concatenate([image, images_to_input(self.images[self.previous[idx]], self.config)], axis=1)
         dp = self.delta_pose[idx].copy()  # (B, 6)
         if augment is not None:
             image = augment_images(image, self.config, augment)
             dp = augment_delta_pose(dp, self.config, augment, dp_std)
         return {
-            "image": torch.from_numpy(image).to(device),  # (B, 4, H, W)
+            "image": torch.from_numpy(image).to(device),  # (B, C, H, W): C = 4, or 8 with previous_frame
             "delta_pose": torch.from_numpy(dp).to(device),  # (B, 6)
             "action": torch.from_numpy(self.action[idx]).to(device),  # (B, k, 6)
             "action_is_pad": torch.from_numpy(self.is_pad[idx]).to(device),  # (B, k)
@@ -132,30 +139,32 @@ class ChunkDataset:
 
 
 def augment_images(x: np.ndarray, config: ACTConfig, rng: np.random.Generator) -> np.ndarray:
-    """(B, 4, H, W) network inputs -> augmented copies: a random shift of up to
-    ``augment_shift_px`` (edges replicated), brightness/contrast jitter of the colour channels,
-    depth scale jitter and Gaussian depth noise on pixels with a return. Values stay in [0, 1]."""
+    """(B, 4m, H, W) network inputs (m RGB-D frames per sample) -> augmented copies: a random
+    shift of up to ``augment_shift_px`` (edges replicated), brightness/contrast jitter of the
+    colour channels, depth scale jitter and Gaussian depth noise on pixels with a return; the
+    frames of one sample get the same shift, jitter and scale (one camera). Values stay in [0, 1]."""
     x = np.array(x, dtype=np.float32, copy=True)
-    b, _, h, w = x.shape
+    b, c_in, h, w = x.shape
     s = config.augment_shift_px
     if s > 0:
         padded = np.pad(x, ((0, 0), (0, 0), (s, s), (s, s)), mode="edge")
         dy, dx = rng.integers(0, 2 * s + 1, size=(2, b))
         for i in range(b):
             x[i] = padded[i, :, dy[i]:dy[i] + h, dx[i]:dx[i] + w]
+    x = x.reshape(b, c_in // 4, 4, h, w)  # (B, m, 4, H, W): a view, so the edits below reach x
     c = config.augment_colour
     if c > 0:
-        gain = rng.uniform(1 - c, 1 + c, size=(b, 1, 1, 1)).astype(np.float32)
-        offset = rng.uniform(-c / 5, c / 5, size=(b, 3, 1, 1)).astype(np.float32)  # per channel: a colour cast
-        x[:, :3] = np.clip(x[:, :3] * gain + offset, 0.0, 1.0)
+        gain = rng.uniform(1 - c, 1 + c, size=(b, 1, 1, 1, 1)).astype(np.float32)
+        offset = rng.uniform(-c / 5, c / 5, size=(b, 1, 3, 1, 1)).astype(np.float32)  # per channel: a colour cast
+        x[:, :, :3] = np.clip(x[:, :, :3] * gain + offset, 0.0, 1.0)
     n = config.augment_depth_noise_m
     if n > 0:
-        d = x[:, 3]
+        d = x[:, :, 3]
         valid = d > 0
-        scale = rng.uniform(0.99, 1.01, size=(b, 1, 1)).astype(np.float32)
+        scale = rng.uniform(0.99, 1.01, size=(b, 1, 1, 1)).astype(np.float32)
         noisy = d * scale + rng.normal(0.0, n / config.max_depth_m, size=d.shape).astype(np.float32)
-        x[:, 3] = np.where(valid, np.clip(noisy, 1e-6, 1.0), 0.0)
-    return x
+        x[:, :, 3] = np.where(valid, np.clip(noisy, 1e-6, 1.0), 0.0)
+    return x.reshape(b, c_in, h, w)
 
 
 def augment_delta_pose(dp: np.ndarray, config: ACTConfig, rng: np.random.Generator,
