@@ -340,4 +340,14 @@ MUTATIONS = [
              (("src/harvest_view_planning/arm/follow.py", "self.velocity_limits * min(gap, self.MAX_GAP_S)",
                "self.velocity_limits * gap"),),
              ("test/unit/test_follow.py::test_a_publisher_heard_a_while_ago_is_no_excuse_for_a_wildly_different_one_now",)),
+    Mutation("previous_frame_kept_across_episodes", "a previous-frame policy's first step of an episode sees the last "
+             "episode's last frame as the frame before: a camera that jumped, which no training sample shows",
+             (("src/harvest_view_planning/act/policy.py", "        self.ensembler.reset()\n        self._previous_frame = None\n",
+               "        self.ensembler.reset()\n"),),
+             ("test/unit/test_act.py::test_a_previous_frame_policy_sees_at_each_step_the_frames_training_stacked",)),
+    Mutation("previous_frames_shifted_apart", "the two frames of a training sample get different random shifts: "
+             "a camera motion the images never showed",
+             (("src/harvest_view_planning/act/train.py", "x = x.reshape(b, c_in // 4, 4, h, w)",
+               "x = x.reshape(b, c_in // 4, 4, h, w); x[:, 1:] = np.roll(x[:, 1:], 1, axis=-1)"),),
+             ("test/unit/test_act.py::test_the_frames_of_one_sample_are_shifted_and_jittered_alike",)),
 ]
