@@ -619,7 +619,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .episodes.ablation import ABLATIONS
     e.add_argument("--ablate", choices=ABLATIONS, default=None,
                    help="doctor what the planner sees: frozen-image (the first frame throughout), blank-image "
-                        "(grey, 0.3 m depth) or zero-dp (pose change forced to zero)")
+                        "(grey, 0.3 m depth), zero-dp (pose change forced to zero) or first-action (the planner's "
+                        "first twist sent at every step: what no feedback at all reaches)")
     e.add_argument("--done-threshold", type=float, default=None,
                    help="act with a done head: stop when P(ideal view) exceeds this (default: the checkpoint's)")
     e.add_argument("--done-patience", type=int, default=None,

@@ -350,4 +350,9 @@ MUTATIONS = [
              (("src/harvest_view_planning/act/train.py", "x = x.reshape(b, c_in // 4, 4, h, w)",
                "x = x.reshape(b, c_in // 4, 4, h, w); x[:, 1:] = np.roll(x[:, 1:], 1, axis=-1)"),),
              ("test/unit/test_act.py::test_the_frames_of_one_sample_are_shifted_and_jittered_alike",)),
+    Mutation("first_action_asked_every_step", "the first-action ablation asks the planner again at every step: it "
+             "measures the live policy, not what one twist from the first frame reaches",
+             (("src/harvest_view_planning/episodes/ablation.py", "            if self._first_action is None:\n",
+               "            if True:\n"),),
+             ("test/unit/test_closed_loop.py::test_first_action_asks_the_planner_once_and_sends_its_first_twist_to_the_end",)),
 ]

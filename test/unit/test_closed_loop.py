@@ -88,6 +88,29 @@ def test_ablations_doctor_what_the_planner_sees_and_nothing_else(sim, mode):
     assert np.any(ep.delta_pose[2])  # the runner's own record is untouched
 
 
+class _Turning(_Recorder):
+    """A planner whose twist changes every step (so that repeating the first one shows)."""
+
+    def act(self, obs):
+        self.seen.append(obs)
+        return np.array([0.02 * len(self.seen), 0.0, 0.0, 0.0, 0.1, 0.0])
+
+    def done(self):
+        return len(self.seen) >= 2  # it would stop at its second step
+
+
+def test_first_action_asks_the_planner_once_and_sends_its_first_twist_to_the_end(sim):
+    inner = _Turning()
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=5, record_images=True))
+    ablated = AblatedPlanner(inner, "first-action")
+    ep = runner.run(ablated, TEST_SEED_OFFSET, SceneConfig(crop="pepper"), 0)
+    assert len(inner.seen) == 1 and ep.length == 6  # asked once; its own stop never ends the episode (5 steps + the last view)
+    np.testing.assert_allclose(ep.command[:5], np.tile([0.02, 0.0, 0.0, 0.0, 0.1, 0.0], (5, 1)))
+    assert np.any(ep.delta_pose[3])  # the camera went on moving
+    runner.run(ablated, TEST_SEED_OFFSET + 1, SceneConfig(crop="pepper"), 1)
+    assert len(inner.seen) == 1  # a new episode asks afresh (the inner planner was reset: seen cleared)
+
+
 def test_an_unknown_ablation_is_refused():
     with pytest.raises(HvpError, match="unknown ablation"):
         AblatedPlanner(_Recorder(), "shuffled")

@@ -7,6 +7,10 @@ while the world, the motion limits and the ground truth stay as they are:
   A closed-loop policy should lose a lot here; one that plans from its first frame loses nothing.
 * ``blank-image``: a uniform grey image and a flat depth of 0.3 m throughout.
 * ``zero-dp``: the live images, the pose change Δp forced to zero.
+* ``first-action``: the planner is asked once, at the first step, and its twist is sent at every
+  step after that; it never stops itself. A constant twist in the camera's frame is a screw
+  motion, which, aimed from the first frame, can orbit the fruit as the expert does: this is what
+  the task gives to no feedback at all, the floor under ``frozen-image``.
 
 The *closed-loop gain* is success with the live stream minus success with the frozen first frame
 on the same scenes (``hvp report`` prints it when both runs are given).
@@ -19,7 +23,7 @@ import numpy as np
 
 from ..errors import HvpError
 
-ABLATIONS = ("frozen-image", "blank-image", "zero-dp")
+ABLATIONS = ("frozen-image", "blank-image", "zero-dp", "first-action")
 BLANK_GREY = 128
 BLANK_DEPTH_M = 0.3
 
@@ -33,12 +37,14 @@ class AblatedPlanner:
         self.planner, self.mode = planner, mode
         self.name = planner.name
         self._first = None
+        self._first_action = None
 
     def __getattr__(self, item):  # config, policy, ... of the wrapped planner
         return getattr(self.planner, item)
 
     def reset(self, sim, reset) -> None:
         self._first = None
+        self._first_action = None
         self.planner.reset(sim, reset)
 
     def observe(self, obs):
@@ -54,7 +60,11 @@ class AblatedPlanner:
         return replace(obs, rgb=rgb, depth=depth)
 
     def act(self, obs) -> np.ndarray:
+        if self.mode == "first-action":
+            if self._first_action is None:
+                self._first_action = np.array(self.planner.act(obs), dtype=float, copy=True)
+            return self._first_action.copy()
         return self.planner.act(self.observe(obs))
 
     def done(self) -> bool:
-        return self.planner.done()
+        return False if self.mode == "first-action" else self.planner.done()

@@ -389,7 +389,7 @@ def ablation_table(runs: list[EvalRun]) -> str:
         key = (str(Path(ckpt).resolve()) if ckpt else None, s.get("temporal_ensemble"), s.get("split", "test"),
                s.get("disturbance", "none"))
         groups.setdefault(key, {})[s.get("ablation") or "live"] = run
-    modes = ("live", "frozen-image", "blank-image", "zero-dp")
+    modes = ("live", "frozen-image", "blank-image", "zero-dp", "first-action")
     lines = ["| policy | scenes | " + " | ".join(modes) + " | closed-loop gain (live − frozen) | stopped at ideal (live) "
              "| stopped at ideal (frozen) | closed-loop gain, stopped at ideal |",
              "| --- | --- | " + " | ".join("---" for _ in modes) + " | ---: | --- | --- | ---: |"]
@@ -456,7 +456,9 @@ def build_report(runs: list[str | Path], out_md: str | Path, images: str | Path,
         parts += ["\n## Closed loop: what the policy uses (input ablations)\n\n",
                   "Each row is one policy on one scene set; every column the same scenes with its input doctored "
                   "(`hvp evaluate --ablate`): *frozen-image* repeats the episode's first frame (Δp live), "
-                  "*blank-image* gives a grey image and 0.3 m depth, *zero-dp* forces the pose change to zero. "
+                  "*blank-image* gives a grey image and 0.3 m depth, *zero-dp* forces the pose change to zero, "
+                  "*first-action* sends the policy's first twist at every step (no feedback at all: a constant "
+                  "twist in the camera frame can orbit the fruit, so this is the floor the task itself gives). "
                   "The closed-loop gain is success with the live stream minus success with the frozen first frame, "
                   "over the scenes both runs share: near zero means the policy plans its motion from its first frame "
                   "and does not use the stream to move. The last column is the same difference for *stopped at "
