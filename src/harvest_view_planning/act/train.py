@@ -70,8 +70,7 @@ class ChunkDataset:
         self.config = config
         k = config.chunk_size
         cw, ch = config.image_width, config.image_height
-        images, dps, actions, pads, ep_idx, steps, dones, seens, prevs = [], [], [], [], [], [], [], [], []
-        start = 0  # index of this episode's first sample
+        images, dps, actions, pads, ep_idx, steps, dones, seens = [], [], [], [], [], [], [], []
         for i, ep in enumerate(episodes):
             t_len = ep.length
             imgs = ep.images
@@ -93,8 +92,6 @@ class ChunkDataset:
             pads.append(pad)
             ep_idx.append(np.full(t_len, i))
             steps.append(np.arange(t_len))
-            prevs.append(start + np.maximum(np.arange(t_len) - 1, 0))
-            start += t_len
             done = np.zeros(t_len, bool) if ep.ideal_view is None else ep.ideal_view.astype(bool)
             if config.done_min_visible > 0 and ep.visible_fraction is not None:
                 done &= ep.visible_fraction >= config.done_min_visible  # a stricter label: stop well inside
@@ -108,7 +105,7 @@ class ChunkDataset:
         self.is_pad = np.zeros((0, k), bool) if empty else np.concatenate(pads)
         self.episode = np.zeros(0, int) if empty else np.concatenate(ep_idx)
         self.step = np.zeros(0, int) if empty else np.concatenate(steps)
-        self.previous = np.zeros(0, int) if empty else np.concatenate(prevs)
+        self.previous = np.arange(len(self.step)) - (self.step > 0)  # one row back, except at step 0
         self.done = np.zeros(0, np.float32) if empty else np.concatenate(dones)
         self.visible = np.zeros(0, np.float32) if empty else np.concatenate(seens)
 
