@@ -355,4 +355,15 @@ MUTATIONS = [
              (("src/harvest_view_planning/episodes/ablation.py", "            if self._first_action is None:\n",
                "            if True:\n"),),
              ("test/unit/test_closed_loop.py::test_first_action_asks_the_planner_once_and_sends_its_first_twist_to_the_end",)),
+    Mutation("ema_checkpoint_holds_last_weights", "with act.ema_decay the checkpoints hold the last step's weights, "
+             "not their moving average",
+             (("src/harvest_view_planning/act/train.py",
+               "        kept = average.policy if average is not None else policy",
+               "        kept = policy"),),
+             ("test/unit/test_act.py::test_the_checkpoint_holds_the_moving_average_of_the_weights_and_the_trained_statistics",)),
+    Mutation("ema_batchnorm_statistics_copied", "the moving average copies BatchNorm's running statistics from the "
+             "last step instead of averaging them with the weights they normalise",
+             (("src/harvest_view_planning/act/train.py", 'name.endswith((".running_mean", ".running_var"))',
+               'name.endswith(("no such buffer",))'),),
+             ("test/unit/test_act.py::test_the_checkpoint_holds_the_moving_average_of_the_weights_and_the_trained_statistics",)),
 ]

@@ -109,6 +109,8 @@ def test_config_defaults_are_the_papers_and_match_the_yaml():
     ({"val_fraction": 1.0}, ["val_fraction", "1.0"]),
     ({"image_channels": 3}, ["image_channels", "3"]),
     ({"temporal_ensemble": "yes"}, ["temporal_ensemble", "yes"]),
+    ({"ema_decay": 1.0}, ["ema_decay", "1.0"]),
+    ({"ema_decay": -0.1}, ["ema_decay", "-0.1"]),
 ])
 def test_config_rejects_bad_values_by_name(change, words):
     with pytest.raises(ConfigError) as err:
@@ -440,6 +442,33 @@ def test_training_follows_the_schedule(data3, tmp_path):
     train(data3, tmp_path / "two", tiny(val_fraction=0.0, steps=2), seed=5, progress=False)  # the control
     c = dict(load_checkpoint(tmp_path / "two" / "policy.pt").model.named_parameters())
     assert not all(torch.equal(p, c[name]) for name, p in a.named_parameters())
+
+
+def test_the_checkpoint_holds_the_moving_average_of_the_weights_and_the_trained_statistics(data3, tmp_path):
+    # Averaging consumes no random draw, so the weights it averages are those of plain runs of 1
+    # and 2 steps, and the first are the initialisation train() builds for the seed.
+    from harvest_view_planning.act.train import _deterministic
+    cfg = tiny(val_fraction=0.0, steps=2)
+    train(data3, tmp_path / "ema", cfg.replace(ema_decay=0.2), seed=5, progress=False)
+    for n in (1, 2):
+        train(data3, tmp_path / f"plain{n}", cfg.replace(steps=n), seed=5, progress=False)
+    p1, p2, got = (torch.load(tmp_path / run / "policy.pt", weights_only=True) for run in ("plain1", "plain2", "ema"))
+    stats = load_checkpoint(tmp_path / "plain1" / "policy.pt").get_stats()  # (loading builds a policy: not seeded)
+    with _deterministic():
+        torch.manual_seed(5)
+        w0 = ACTPolicy(cfg, stats).model.state_dict()
+    w1, w2, avg = p1["state_dict"], p2["state_dict"], got["state_dict"]
+    d1, d2 = 2 / 11, 0.2  # min(decay, (1 + step) / (10 + step)) at steps 1 and 2
+    averaged = [k for k in avg if avg[k].dtype.is_floating_point]
+    assert any(k.endswith(".running_var") for k in averaged) and len(averaged) > 50
+    for k in averaged:
+        expected = d2 * (d1 * w0[k] + (1 - d1) * w1[k]) + (1 - d2) * w2[k]
+        assert torch.allclose(avg[k], expected, rtol=1e-5, atol=1e-7), k
+    assert not all(torch.allclose(avg[k], w2[k]) for k in averaged)
+    for k in set(avg) - set(averaged):  # BatchNorm's batch counters: the trained ones
+        assert torch.equal(avg[k], w2[k]), k
+    assert all(torch.equal(got["stats"][k], p2["stats"][k]) for k in p2["stats"])  # not averaged
+    assert load_checkpoint(tmp_path / "ema" / "policy.pt").config.ema_decay == 0.2
 
 
 def test_train_command_prints_one_json_object(data3, tmp_path, capsys):

@@ -115,6 +115,10 @@ class ACTConfig:
     # gradient noise has been annealed instead of wherever a constant rate leaves it
     lr_schedule: str = "constant"
     lr_final_fraction: float = 0.0
+    # > 0: the checkpoints hold an exponential moving average of the weights (and of BatchNorm's
+    # running statistics), updated after every step with this decay (warmed up as
+    # min(decay, (1 + step) / (10 + step))), and validation judges the average; 0: the last weights
+    ema_decay: float = 0.0
     weight_decay: float = 1e-4
     grad_clip_norm: float = 10.0  # 0 = no clipping
     batch_size: int = 32
@@ -177,6 +181,8 @@ class ACTConfig:
                 f"act.lr_schedule must be constant or cosine, got {self.lr_schedule!r}")
         require(_is_num(self.lr_final_fraction) and 0 <= self.lr_final_fraction <= 1,
                 f"act.lr_final_fraction must be in [0, 1], got {self.lr_final_fraction!r}")
+        require(_is_num(self.ema_decay) and 0 <= self.ema_decay < 1,
+                f"act.ema_decay must be in [0, 1), got {self.ema_decay!r}")
         require(self.weight_decay >= 0, f"act.weight_decay must be >= 0, got {self.weight_decay!r}")
         require(self.grad_clip_norm >= 0, f"act.grad_clip_norm must be >= 0, got {self.grad_clip_norm!r}")
         require(0 <= self.val_fraction < 1, f"act.val_fraction must be in [0, 1), got {self.val_fraction!r}")

@@ -315,6 +315,38 @@ def lr_factor(config: ACTConfig, step: int) -> float:
     return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
+class WeightAverage:
+    """An exponential moving average of a policy's weights (``act.ema_decay``).
+
+    ``update(step)`` after each optimiser step folds the trained weights in with the decay
+    ``min(decay, (1 + step) / (10 + step))``, so the first steps do not leave the random
+    initialisation in the average. The trained parameters and BatchNorm's running means and
+    variances are averaged; everything else (frozen parameters, the normalisation statistics,
+    the batch counters) is copied, so that it stays exactly the trained policy's. ``policy`` is the averaged copy, in
+    eval mode: validation judges it and the checkpoints hold it.
+    """
+
+    def __init__(self, policy: ACTPolicy, decay: float):
+        import copy
+        self.decay = float(decay)
+        self.source = policy
+        self.policy = copy.deepcopy(policy).eval()
+        for p in self.policy.parameters():
+            p.requires_grad_(False)
+        self.averaged = {name for name, p in policy.named_parameters() if p.requires_grad} | {
+            name for name, _ in policy.named_buffers() if name.endswith((".running_mean", ".running_var"))}
+
+    @torch.no_grad()
+    def update(self, step: int) -> None:
+        d = min(self.decay, (1.0 + step) / (10.0 + step))
+        new = self.source.state_dict()
+        for key, value in self.policy.state_dict().items():
+            if key in self.averaged:
+                value.mul_(d).add_(new[key].detach(), alpha=1.0 - d)
+            else:
+                value.copy_(new[key])
+
+
 def plot_losses(path: Path, history: dict, title: str) -> Path:
     """Train (per step, and a moving average) and validation L1 and KL against the step, and the
     done head's cross-entropy where there is one (the one loss that moves with trained_parts:
@@ -485,6 +517,8 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
              {"params": [p for p in policy.model.backbone_parameters if id(p) in trained], "lr": config.lr_backbone}],
             weight_decay=config.weight_decay)
         sampler = _BatchSampler(len(train_set), config.batch_size, rng)
+        average = WeightAverage(policy, config.ema_decay) if config.ema_decay > 0 and lead else None
+        kept = average.policy if average is not None else policy  # what validation judges and checkpoints hold
         augmenting = (config.augment_shift_px or config.augment_colour or config.augment_depth_noise_m
                       or config.delta_pose_dropout or config.delta_pose_noise)
         aug_rng = np.random.default_rng([config.seed, 2]) if augmenting else None  # its own stream
@@ -509,6 +543,8 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             if config.grad_clip_norm > 0:
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip_norm)
             optimizer.step()
+            if average is not None:
+                average.update(step)
             parts = _mean_over_ranks(parts, ranks, dev)
             history["step"].append(step)
             for key in ("loss", "l1", "kl"):
@@ -516,11 +552,11 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
             history["done"].append(parts.get("done", float("nan")))
             history["visible"].append(parts.get("visible", float("nan")))
             if lead and len(val_set) and (step % config.val_every == 0 or step == config.steps):
-                val = evaluate(policy, val_set, config.batch_size, config.seed + 1, dev)
+                val = evaluate(kept, val_set, config.batch_size, config.seed + 1, dev)
                 history["val"].append({"step": step, **val})
                 if val["loss"] < best["loss"]:
                     best = {"loss": val["loss"], "step": step}
-                    save_checkpoint(ckpt_path, policy, {"step": step, "val": val, "seed": config.seed, **split_info})
+                    save_checkpoint(ckpt_path, kept, {"step": step, "val": val, "seed": config.seed, **split_info})
                 bar.set_postfix(l1=f"{parts['l1']:.3f}", kl=f"{parts['kl']:.3f}", val=f"{val['loss']:.3f}",
                                 refresh=False)
             elif step % 10 == 0 or step == 1:
@@ -533,9 +569,9 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         if not lead:
             return _leave_ranks(ranks, {"rank": ranks.rank, "world_size": ranks.world})
         if not len(val_set):
-            save_checkpoint(ckpt_path, policy, {"step": config.steps, "seed": config.seed, **split_info})
+            save_checkpoint(ckpt_path, kept, {"step": config.steps, "seed": config.seed, **split_info})
         else:  # the last step too: checkpoint selection by rollouts on val scenes may prefer it
-            save_checkpoint(out_dir / LAST_CHECKPOINT_NAME, policy, {"step": config.steps, "seed": config.seed,
+            save_checkpoint(out_dir / LAST_CHECKPOINT_NAME, kept, {"step": config.steps, "seed": config.seed,
                                                                     **split_info})
 
     tail = max(1, min(50, len(history["l1"]) // 10 or 1))
