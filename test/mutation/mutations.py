@@ -366,4 +366,9 @@ MUTATIONS = [
              (("src/harvest_view_planning/act/train.py", 'name.endswith((".running_mean", ".running_var"))',
                'name.endswith(("no such buffer",))'),),
              ("test/unit/test_act.py::test_the_checkpoint_holds_the_moving_average_of_the_weights_and_the_trained_statistics",)),
+    Mutation("queue_drops_behind_its_own_lead", "ik_node's queue drops an action that would wait a quarter of "
+             "max_queue_s: a 10 Hz stream of 0.1 s actions, which keeps pace, loses actions",
+             (("src/harvest_view_planning/arm/motion.py", "            if wait > cfg.max_queue_s:\n",
+               "            if wait > cfg.max_queue_s / 4:\n"),),
+             ("test/rostest/test_rostests.py::test_rostest[ik_node]",)),
 ]

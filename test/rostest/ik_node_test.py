@@ -286,11 +286,18 @@ class IkNodeTest(unittest.TestCase):
         # A 10 Hz stream of 0.1 s actions keeps the queue short: an action is dropped only
         # behind actions whose path ran longer than 0.1 s (stretched to the joint limits near
         # the singularity; once 0.217 s queued in 'back'), never while the arm keeps pace.
-        ordered = sorted(statuses, key=lambda s: s.step)
-        for k, s in enumerate(ordered):
+        # Each drop is behind a backlog that such actions built, and takes 0.1 s off it (the slot
+        # it leaves empty): so at most one drop per 0.1 s that the accepted actions ran over, plus
+        # a few for messages that reached ik_node bunched on a loaded machine.
+        stretch, drops = 0.0, 0
+        for s in sorted(statuses, key=lambda s: s.step):
             if s.reason.startswith("motion queue full"):
-                stretched = [p for p in ordered[:k] if p.success and p.trajectory_duration_s > 0.1 + 1e-6]
-                self.assertTrue(stretched, f"step {s.step} dropped ({s.reason}) behind actions of 0.1 s")
+                drops += 1
+                self.assertLessEqual(drops, stretch / 0.1 + 3, f"step {s.step}: {drops} actions dropped behind "
+                                     f"{stretch:.3f} s that earlier ones ran over 0.1 s ({s.reason})")
+            elif s.success:
+                stretch += max(0.0, s.trajectory_duration_s - 0.1)
+        rospy.loginfo("stream %s: %d dropped, accepted actions ran %.3f s over 0.1 s each", self.source, drops, stretch)
 
     def test_9_b_the_arm_stopped_under_the_queue_does_not_catch_up(self):
         # Someone stops the arm (an empty trajectory to the controller) while actions are queued:
