@@ -363,12 +363,19 @@ MUTATIONS = [
              ("test/unit/test_act.py::test_the_checkpoint_holds_the_moving_average_of_the_weights_and_the_trained_statistics",)),
     Mutation("ema_batchnorm_statistics_copied", "the moving average copies BatchNorm's running statistics from the "
              "last step instead of averaging them with the weights they normalise",
-             (("src/harvest_view_planning/act/train.py", 'name.endswith((".running_mean", ".running_var"))',
-               'name.endswith(("no such buffer",))'),),
+             (("src/harvest_view_planning/act/train.py", 'for stat in ("running_mean", "running_var")}',
+               'for stat in ()}'),),
              ("test/unit/test_act.py::test_the_checkpoint_holds_the_moving_average_of_the_weights_and_the_trained_statistics",)),
     Mutation("queue_drops_behind_its_own_lead", "ik_node's queue drops an action that would wait a quarter of "
              "max_queue_s: a 10 Hz stream of 0.1 s actions, which keeps pace, loses actions",
              (("src/harvest_view_planning/arm/motion.py", "            if wait > cfg.max_queue_s:\n",
                "            if wait > cfg.max_queue_s / 4:\n"),),
              ("test/rostest/test_rostests.py::test_rostest[ik_node]",)),
+    Mutation("ema_averages_the_frozen_motion", "with trained_parts: done_head the moving average also averages the "
+             "frozen motion's weights: rounding moves them off the checkpoint trained from",
+             (("src/harvest_view_planning/act/train.py",
+               "named_parameters() if p.requires_grad} | {", "named_parameters()} | {"),
+              ("src/harvest_view_planning/act/train.py",
+               " and m.weight is not None and m.weight.requires_grad\n", "\n")),
+             ("test/unit/test_closed_loop.py::test_training_the_done_head_alone_leaves_the_motion_bit_for_bit",)),
 ]

@@ -480,6 +480,13 @@ def test_training_the_done_head_alone_leaves_the_motion_bit_for_bit(tmp_path):
     assert head and any(not torch.equal(first[k], second[k]) for k in head)  # the stop rule learnt
     changed = [k for k in first if k not in head and not torch.equal(first[k], second[k])]
     assert not changed, changed  # running_mean, running_var, num_batches_tracked included
+    # With a moving average of the weights (act.ema_decay) the frozen rest is copied, not averaged.
+    train(tmp_path / "a", tmp_path / "ema", head_only.replace(ema_decay=0.9), steps=3, progress=False,
+          init=tmp_path / "first" / "policy.pt")
+    ema = load_checkpoint(tmp_path / "ema" / "policy.pt").state_dict()
+    assert any(not torch.equal(second[k], ema[k]) for k in head)  # the head is the average
+    changed = [k for k in first if k not in head and not torch.equal(first[k], ema[k])]
+    assert not changed, changed
     with pytest.raises(HvpError, match="trained_parts"):
         ACTConfig(trained_parts="done_head")  # a done head to train is needed
     # A done head that reads more (layer3's map too) starts afresh, every layer of it (a learning

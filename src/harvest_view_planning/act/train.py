@@ -320,9 +320,10 @@ class WeightAverage:
 
     ``update(step)`` after each optimiser step folds the trained weights in with the decay
     ``min(decay, (1 + step) / (10 + step))``, so the first steps do not leave the random
-    initialisation in the average. The trained parameters and BatchNorm's running means and
-    variances are averaged; everything else (frozen parameters, the normalisation statistics,
-    the batch counters) is copied, so that it stays exactly the trained policy's. ``policy`` is the averaged copy, in
+    initialisation in the average. The trained parameters and the running means and variances
+    of trained BatchNorm layers are averaged; everything else (frozen parts, the normalisation
+    statistics, the batch counters) is copied, so that it stays exactly the trained policy's
+    (``trained_parts: done_head`` leaves the motion bit for bit). ``policy`` is the averaged copy, in
     eval mode: validation judges it and the checkpoints hold it.
     """
 
@@ -334,7 +335,9 @@ class WeightAverage:
         for p in self.policy.parameters():
             p.requires_grad_(False)
         self.averaged = {name for name, p in policy.named_parameters() if p.requires_grad} | {
-            name for name, _ in policy.named_buffers() if name.endswith((".running_mean", ".running_var"))}
+            f"{module}.{stat}" for module, m in policy.named_modules()
+            if isinstance(m, torch.nn.modules.batchnorm._BatchNorm) and m.weight is not None and m.weight.requires_grad
+            for stat in ("running_mean", "running_var")}
 
     @torch.no_grad()
     def update(self, step: int) -> None:
