@@ -35,6 +35,7 @@ lr: 1.0e-4
 lr_backbone: 1.0e-4
 lr_schedule: constant         # or cosine: half a cosine from lr at step 1 to lr * lr_final_fraction at the last
 lr_final_fraction: 0.0
+ema_decay: 0.0                # > 0 (e.g. 0.999): checkpoints hold a moving average of the weights, not the last step's
 weight_decay: 1.0e-4
 grad_clip_norm: 10.0
 batch_size: 32
