@@ -469,6 +469,13 @@ def test_the_checkpoint_holds_the_moving_average_of_the_weights_and_the_trained_
         assert torch.equal(avg[k], w2[k]), k
     assert all(torch.equal(got["stats"][k], p2["stats"][k]) for k in p2["stats"])  # not averaged
     assert load_checkpoint(tmp_path / "ema" / "policy.pt").config.ema_decay == 0.2
+    # Beside it (with a validation split), the last step's own weights: a paired control.
+    train(data3, tmp_path / "ema_v", cfg.replace(ema_decay=0.2, val_fraction=0.34), seed=5, progress=False)
+    train(data3, tmp_path / "plain_v", cfg.replace(val_fraction=0.34), seed=5, progress=False)
+    own, plain = (torch.load(tmp_path / run, weights_only=True)["state_dict"]
+                  for run in ("ema_v/policy_last_trained.pt", "plain_v/policy_last.pt"))
+    assert all(torch.equal(own[k], plain[k]) for k in plain)
+    assert not (tmp_path / "plain_v" / "policy_last_trained.pt").exists()
 
 
 def test_train_command_prints_one_json_object(data3, tmp_path, capsys):

@@ -38,6 +38,9 @@ from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
 
 LOSS_PLOT_NAME = "loss.png"
 LAST_CHECKPOINT_NAME = "policy_last.pt"
+#: With act.ema_decay, the last step's own weights beside the average (what the run would have
+#: written without it: the same random draws, so a paired control on the same data and seed).
+LAST_TRAINED_NAME = "policy_last_trained.pt"
 METRICS_NAME = "metrics.json"
 
 
@@ -576,6 +579,10 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         else:  # the last step too: checkpoint selection by rollouts on val scenes may prefer it
             save_checkpoint(out_dir / LAST_CHECKPOINT_NAME, kept, {"step": config.steps, "seed": config.seed,
                                                                     **split_info})
+        if average is not None:
+            save_checkpoint(out_dir / LAST_TRAINED_NAME, policy, {"step": config.steps, "seed": config.seed,
+                                                                  "weights": "the last step's, not their average",
+                                                                  **split_info})
 
     tail = max(1, min(50, len(history["l1"]) // 10 or 1))
     final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done", "visible")}
