@@ -321,6 +321,12 @@ def cmd_evaluate(args) -> int:
                                         ("refusal_backoff", args.refusal_backoff),
                                         ("refusal_hold_steps", args.refusal_hold),
                                         ("creep_floor_mps", args.creep_floor)) if v is not None}
+    sizes = {k: v for k, v in (("disturbance_m", args.disturbance_m), ("offset_start_s", args.offset_start_s))
+             if v is not None}
+    if sizes and args.disturbance == "none":
+        raise HvpError("--disturbance-m and --offset-start-s say how plants move: give --disturbance too")
+    if args.offset_start_s is not None and "offset" not in args.disturbance:
+        raise HvpError(f"--offset-start-s is when the target drifts: --disturbance {args.disturbance} moves no target")
     if args.ros:
         if args.ablate or args.disturbance != "none" or stop_overrides:
             raise HvpError("--ablate, --disturbance and the stop-rule overrides are in-process only "
@@ -331,7 +337,8 @@ def cmd_evaluate(args) -> int:
     spec = EvalSpec(planner=args.planner, checkpoint=args.checkpoint, scenes=args.scenes, seed=args.seed,
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
                     out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble,
-                    split=args.split, ablation=args.ablate, disturbance=args.disturbance, stop_overrides=stop_overrides)
+                    split=args.split, ablation=args.ablate, disturbance=args.disturbance, stop_overrides=stop_overrides,
+                    **sizes)
     if args.ros:
         from .ros.demo_ros import evaluate_ros
         summary, out = evaluate_ros(spec, *ros_image_size(args))
@@ -642,6 +649,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none",
                    help="plants that move: sway (leaves oscillate, 3 cm), offset (the target drifts 3 cm from where "
                         "the first frame shows it) or both; seeded per scene")
+    e.add_argument("--disturbance-m", type=float, default=None, metavar="M",
+                   help="with --disturbance: how far the plants move, the target's drift and the leaves' amplitude "
+                        "(default 0.03; at most 0.2)")
+    e.add_argument("--offset-start-s", type=float, default=None, metavar="S",
+                   help="with --disturbance offset or sway+offset: when the target starts to drift, in simulated "
+                        "seconds after the episode began (default 0.1: right after the first frame; later, when the "
+                        "arm is on its way, only a policy that watches sees it)")
     e.add_argument("--ros", action="store_true",
                    help="through the live ROS graph (demo.launch on a private master; act, rvp or random)")
     e.add_argument("--width", type=int, default=None,

@@ -378,4 +378,9 @@ MUTATIONS = [
               ("src/harvest_view_planning/act/train.py",
                " and m.weight is not None and m.weight.requires_grad\n", "\n")),
              ("test/unit/test_closed_loop.py::test_training_the_done_head_alone_leaves_the_motion_bit_for_bit",)),
+    Mutation("offset_start_ignored", "the simulator drops a scene's offset_start_s: a later drift starts right after "
+             "the first frame, and the 'needs feedback' scenes measure the default ones",
+             (("src/harvest_view_planning/world/sim.py", "scene_config.target_offset_m, scene_config.offset_start_s)",
+               "scene_config.target_offset_m)"),),
+             ("test/unit/test_closed_loop.py::test_a_later_larger_drift_starts_when_asked_and_goes_as_far",)),
 ]

@@ -108,6 +108,17 @@ def test_collect_with_the_policy_driving_refuses_bags_and_ros(flag, tmp_path, ca
     assert not any(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.parametrize("args, why", [
+    (["--disturbance-m", "0.06"], "give --disturbance too"),
+    (["--offset-start-s", "1"], "give --disturbance too"),
+    (["--disturbance", "sway", "--offset-start-s", "1"], "--disturbance sway moves no target"),
+    (["--disturbance", "offset", "--disturbance-m", "0.5", "--split", "val"], "--disturbance-m) must be in [0, 0.2] m, got 0.5"),
+])
+def test_evaluate_refuses_disturbance_sizes_that_say_nothing_or_too_much(args, why, capsys):
+    assert main(["evaluate", "--planner", "random", "--scenes", "1", *args]) == 1
+    assert why in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("override", [["--done-threshold", "0.7"], ["--done-patience", "3"], ["--done-max-twist", "0.05"],
                                       ["--done-run-on", "2"], ["--refusal-backoff", "0.5"], ["--refusal-hold", "3"],
                                       ["--creep-floor", "0.01"],

@@ -394,8 +394,8 @@ def test_delta_pose_dropout_zeroes_about_its_share_of_samples():
 
 
 # --------------------------------------------------------------------------- plants that move
-def _visibility_trace(sim, disturbance, seed=TEST_SEED_OFFSET, steps=20):
-    sim.reset(seed, SceneConfig(crop="pepper", disturbance=disturbance), 0, 72)
+def _visibility_trace(sim, disturbance, seed=TEST_SEED_OFFSET, steps=20, **sizes):
+    sim.reset(seed, SceneConfig(crop="pepper", disturbance=disturbance, **sizes), 0, 72)
     out = []
     for _ in range(steps):
         for _ in range(10):
@@ -427,6 +427,30 @@ def test_a_target_offset_moves_the_fruit_and_the_ground_truth_with_it(sim):
     # the next reset starts from the undisturbed scene again
     sim.reset(TEST_SEED_OFFSET, SceneConfig(crop="pepper"), 0, 72)
     assert np.allclose(sim.world.scene.target_position, rest)
+
+
+def test_a_later_larger_drift_starts_when_asked_and_goes_as_far(sim):
+    rest = _visibility_trace(sim, "none", steps=1)[0][1]
+    trace = _visibility_trace(sim, "offset", steps=16, target_offset_m=0.06, offset_start_s=1.0)
+    shifts = [np.linalg.norm(p - rest) for _, p in trace]  # after 0.1 s, 0.2 s, ... 1.6 s
+    assert max(shifts[:10]) == 0.0  # still where the first frame showed it at 1.0 s
+    assert shifts[10] > 0 and shifts[-1] == pytest.approx(0.06, abs=1e-6)  # 6 cm once the 0.5 s ramp is over
+    default = _visibility_trace(sim, "offset", steps=10)
+    direction = (trace[-1][1] - rest) / 0.06
+    assert np.allclose(default[-1][1] - rest, 0.03 * direction, atol=1e-6)  # the seed's direction, either size
+
+
+def test_a_scene_plan_gives_every_episode_its_disturbance_size_and_refuses_one_out_of_range():
+    from harvest_view_planning.errors import HvpError
+    from harvest_view_planning.world.sceneplan import ScenePlan
+    plan = ScenePlan(3, 0, "pepper", "mixed", "val", "sway+offset", 0.05, 0.8)
+    _, cfg, _ = plan.episode(2)
+    assert (cfg.disturbance, cfg.sway_amplitude_m, cfg.target_offset_m, cfg.offset_start_s) == ("sway+offset", 0.05, 0.05, 0.8)
+    default = ScenePlan(3, 0, "pepper", "mixed", "val", "offset").episode(2)[1]
+    assert (default.target_offset_m, default.offset_start_s) == (0.03, 0.1)
+    for bad in (dict(disturbance_m=0.5), dict(offset_start_s=-1.0)):
+        with pytest.raises(HvpError, match=next(iter(bad))):
+            ScenePlan(3, 0, "pepper", "mixed", "val", "offset", **bad)
 
 
 def test_an_unknown_disturbance_is_refused():

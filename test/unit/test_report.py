@@ -69,3 +69,19 @@ def test_a_crop_evaluated_with_and_without_the_temporal_ensemble_gets_a_row_each
     assert "| pepper | 50 | newest chunk | 2/2 = 100%" in md and "| pepper | 50 | temporal ensemble | 2/2 = 100%" in md
     assert "newest chunk: 1 of 1 crops reach the 90 % target (pepper)" in md
     assert (tmp_path / "img" / "report_crops.png").stat().st_size > 10_000
+
+
+def test_plants_that_move_further_or_later_are_named_rerun_and_kept_apart(tmp_path):
+    from harvest_view_planning.experiments.report import ablation_table, commands, run_label
+    runs = {}
+    for name, sizes in (("default", {}), ("far_late", dict(disturbance_m=0.06, offset_start_s=1.0))):
+        evaluate(EvalSpec(planner="expert", scenes=1, max_steps=3, split="val", disturbance="offset",
+                          out=tmp_path / name, **sizes), progress=False)
+        runs[name] = load_run(tmp_path / name)
+    assert runs["far_late"].summary["scenes"]["disturbance_m"] == 0.06
+    assert run_label(runs["default"]).endswith("plants: offset")
+    assert run_label(runs["far_late"]).endswith("plants: offset (6 cm, drifting from 1 s)")
+    lines = commands(list(runs.values())).splitlines()
+    assert "--disturbance offset --out" in lines[1] and "--disturbance-m" not in lines[1]
+    assert "--disturbance offset --disturbance-m 0.06 --offset-start-s 1 --out" in lines[2]
+    assert len(ablation_table(list(runs.values())).splitlines()) == 4  # a row each: not one policy's two modes

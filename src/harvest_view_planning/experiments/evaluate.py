@@ -164,6 +164,8 @@ class EvalSpec:
     ablation: str | None = None  # ablation.ABLATIONS: doctor what the planner sees
     run_on: bool | None = None  # run on after the first ideal step (None: all but rvp)
     disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
+    disturbance_m: float = 0.03  # how far they move: the target's drift, the leaves' amplitude
+    offset_start_s: float = 0.1  # offset: when the target starts to drift
     stop_overrides: dict = field(default_factory=dict)  # act: ACTConfig stop-rule fields to override
     record_images: bool = False  # keep each episode's camera images (for on_episode: hvp demo --in-process)
     planner_stop: bool = True  # act: False plays every episode to its budget (hvp tune-stop's rollouts)
@@ -176,7 +178,8 @@ class EvalSpec:
 
     @property
     def scene_plan(self) -> ScenePlan:
-        return ScenePlan(self.scenes, self.seed, self.crop, self.occlusion, self.split, self.disturbance)
+        return ScenePlan(self.scenes, self.seed, self.crop, self.occlusion, self.split, self.disturbance,
+                         self.disturbance_m, self.offset_start_s)
 
     @property
     def runner_max_steps(self) -> int:
@@ -309,7 +312,9 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
                "split": spec.split, "ablation": spec.ablation, "run_on": spec.run_on,
                "disturbance": spec.disturbance,
                "scenes": {"first_seed": plan.episode(0)[0], "count": spec.scenes, "crop": spec.crop,
-                          "occlusion": spec.occlusion, "split": spec.split, "disturbance": spec.disturbance},
+                          "occlusion": spec.occlusion, "split": spec.split, "disturbance": spec.disturbance,
+                          **({"disturbance_m": spec.disturbance_m, "offset_start_s": spec.offset_start_s}
+                             if spec.disturbance != "none" else {})},
                "max_steps": spec.max_steps, "runner_max_steps": spec.runner_max_steps,
                **({"temporal_ensemble": planner.config.temporal_ensemble} if spec.planner == "act" else {}),
                **({"stop_rule": {k: getattr(planner.config, k) for k in STOP_RULE_KEYS}, "done_head": planner.config.done_head}

@@ -102,8 +102,23 @@ def run_label(run: EvalRun) -> str:
     if s.get("ablation"):
         label = f"{label}, {s['ablation']}"
     if s.get("disturbance", "none") != "none":
-        label = f"{label}, plants: {s['disturbance']}"
+        label = f"{label}, plants: {_plants(s)}"
     return label
+
+
+def _sizes(s: dict) -> tuple:
+    """(how far the plants move, when the target starts to drift) of a summary: older ones, and
+    the defaults, say (0.03, 0.1)."""
+    sc = s.get("scenes", {})
+    return float(sc.get("disturbance_m", 0.03)), float(sc.get("offset_start_s", 0.1))
+
+
+def _plants(s: dict) -> str:
+    """How the plants of a summary's scenes move: its disturbance, and its size where not the default."""
+    kind, (size, start) = s.get("disturbance", "none"), _sizes(s)
+    extra = ([f"{size * 100:g} cm"] if abs(size - 0.03) > 1e-9 else []) + (
+        [f"drifting from {start:g} s"] if "offset" in kind and abs(start - 0.1) > 1e-9 else [])
+    return kind + (f" ({', '.join(extra)})" if extra else "")
 
 
 def _stopped(s: dict) -> str:
@@ -157,7 +172,9 @@ def commands(runs: list[EvalRun]) -> str:
         split = s.get("split", "test")
         offset = {"val": VAL_SEED_OFFSET}.get(split, TEST_SEED_OFFSET)
         extra = ((f" --split {split}" if split != "test" else "") + (f" --ablate {s['ablation']}" if s.get("ablation") else "")
-                 + (f" --disturbance {s['disturbance']}" if s.get("disturbance", "none") != "none" else ""))
+                 + (f" --disturbance {s['disturbance']}" if s.get("disturbance", "none") != "none" else "")
+                 + (f" --disturbance-m {_sizes(s)[0]:g}" if abs(_sizes(s)[0] - 0.03) > 1e-9 else "")
+                 + (f" --offset-start-s {_sizes(s)[1]:g}" if abs(_sizes(s)[1] - 0.1) > 1e-9 else ""))
         out.append(f"hvp evaluate --planner {s['planner']}{ckpt}{ens} --scenes {s['episodes']} "
                    f"--seed {int(sc.get('first_seed', offset)) - offset} --crop {sc.get('crop', 'pepper')}{extra} "
                    f"--out {run.folder}")
@@ -387,7 +404,7 @@ def ablation_table(runs: list[EvalRun]) -> str:
         s = run.summary
         ckpt = s.get("checkpoint")
         key = (str(Path(ckpt).resolve()) if ckpt else None, s.get("temporal_ensemble"), s.get("split", "test"),
-               s.get("disturbance", "none"))
+               _plants(s))
         groups.setdefault(key, {})[s.get("ablation") or "live"] = run
     modes = ("live", "frozen-image", "blank-image", "zero-dp", "first-action")
     lines = ["| policy | scenes | " + " | ".join(modes) + " | closed-loop gain (live − frozen) | stopped at ideal (live) "

@@ -69,6 +69,8 @@ class SimNodeConfig:
     viewpoint: int = 0
     density: int = 0  # 0 = from the viewpoint config
     disturbance: str = "none"  # plants that move in every scene: none, sway, offset, sway+offset
+    disturbance_m: float = 0.03  # how far: the target's drift (offset), the leaves' amplitude (sway)
+    offset_start_s: float = 0.1  # offset: when the target starts to drift (simulated s after a reset)
     # A reset stops the clock while it builds the viewpoints (~13 ms each); above this it is refused.
     max_density: int = 200
     sim: SimConfig = field(default_factory=SimConfig)
@@ -80,9 +82,15 @@ class SimNodeConfig:
             raise ConfigError(f"joint_state_rate_hz must be in [1, 1000], got {self.joint_state_rate_hz}")
         if self.real_time_factor < 0:
             raise ConfigError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
-        SceneConfig(crop=self.crop, occlusion=self.occlusion, disturbance=self.disturbance)  # validates the names
+        self.scene_config(self.crop, self.occlusion)  # validates the names and sizes
         if self.max_density < 1:
             raise ConfigError(f"max_density must be >= 1, got {self.max_density}")
+
+    def scene_config(self, crop: str, occlusion: str) -> SceneConfig:
+        """A scene of ``crop`` and ``occlusion`` whose plants move as this node's parameters say."""
+        return SceneConfig(crop=crop, occlusion=occlusion, disturbance=self.disturbance,
+                           sway_amplitude_m=self.disturbance_m, target_offset_m=self.disturbance_m,
+                           offset_start_s=self.offset_start_s)
 
     @classmethod
     def from_params(cls, params: dict) -> "SimNodeConfig":
@@ -92,7 +100,8 @@ class SimNodeConfig:
                         physics_dt_s=float(params.get("physics_dt_s", 0.01)),
                         home_joints=tuple(params.get("home_joints", SimConfig().home_joints)))
         keys = ("camera_rate_hz", "joint_state_rate_hz", "real_time_factor", "world_frame", "camera_frame",
-                "target_frame", "seed", "crop", "occlusion", "viewpoint", "density", "disturbance", "max_density")
+                "target_frame", "seed", "crop", "occlusion", "viewpoint", "density", "disturbance", "disturbance_m", "offset_start_s",
+                "max_density")
         return cls(sim=sim, **{k: params[k] for k in keys if k in params})
 
 
@@ -146,7 +155,7 @@ class SimNode:
             raise SceneError(f"density must be in 1..{self.config.max_density} (0 = the configured default); got "
                              f"{density}: a reset stops the simulation and /clock while it builds the viewpoints, "
                              f"about 13 ms each (sim_node's max_density caps it)")
-        scene_cfg = SceneConfig(crop=crop, occlusion=occlusion, disturbance=self.config.disturbance)
+        scene_cfg = self.config.scene_config(crop, occlusion)
         res = self.sim.reset(seed, scene_cfg, None if viewpoint < 0 else viewpoint, density or None,
                              wrap_viewpoint=wrap)
         # Drop commands meant for the previous scene.

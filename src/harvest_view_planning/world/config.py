@@ -128,6 +128,7 @@ class SceneConfig:
     disturbance: str = "none"
     sway_amplitude_m: float = 0.03
     target_offset_m: float = 0.03
+    offset_start_s: float = 0.1  # offset: when the target starts to drift (simulated s after the episode began)
 
     def __post_init__(self):
         from .disturbance import DISTURBANCES
@@ -137,6 +138,8 @@ class SceneConfig:
                 f"sway_amplitude_m must be in [0, 0.2] m, got {self.sway_amplitude_m!r}")
         require(isinstance(self.target_offset_m, (int, float)) and 0 <= self.target_offset_m <= 0.2,
                 f"target_offset_m must be in [0, 0.2] m, got {self.target_offset_m!r}")
+        require(isinstance(self.offset_start_s, (int, float)) and 0 <= self.offset_start_s <= 10,
+                f"offset_start_s must be in [0, 10] s, got {self.offset_start_s!r}")
         if isinstance(self.lighting, dict):
             self.lighting = LightingConfig(**self.lighting)
         require(self.crop in CROP_NAMES, f"unknown crop {self.crop!r}; choose one of {', '.join(CROP_NAMES)}")

@@ -22,6 +22,8 @@ class ScenePlan:
     occlusion: str = "mixed"  # or a level
     split: str = "train"
     disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
+    disturbance_m: float = 0.03  # how far: the target's drift (offset) and the leaves' amplitude (sway)
+    offset_start_s: float = 0.1  # offset: when the drift begins
 
     def __post_init__(self):
         if self.count < 1:
@@ -33,6 +35,10 @@ class ScenePlan:
         from .disturbance import DISTURBANCES
         if self.disturbance not in DISTURBANCES:
             raise SceneError(f"unknown disturbance {self.disturbance!r}; choose one of {', '.join(DISTURBANCES)}")
+        if not (isinstance(self.disturbance_m, (int, float)) and 0 <= self.disturbance_m <= 0.2):
+            raise SceneError(f"disturbance_m (--disturbance-m) must be in [0, 0.2] m, got {self.disturbance_m!r}")
+        if not (isinstance(self.offset_start_s, (int, float)) and 0 <= self.offset_start_s <= 10):
+            raise SceneError(f"offset_start_s (--offset-start-s) must be in [0, 10] s, got {self.offset_start_s!r}")
 
     def episode(self, i: int) -> tuple[int, SceneConfig, int]:
         """(scene seed, scene config, initial viewpoint index) of episode ``i``."""
@@ -42,8 +48,9 @@ class ScenePlan:
         # each crop meets every level (i % 3 alone gave crop k only level k % 3: 9 is a multiple of 3)
         turn = i // n if self.crop == "all" else i
         occ = OCCLUSION_LEVELS[turn % 3] if self.occlusion == "mixed" else self.occlusion
-        return scene_seed(self.split, self.seed + i), SceneConfig(crop=crop, occlusion=occ,
-                                                                  disturbance=self.disturbance), i
+        return scene_seed(self.split, self.seed + i), SceneConfig(
+            crop=crop, occlusion=occ, disturbance=self.disturbance, sway_amplitude_m=self.disturbance_m,
+            target_offset_m=self.disturbance_m, offset_start_s=self.offset_start_s), i
 
     def seeds(self) -> list[int]:
         return [self.episode(i)[0] for i in range(self.count)]

@@ -103,7 +103,7 @@ class Simulator:
         self.follower.reset(joints)
         self.world.set_joints(joints)
         self.disturbance = Disturbance(self.world.scene, scene_config.disturbance, scene_config.sway_amplitude_m,
-                                       scene_config.target_offset_m)
+                                       scene_config.target_offset_m, scene_config.offset_start_s)
         self.episode_start_s = self.time_s
         return ResetResult(self.world.scene, check, vp, len(vps), joints.copy(), self.world.visibility())
 
