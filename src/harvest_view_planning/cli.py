@@ -186,7 +186,9 @@ def cmd_collect(args) -> int:
     spec = CollectSpec(episodes=args.episodes, seed=args.seed, crop=args.crop, occlusion=args.occlusion,
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
                        goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
-                       disturbance=args.disturbance, image_size=args.image_size)
+                       disturbance=args.disturbance, image_size=args.image_size, track_target=args.track_target,
+                       **{k: v for k, v in (("disturbance_m", args.disturbance_m),
+                                            ("offset_start_s", args.offset_start_s)) if v is not None})
     if args.recovery and args.dagger:
         raise HvpError("choose one of --recovery and --dagger")
     if args.image_size and (args.recovery or args.dagger):
@@ -217,9 +219,10 @@ def cmd_collect(args) -> int:
             info(f"{line}; wrote {summary['out']} in {summary['wall_time_s']} s")
         return 0
     if args.ros:
-        if args.disturbance != "none" or args.noise or args.goal_depth or args.image_size:
-            raise HvpError("--disturbance, --noise, --goal-depth and --image-size are in-process only "
-                           "(hvp collect without --ros)")
+        if (args.disturbance != "none" or args.noise or args.goal_depth or args.image_size or args.track_target
+                or args.disturbance_m is not None or args.offset_start_s is not None):
+            raise HvpError("--disturbance (and its sizes), --noise, --goal-depth, --track-target and --image-size are "
+                           "in-process only (hvp collect without --ros)")
         from .ros.collect_ros import collect_ros
         summary = collect_ros(spec)
     else:
@@ -323,6 +326,8 @@ def cmd_evaluate(args) -> int:
                                         ("creep_floor_mps", args.creep_floor)) if v is not None}
     sizes = {k: v for k, v in (("disturbance_m", args.disturbance_m), ("offset_start_s", args.offset_start_s))
              if v is not None}
+    if args.expert_track_target and args.planner != "expert":
+        raise HvpError(f"--expert-track-target is how the scripted expert moves: --planner {args.planner} is not it")
     if sizes and args.disturbance == "none":
         raise HvpError("--disturbance-m and --offset-start-s say how plants move: give --disturbance too")
     if args.offset_start_s is not None and "offset" not in args.disturbance:
@@ -338,7 +343,7 @@ def cmd_evaluate(args) -> int:
                     crop=args.crop, occlusion=args.occlusion, density=args.density, max_steps=args.max_steps,
                     out=Path(args.out) if args.out else None, training_seeds=training, temporal_ensemble=ensemble,
                     split=args.split, ablation=args.ablate, disturbance=args.disturbance, stop_overrides=stop_overrides,
-                    **sizes)
+                    expert_track_target=args.expert_track_target, **sizes)
     if args.ros:
         from .ros.demo_ros import evaluate_ros
         summary, out = evaluate_ros(spec, *ros_image_size(args))
@@ -550,6 +555,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--recovery: the expert takes over at a seeded step in 3..N (or at the first refusal)")
     c.add_argument("--goal-depth", type=float, default=0.0,
                    help="end the expert's paths this fraction further inside the ideal region (0..1)")
+    c.add_argument("--track-target", action="store_true",
+                   help="the expert's path follows the target as it moves (plants that move): demonstrations that "
+                        "answer a drift when it happens, not only at the path's end")
+    c.add_argument("--disturbance-m", type=float, default=None, metavar="M",
+                   help="with --disturbance: how far the plants move (default 0.03; as hvp evaluate)")
+    c.add_argument("--offset-start-s", type=float, default=None, metavar="S",
+                   help="with --disturbance offset or sway+offset: when the target starts to drift (default 0.1 s)")
     c.add_argument("--image-size", type=image_size_arg, default=None, metavar="WxH",
                    help="record the images at this size (e.g. 192x144) for a policy of that input size "
                         "(act.image_width x act.image_height; default: config/sim.yaml's camera policy_width x "
@@ -656,6 +668,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --disturbance offset or sway+offset: when the target starts to drift, in simulated "
                         "seconds after the episode began (default 0.1: right after the first frame; later, when the "
                         "arm is on its way, only a policy that watches sees it)")
+    e.add_argument("--expert-track-target", action="store_true",
+                   help="--planner expert: its path follows the target as it moves (hvp collect --track-target)")
     e.add_argument("--ros", action="store_true",
                    help="through the live ROS graph (demo.launch on a private master; act, rvp or random)")
     e.add_argument("--width", type=int, default=None,

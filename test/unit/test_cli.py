@@ -127,3 +127,10 @@ def test_evaluate_through_ros_refuses_what_only_the_in_process_runner_does(overr
     """planner_node runs the checkpoint as shipped: a stop-rule override through --ros would be ignored."""
     assert main(["evaluate", "--ros", "--scenes", "1", *override]) == 1
     assert "in-process only" in capsys.readouterr().err
+
+
+def test_only_the_expert_tracks_a_target_and_only_in_process(capsys):
+    assert main(["evaluate", "--planner", "random", "--scenes", "1", "--expert-track-target"]) == 1
+    assert "--planner random is not it" in capsys.readouterr().err
+    assert main(["collect", "--ros", "--episodes", "1", "--track-target", "--out", "/tmp/never_written"]) == 1
+    assert "in-process only" in capsys.readouterr().err

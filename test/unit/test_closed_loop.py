@@ -209,6 +209,19 @@ def test_hvp_collect_noise_records_each_episodes_noise_scale(tmp_path):
     assert ep.metadata["dart_noise"] == 1.5 and 0 < ep.metadata["dart_episode_scale"] <= 1.5
 
 
+def test_hvp_collect_records_plants_that_drift_late_and_an_expert_that_follows_them(tmp_path):
+    from harvest_view_planning.episodes.dataset import load_dataset
+    from harvest_view_planning.experiments.collect import CollectSpec, collect
+    spec = dict(episodes=1, seed=0, crop="pepper", disturbance="offset", disturbance_m=0.06, offset_start_s=0.5)
+    collect(CollectSpec(**spec, track_target=True, out=tmp_path / "t"), progress=False)
+    collect(CollectSpec(**spec, out=tmp_path / "p"), progress=False)
+    (tracked,), (plain,) = load_dataset(tmp_path / "t"), load_dataset(tmp_path / "p")
+    assert tracked.metadata["track_target"] is True and "track_target" not in plain.metadata
+    assert np.array_equal(tracked.delta_pose[:6], plain.delta_pose[:6])  # the camera moves alike until the fruit does
+    n = min(len(tracked.action), len(plain.action))
+    assert not np.allclose(tracked.action[:n], plain.action[:n])
+
+
 def test_deeper_goals_end_further_inside_the_ideal_region(sim):
     seed, cfg = 3, SceneConfig(crop="pepper", occlusion="heavy")
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))

@@ -45,3 +45,25 @@ def test_smooth_trapezoid_starts_and_ends_at_rest():
     assert np.all(np.diff(s) >= -1e-12)
     v = np.gradient(s, t)
     assert v[0] < 0.05 and v[-1] < 0.05 and v.max() == pytest.approx(1 / 1.7, rel=0.02)
+
+
+def test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit_drifts(sim):
+    from harvest_view_planning.planners.expert import ExpertConfig
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=40))  # to the path's end
+    cfg = SceneConfig(crop="pepper", occlusion="medium", disturbance="offset", target_offset_m=0.06,
+                      offset_start_s=0.3)
+    ends = {}
+    for track in (False, True):
+        expert = ScriptedExpert(ExpertConfig(track_target=track))
+        runner.run(expert, 513, cfg, viewpoint=0, wrap_viewpoint=True)  # one plan, no replan, either way
+        plan, target = expert.plan, sim.world.scene.target_position
+        ends[track] = (sim.camera_pose_world()[:3, 3] - target, plan.goal[:3, 3] - plan.target, target - plan.target)
+    seen_from, chosen, moved = ends[True]
+    assert np.linalg.norm(moved) == pytest.approx(0.06, abs=1e-6)  # the whole drift came after its plan
+    tracked = np.linalg.norm(seen_from - chosen)
+    seen_from, chosen, moved = ends[False]
+    untracked = np.linalg.norm(seen_from - chosen)
+    # Round the moved fruit, near where it meant to look from (the drift on top of the path's own
+    # speed meets the speed limit, so it ends a little behind, in an ideal view); without tracking
+    # the path stays where the fruit was.
+    assert tracked < 0.025 and untracked > 0.05, (tracked, untracked)

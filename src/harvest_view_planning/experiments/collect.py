@@ -44,12 +44,16 @@ class CollectSpec:
     goal_depth: float = 0.0  # ExpertConfig.goal_depth
     takeover_max_step: int = 25  # --recovery: the expert takes over at a seeded step in 3..this
     disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
+    disturbance_m: float = 0.03  # how far they move (ScenePlan.disturbance_m)
+    offset_start_s: float = 0.1  # offset: when the target starts to drift
+    track_target: bool = False  # ExpertConfig.track_target: the expert's path follows a target that moves
     image_size: tuple[int, int] | None = None  # (width, height) of the recorded images; None: the camera config's
 
     def __post_init__(self):
         if self.episodes < 1:
             raise SceneError(f"--episodes must be >= 1, got {self.episodes}")
-        self.scenes = ScenePlan(self.episodes, self.seed, self.crop, self.occlusion, self.split, self.disturbance)
+        self.scenes = ScenePlan(self.episodes, self.seed, self.crop, self.occlusion, self.split, self.disturbance,
+                                self.disturbance_m, self.offset_start_s)
         if not 0 <= self.noise <= 3:
             raise SceneError(f"--noise must be in [0, 3], got {self.noise}")
         if not 3 <= self.takeover_max_step <= 500:
@@ -115,7 +119,7 @@ class CollectJob:
         spec = self.spec
         runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps,
                                                              image_size=spec.image_size))
-        expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth))
+        expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth, track_target=spec.track_target))
         noisy = NoisyExpert(expert, spec.noise, spec.seed) if spec.noise > 0 else None
         return runner, expert, noisy
 
@@ -123,7 +127,8 @@ class CollectJob:
         runner, expert, noisy = state
         spec = self.spec
         seed, scene_cfg, vp = spec.episode_plan(i)
-        extra = {"dart_noise": spec.noise, "goal_depth": spec.goal_depth}
+        extra = {"dart_noise": spec.noise, "goal_depth": spec.goal_depth,
+                 **({"track_target": True} if spec.track_target else {})}
         ep = runner.run(noisy or expert, seed, scene_cfg, vp, spec.density, demonstrator="expert",
                         wrap_viewpoint=True, extra_metadata=extra)
         if noisy is None:

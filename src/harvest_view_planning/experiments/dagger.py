@@ -146,7 +146,7 @@ class DaggerJob:
         policy = ActPlanner(load_checkpoint(self.checkpoint), stop=False)
         runner = EpisodeRunner.in_new_simulator(RunnerConfig(max_steps=self.spec.max_steps, stop_on_success=False,
                                                              image_size=observation_size(policy)))
-        expert = ScriptedExpert(ExpertConfig(goal_depth=self.spec.goal_depth))
+        expert = ScriptedExpert(ExpertConfig(goal_depth=self.spec.goal_depth, track_target=self.spec.track_target))
         labeller = DaggerLabeller(policy, expert, noise=self.spec.noise, seed=self.spec.seed)
         return runner, labeller
 

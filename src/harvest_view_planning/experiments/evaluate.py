@@ -166,6 +166,7 @@ class EvalSpec:
     disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
     disturbance_m: float = 0.03  # how far they move: the target's drift, the leaves' amplitude
     offset_start_s: float = 0.1  # offset: when the target starts to drift
+    expert_track_target: bool = False  # expert: its path follows a target that moves (ExpertConfig.track_target)
     stop_overrides: dict = field(default_factory=dict)  # act: ACTConfig stop-rule fields to override
     record_images: bool = False  # keep each episode's camera images (for on_episode: hvp demo --in-process)
     planner_stop: bool = True  # act: False plays every episode to its budget (hvp tune-stop's rollouts)
@@ -246,7 +247,7 @@ class EvalJob:
 def build_planner(spec: EvalSpec):
     return make_planner(spec.planner, spec.checkpoint, spec.seed, max_views=spec.max_steps,
                         temporal_ensemble=spec.temporal_ensemble, stop_overrides=spec.stop_overrides,
-                        stop=spec.planner_stop)
+                        stop=spec.planner_stop, expert_track_target=spec.expert_track_target)
 
 
 def eval_density(spec: EvalSpec) -> int:
@@ -311,6 +312,7 @@ def evaluate(spec: EvalSpec, progress: bool = True, on_episode=None, planner=Non
     summary = {"planner": spec.planner, "checkpoint": spec.checkpoint, "density": density,
                "split": spec.split, "ablation": spec.ablation, "run_on": spec.run_on,
                "disturbance": spec.disturbance,
+               **({"expert_track_target": True} if spec.expert_track_target else {}),
                "scenes": {"first_seed": plan.episode(0)[0], "count": spec.scenes, "crop": spec.crop,
                           "occlusion": spec.occlusion, "split": spec.split, "disturbance": spec.disturbance,
                           **({"disturbance_m": spec.disturbance_m, "offset_start_s": spec.offset_start_s}

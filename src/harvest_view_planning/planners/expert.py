@@ -43,6 +43,11 @@ class ExpertConfig:
     # False: paths start at their plateau speed (a takeover from a moving policy: the first
     # labels then say "go on", not "brake and start again from rest")
     ramp_up: bool = True
+    # True: the path follows the target as it moves (plants that move): every waypoint is shifted
+    # by how far the target has moved since the path was planned, so the view the search chose
+    # stays the view the camera gets. False: the path stays where the search put it, and a
+    # moved target is met only by the search at the path's end (the demonstrations so far).
+    track_target: bool = False
 
     def __post_init__(self):
         if not 0 < self.max_cone_deg <= self.wide_cone_deg <= 120:
@@ -120,6 +125,7 @@ class ExpertPlan:
     waypoints: list[np.ndarray]  # world -> camera poses, one per step after start_step
     goal: np.ndarray
     evaluated: int  # candidates whose visibility was rendered
+    target: np.ndarray | None = None  # (3,) where the target was when the path was planned (world)
 
 
 class ScriptedExpert:
@@ -160,7 +166,7 @@ class ScriptedExpert:
                 return np.zeros(6)
             k = 0
         current = self.sim.camera_pose_world()
-        return se3_log(invert_transform(current) @ self.plan.waypoints[k]) / self.dt
+        return se3_log(invert_transform(current) @ self._followed(self.plan.waypoints[k])) / self.dt
 
     def done(self) -> bool:
         if self.failed:
@@ -180,8 +186,17 @@ class ScriptedExpert:
             self.config, self.failed = saved, failed
 
     # ------------------------------------------------------------------ internals
+    def _followed(self, pose: np.ndarray) -> np.ndarray:
+        """``pose`` of the plan, moved as the target has since it was planned (track_target)."""
+        if not self.config.track_target or self.plan is None or self.plan.target is None:
+            return pose
+        moved = pose.copy()
+        moved[:3, 3] += self.sim.world.scene.target_position - self.plan.target
+        return moved
+
     def _at_end(self) -> bool:
-        return self.plan is not None and np.linalg.norm(self.sim.camera_pose_world()[:3, 3] - self.plan.goal[:3, 3]) < 1e-3
+        return self.plan is not None and np.linalg.norm(
+            self.sim.camera_pose_world()[:3, 3] - self._followed(self.plan.goal)[:3, 3]) < 1e-3
 
     def _replan(self, step: int) -> None:
         self.replans += 1
@@ -262,7 +277,7 @@ class ScriptedExpert:
             if not trackable(self.sim.kinematics, (t_bw @ wp for wp in path), self.sim.joints, self.limits):
                 continue  # passes too near a singularity: some step would swing the arm
             self.evaluated += evaluated
-            return ExpertPlan(step, path, pose, evaluated)
+            return ExpertPlan(step, path, pose, evaluated, np.array(target, float))
         self.evaluated += evaluated
         return None
 

@@ -28,14 +28,15 @@ def needs_arm_model(planner) -> bool:
 
 def make_planner(name: str, checkpoint: str | None = None, seed: int = 0, max_views: int = 50,
                  temporal_ensemble: bool | None = None, stop_overrides: dict | None = None, stop: bool = True,
-                 camera_size: tuple[int, int] | None = None, allowed: tuple[str, ...] = PLANNER_NAMES):
+                 camera_size: tuple[int, int] | None = None, allowed: tuple[str, ...] = PLANNER_NAMES,
+                 expert_track_target: bool = False):
     """The planner called ``name`` (one of ``allowed``); raises ConfigError naming the choices,
     CheckpointError (with where to get one) or ObservationError (the camera cannot feed it)."""
     if name not in allowed:
         raise ConfigError(f"unknown planner {name!r}; choose {', '.join(allowed[:-1])} or {allowed[-1]}")
     if name == "expert":
-        from .expert import ScriptedExpert
-        return ScriptedExpert()
+        from .expert import ExpertConfig, ScriptedExpert
+        return ScriptedExpert(ExpertConfig(track_target=expert_track_target))
     if name == "random":
         from .baselines import RandomPlanner
         return RandomPlanner(seed=seed)
