@@ -63,7 +63,7 @@ def test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit
     tracked = np.linalg.norm(seen_from - chosen)
     seen_from, chosen, moved = ends[False]
     untracked = np.linalg.norm(seen_from - chosen)
-    # Round the moved fruit, near where it meant to look from (the drift on top of the path's own
-    # speed meets the speed limit, so it ends a little behind, in an ideal view); without tracking
-    # the path stays where the fruit was.
-    assert tracked < 0.025 and untracked > 0.05, (tracked, untracked)
+    # Round the moved fruit, where it meant to look from (the drift on top of the path's own speed
+    # meets the speed limit, and the gap is closed at the path's end); without tracking the path
+    # stays where the fruit was.
+    assert tracked < 0.002 and untracked > 0.05, (tracked, untracked)

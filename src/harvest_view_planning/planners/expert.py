@@ -159,6 +159,10 @@ class ScriptedExpert:
                 return np.zeros(6)
         k = obs.step - self.plan.start_step
         if k >= len(self.plan.waypoints):
+            if self.config.track_target and not self._at_end():
+                # the drift on top of the path met the speed limit: close the gap to the moved goal
+                current = self.sim.camera_pose_world()
+                return se3_log(invert_transform(current) @ self._followed(self.plan.goal)) / self.dt
             if self.sim.visibility().ideal_view:
                 return np.zeros(6)
             self._replan(obs.step)  # the path ended short of an ideal view
