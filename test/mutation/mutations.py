@@ -383,4 +383,10 @@ MUTATIONS = [
              (("src/harvest_view_planning/world/sim.py", "scene_config.target_offset_m, scene_config.offset_start_s)",
                "scene_config.target_offset_m)"),),
              ("test/unit/test_closed_loop.py::test_a_later_larger_drift_starts_when_asked_and_goes_as_far",)),
+    Mutation("expert_tracking_ignored", "the tracking expert's path stays where the fruit was: hvp collect "
+             "--track-target records the plain expert's answer to a drift",
+             (("src/harvest_view_planning/planners/expert.py",
+               "        if not self.config.track_target or self.plan is None or self.plan.target is None:",
+               "        if True:"),),
+             ("test/unit/test_expert.py::test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit_drifts",)),
 ]
