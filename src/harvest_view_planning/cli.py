@@ -191,6 +191,8 @@ def cmd_collect(args) -> int:
                                             ("offset_start_s", args.offset_start_s)) if v is not None})
     if args.recovery and args.dagger:
         raise HvpError("choose one of --recovery and --dagger")
+    if args.track_target and args.dagger:
+        raise HvpError("--track-target is not built for --dagger: its labels follow the expert's path as planned")
     if args.image_size and (args.recovery or args.dagger):
         raise HvpError("--dagger and --recovery record at their checkpoint's input size: no --image-size")
     check_workers(args.workers, args.ray_address)

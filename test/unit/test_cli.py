@@ -134,3 +134,5 @@ def test_only_the_expert_tracks_a_target_and_only_in_process(capsys):
     assert "--planner random is not it" in capsys.readouterr().err
     assert main(["collect", "--ros", "--episodes", "1", "--track-target", "--out", "/tmp/never_written"]) == 1
     assert "in-process only" in capsys.readouterr().err
+    assert main(["collect", "--dagger", "a.pt", "--episodes", "1", "--track-target", "--out", "/tmp/never_written"]) == 1
+    assert "not built for --dagger" in capsys.readouterr().err
