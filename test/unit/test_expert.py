@@ -67,3 +67,7 @@ def test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit
     # meets the speed limit, and the gap is closed at the path's end); without tracking the path
     # stays where the fruit was.
     assert tracked < 0.002 and untracked > 0.05, (tracked, untracked)
+    # On a fruit that stays put the two experts are one.
+    still = [runner.run(ScriptedExpert(ExpertConfig(track_target=t)), 513, SceneConfig(crop="pepper"), viewpoint=0,
+                        wrap_viewpoint=True).command for t in (False, True)]
+    assert np.array_equal(*still)
