@@ -85,3 +85,19 @@ def test_plants_that_move_further_or_later_are_named_rerun_and_kept_apart(tmp_pa
     assert "--disturbance offset --out" in lines[1] and "--disturbance-m" not in lines[1]
     assert "--disturbance offset --disturbance-m 0.06 --offset-start-s 1 --out" in lines[2]
     assert len(ablation_table(list(runs.values())).splitlines()) == 4  # a row each: not one policy's two modes
+    evaluate(EvalSpec(planner="expert", scenes=1, max_steps=3, split="val", disturbance="offset",
+                      expert_track_target=True, out=tmp_path / "track"), progress=False)
+    track = load_run(tmp_path / "track")
+    assert run_label(track).endswith("following the fruit, plants: offset")
+    assert commands([track]).splitlines()[1].endswith("--disturbance offset --expert-track-target --out " + str(tmp_path / "track"))
+
+
+def test_a_stop_rule_override_is_in_the_command_that_reruns_it(folders, tmp_path):
+    from harvest_view_planning.experiments.report import commands
+    s = json.loads((folders["expert"] / "summary.json").read_text())
+    d = tmp_path / "overridden"
+    d.mkdir()
+    for f in ("episodes.csv", "trajectories.npz"):
+        (d / f).write_bytes((folders["expert"] / f).read_bytes())
+    (d / "summary.json").write_text(json.dumps({**s, "stop_overrides": {"done_patience": 100, "done_threshold": 0.7}}))
+    assert "--done-patience 100 --done-threshold 0.7 --out" in commands([load_run(d)])

@@ -101,9 +101,18 @@ def run_label(run: EvalRun) -> str:
         label = f"{label[:-1]}, {_actions(s)})"
     if s.get("ablation"):
         label = f"{label}, {s['ablation']}"
+    if s.get("expert_track_target"):
+        label = f"{label}, following the fruit"
     if s.get("disturbance", "none") != "none":
         label = f"{label}, plants: {_plants(s)}"
     return label
+
+
+#: hvp evaluate's flag for each stop-rule override a summary records (its stop_overrides)
+STOP_FLAGS = {"done_threshold": "--done-threshold", "done_patience": "--done-patience",
+              "done_max_twist": "--done-max-twist", "done_run_on": "--done-run-on",
+              "refusal_backoff": "--refusal-backoff", "refusal_hold_steps": "--refusal-hold",
+              "creep_floor_mps": "--creep-floor"}
 
 
 def _sizes(s: dict) -> tuple:
@@ -174,7 +183,9 @@ def commands(runs: list[EvalRun]) -> str:
         extra = ((f" --split {split}" if split != "test" else "") + (f" --ablate {s['ablation']}" if s.get("ablation") else "")
                  + (f" --disturbance {s['disturbance']}" if s.get("disturbance", "none") != "none" else "")
                  + (f" --disturbance-m {_sizes(s)[0]:g}" if abs(_sizes(s)[0] - 0.03) > 1e-9 else "")
-                 + (f" --offset-start-s {_sizes(s)[1]:g}" if abs(_sizes(s)[1] - 0.1) > 1e-9 else ""))
+                 + (f" --offset-start-s {_sizes(s)[1]:g}" if abs(_sizes(s)[1] - 0.1) > 1e-9 else "")
+                 + (" --expert-track-target" if s.get("expert_track_target") else "")
+                 + "".join(f" {STOP_FLAGS[k]} {v:g}" for k, v in s.get("stop_overrides", {}).items() if k in STOP_FLAGS))
         out.append(f"hvp evaluate --planner {s['planner']}{ckpt}{ens} --scenes {s['episodes']} "
                    f"--seed {int(sc.get('first_seed', offset)) - offset} --crop {sc.get('crop', 'pepper')}{extra} "
                    f"--out {run.folder}")
@@ -244,7 +255,9 @@ def plot_success_vs_time(runs: list[EvalRun], path: Path) -> Path:
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("simulated time since the first command, s (linear to 5 s, log beyond)")
     ax.set_ylabel("fraction of episodes at the ideal view")
-    ax.set_title("Success vs time on the unseen test scenes")
+    splits = {r.summary.get("split", "test") for r in runs}
+    where = {frozenset({"test"}): "the unseen test scenes", frozenset({"val"}): "the validation scenes"}
+    ax.set_title(f"Success vs time on {where.get(frozenset(splits), 'unseen scenes (test and val)')}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     return _save(fig, path)
