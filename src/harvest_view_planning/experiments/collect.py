@@ -24,6 +24,7 @@ import numpy as np
 from ..world.config import SceneConfig
 from ..episodes.dataset import write_episode
 from ..errors import HvpError, SceneError
+from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S
 from ..world.sceneplan import ScenePlan
 from .noise import CommandNoise
 
@@ -44,8 +45,8 @@ class CollectSpec:
     goal_depth: float = 0.0  # ExpertConfig.goal_depth
     takeover_max_step: int = 25  # --recovery: the expert takes over at a seeded step in 3..this
     disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
-    disturbance_m: float = 0.03  # how far they move (ScenePlan.disturbance_m)
-    offset_start_s: float = 0.1  # offset: when the target starts to drift
+    disturbance_m: float = DISTURBANCE_M  # how far they move (ScenePlan.disturbance_m)
+    offset_start_s: float = OFFSET_START_S  # offset: when the target starts to drift
     track_target: bool = False  # ExpertConfig.track_target: the expert's path follows a target that moves
     image_size: tuple[int, int] | None = None  # (width, height) of the recorded images; None: the camera config's
 

@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import HvpError
 from ..common.jsonio import dumps
 from ..planners.factory import make_planner
+from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S
 from ..world.sceneplan import ScenePlan
 
 
@@ -164,8 +165,8 @@ class EvalSpec:
     ablation: str | None = None  # ablation.ABLATIONS: doctor what the planner sees
     run_on: bool | None = None  # run on after the first ideal step (None: all but rvp)
     disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
-    disturbance_m: float = 0.03  # how far they move: the target's drift, the leaves' amplitude
-    offset_start_s: float = 0.1  # offset: when the target starts to drift
+    disturbance_m: float = DISTURBANCE_M  # how far they move: the target's drift, the leaves' amplitude
+    offset_start_s: float = OFFSET_START_S  # offset: when the target starts to drift
     expert_track_target: bool = False  # expert: its path follows a target that moves (ExpertConfig.track_target)
     stop_overrides: dict = field(default_factory=dict)  # act: ACTConfig stop-rule fields to override
     record_images: bool = False  # keep each episode's camera images (for on_episode: hvp demo --in-process)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..act.config import CHECKPOINT_NAME
 from ..world.config import TEST_SEED_OFFSET, VAL_SEED_OFFSET
+from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S
 from ..errors import HvpError
 from .evaluate import read_results
 
@@ -116,17 +117,18 @@ STOP_FLAGS = {"done_threshold": "--done-threshold", "done_patience": "--done-pat
 
 
 def _sizes(s: dict) -> tuple:
-    """(how far the plants move, when the target starts to drift) of a summary: older ones, and
-    the defaults, say (0.03, 0.1)."""
+    """(how far the plants move, when the target starts to drift) of a summary, each None where it
+    is the default (older summaries record neither)."""
     sc = s.get("scenes", {})
-    return float(sc.get("disturbance_m", 0.03)), float(sc.get("offset_start_s", 0.1))
+    size, start = float(sc.get("disturbance_m", DISTURBANCE_M)), float(sc.get("offset_start_s", OFFSET_START_S))
+    return (None if abs(size - DISTURBANCE_M) < 1e-9 else size), (None if abs(start - OFFSET_START_S) < 1e-9 else start)
 
 
 def _plants(s: dict) -> str:
     """How the plants of a summary's scenes move: its disturbance, and its size where not the default."""
     kind, (size, start) = s.get("disturbance", "none"), _sizes(s)
-    extra = ([f"{size * 100:g} cm"] if abs(size - 0.03) > 1e-9 else []) + (
-        [f"drifting from {start:g} s"] if "offset" in kind and abs(start - 0.1) > 1e-9 else [])
+    extra = ([f"{size * 100:g} cm"] if size is not None else []) + (
+        [f"drifting from {start:g} s"] if "offset" in kind and start is not None else [])
     return kind + (f" ({', '.join(extra)})" if extra else "")
 
 
@@ -182,8 +184,8 @@ def commands(runs: list[EvalRun]) -> str:
         offset = {"val": VAL_SEED_OFFSET}.get(split, TEST_SEED_OFFSET)
         extra = ((f" --split {split}" if split != "test" else "") + (f" --ablate {s['ablation']}" if s.get("ablation") else "")
                  + (f" --disturbance {s['disturbance']}" if s.get("disturbance", "none") != "none" else "")
-                 + (f" --disturbance-m {_sizes(s)[0]:g}" if abs(_sizes(s)[0] - 0.03) > 1e-9 else "")
-                 + (f" --offset-start-s {_sizes(s)[1]:g}" if abs(_sizes(s)[1] - 0.1) > 1e-9 else "")
+                 + "".join(f" {flag} {v:g}" for flag, v in zip(("--disturbance-m", "--offset-start-s"), _sizes(s))
+                           if v is not None)
                  + (" --expert-track-target" if s.get("expert_track_target") else "")
                  + "".join(f" {STOP_FLAGS[k]} {v:g}" for k, v in s.get("stop_overrides", {}).items() if k in STOP_FLAGS))
         out.append(f"hvp evaluate --planner {s['planner']}{ckpt}{ens} --scenes {s['episodes']} "

@@ -46,6 +46,7 @@ from harvest_view_planning.srv import ResetScene, ResetSceneResponse
 
 from ..world.camera import intrinsics
 from ..world.config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
+from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S
 from ..errors import HvpError, SceneError
 from ..common.lograte import ReasonLog, reason_key
 from ..arm.robot import CAMERA_FRAME
@@ -69,8 +70,8 @@ class SimNodeConfig:
     viewpoint: int = 0
     density: int = 0  # 0 = from the viewpoint config
     disturbance: str = "none"  # plants that move in every scene: none, sway, offset, sway+offset
-    disturbance_m: float = 0.03  # how far: the target's drift (offset), the leaves' amplitude (sway)
-    offset_start_s: float = 0.1  # offset: when the target starts to drift (simulated s after a reset)
+    disturbance_m: float = DISTURBANCE_M  # how far: the target's drift (offset), the leaves' amplitude (sway)
+    offset_start_s: float = OFFSET_START_S  # offset: when the target starts to drift (simulated s after a reset)
     # A reset stops the clock while it builds the viewpoints (~13 ms each); above this it is refused.
     max_density: int = 200
     sim: SimConfig = field(default_factory=SimConfig)
@@ -88,9 +89,7 @@ class SimNodeConfig:
 
     def scene_config(self, crop: str, occlusion: str) -> SceneConfig:
         """A scene of ``crop`` and ``occlusion`` whose plants move as this node's parameters say."""
-        return SceneConfig(crop=crop, occlusion=occlusion, disturbance=self.disturbance,
-                           sway_amplitude_m=self.disturbance_m, target_offset_m=self.disturbance_m,
-                           offset_start_s=self.offset_start_s)
+        return SceneConfig.moving(crop, occlusion, self.disturbance, self.disturbance_m, self.offset_start_s)
 
     @classmethod
     def from_params(cls, params: dict) -> "SimNodeConfig":

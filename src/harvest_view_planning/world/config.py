@@ -14,6 +14,7 @@ from typing import Any, TypeVar
 import yaml
 
 from .crops import CROP_NAMES
+from .disturbance import DISTURBANCE_M, OFFSET_START_S
 from ..errors import ConfigError
 
 OCCLUSION_LEVELS = ("light", "medium", "heavy")
@@ -126,9 +127,17 @@ class SceneConfig:
     # Plants that move during an episode (harvest_view_planning.world.disturbance): none, sway (leaves
     # oscillate), offset (the target drifts away from where the first frame shows it) or sway+offset
     disturbance: str = "none"
-    sway_amplitude_m: float = 0.03
-    target_offset_m: float = 0.03
-    offset_start_s: float = 0.1  # offset: when the target starts to drift (simulated s after the episode began)
+    sway_amplitude_m: float = DISTURBANCE_M
+    target_offset_m: float = DISTURBANCE_M
+    offset_start_s: float = OFFSET_START_S  # offset: when the target starts to drift (simulated s after the episode began)
+
+    @classmethod
+    def moving(cls, crop: str, occlusion: str, disturbance: str = "none", disturbance_m: float = DISTURBANCE_M,
+               offset_start_s: float = OFFSET_START_S) -> "SceneConfig":
+        """A scene whose plants move by one size: ``disturbance_m`` is both the target's drift and
+        the leaves' amplitude (hvp evaluate/collect --disturbance-m, sim_node's disturbance_m)."""
+        return cls(crop=crop, occlusion=occlusion, disturbance=disturbance, sway_amplitude_m=disturbance_m,
+                   target_offset_m=disturbance_m, offset_start_s=offset_start_s)
 
     def __post_init__(self):
         from .disturbance import DISTURBANCES

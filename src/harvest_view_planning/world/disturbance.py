@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 DISTURBANCES = ("none", "sway", "offset", "sway+offset")
+DISTURBANCE_M = 0.03  # default: how far the target drifts (offset) and the leaves sway (sway), m
+OFFSET_START_S = 0.1  # default: when the target starts to drift, s after the episode began
 SWAYING_KINDS = ("leaf", "occluder")
 UPDATE_PERIOD_S = 0.02  # the world is moved at this interval of simulated time
 
@@ -42,8 +44,9 @@ class _Sway:
 class Disturbance:
     """The motion of one episode's scene; :meth:`apply` puts the world at time ``t_s``."""
 
-    def __init__(self, scene, kind: str = "none", sway_amplitude_m: float = 0.03, target_offset_m: float = 0.03,
-                 offset_start_s: float = 0.1, offset_ramp_s: float = 0.5):
+    def __init__(self, scene, kind: str = "none", sway_amplitude_m: float = DISTURBANCE_M,
+                 target_offset_m: float = DISTURBANCE_M, offset_start_s: float = OFFSET_START_S,
+                 offset_ramp_s: float = 0.5):
         if kind not in DISTURBANCES:
             raise ValueError(f"unknown disturbance {kind!r}; choose one of {', '.join(DISTURBANCES)}")
         self.kind = kind

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from .config import OCCLUSION_LEVELS, SceneConfig
 from .crops import CROP_NAMES
+from .disturbance import DISTURBANCE_M, OFFSET_START_S
 from ..errors import SceneError
 from .viewpoints import scene_seed
 
@@ -22,8 +23,8 @@ class ScenePlan:
     occlusion: str = "mixed"  # or a level
     split: str = "train"
     disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
-    disturbance_m: float = 0.03  # how far: the target's drift (offset) and the leaves' amplitude (sway)
-    offset_start_s: float = 0.1  # offset: when the drift begins
+    disturbance_m: float = DISTURBANCE_M  # how far: the target's drift (offset) and the leaves' amplitude (sway)
+    offset_start_s: float = OFFSET_START_S  # offset: when the drift begins
 
     def __post_init__(self):
         if self.count < 1:
@@ -48,9 +49,8 @@ class ScenePlan:
         # each crop meets every level (i % 3 alone gave crop k only level k % 3: 9 is a multiple of 3)
         turn = i // n if self.crop == "all" else i
         occ = OCCLUSION_LEVELS[turn % 3] if self.occlusion == "mixed" else self.occlusion
-        return scene_seed(self.split, self.seed + i), SceneConfig(
-            crop=crop, occlusion=occ, disturbance=self.disturbance, sway_amplitude_m=self.disturbance_m,
-            target_offset_m=self.disturbance_m, offset_start_s=self.offset_start_s), i
+        return scene_seed(self.split, self.seed + i), SceneConfig.moving(
+            crop, occ, self.disturbance, self.disturbance_m, self.offset_start_s), i
 
     def seeds(self) -> list[int]:
         return [self.episode(i)[0] for i in range(self.count)]
