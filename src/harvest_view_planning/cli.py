@@ -180,6 +180,18 @@ def image_size_arg(text: str) -> tuple[int, int]:
     return w, h
 
 
+def disturbance_sizes(args) -> dict:
+    """--disturbance-m and --offset-start-s as given (hvp collect and hvp evaluate), refused where
+    they would say nothing: without --disturbance, or a drift's start where no target drifts."""
+    sizes = {k: v for k, v in (("disturbance_m", args.disturbance_m), ("offset_start_s", args.offset_start_s))
+             if v is not None}
+    if sizes and args.disturbance == "none":
+        raise HvpError("--disturbance-m and --offset-start-s say how plants move: give --disturbance too")
+    if args.offset_start_s is not None and "offset" not in args.disturbance:
+        raise HvpError(f"--offset-start-s is when the target drifts: --disturbance {args.disturbance} moves no target")
+    return sizes
+
+
 def cmd_collect(args) -> int:
     from .experiments.collect import CollectSpec, collect
     from .common.parallel import check_workers, uses_ray
@@ -187,12 +199,9 @@ def cmd_collect(args) -> int:
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
                        goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
                        disturbance=args.disturbance, image_size=args.image_size, track_target=args.track_target,
-                       **{k: v for k, v in (("disturbance_m", args.disturbance_m),
-                                            ("offset_start_s", args.offset_start_s)) if v is not None})
+                       **disturbance_sizes(args))
     if args.recovery and args.dagger:
         raise HvpError("choose one of --recovery and --dagger")
-    if args.track_target and args.dagger:
-        raise HvpError("--track-target is not built for --dagger: its labels follow the expert's path as planned")
     if args.image_size and (args.recovery or args.dagger):
         raise HvpError("--dagger and --recovery record at their checkpoint's input size: no --image-size")
     check_workers(args.workers, args.ray_address)
@@ -326,14 +335,9 @@ def cmd_evaluate(args) -> int:
                                         ("refusal_backoff", args.refusal_backoff),
                                         ("refusal_hold_steps", args.refusal_hold),
                                         ("creep_floor_mps", args.creep_floor)) if v is not None}
-    sizes = {k: v for k, v in (("disturbance_m", args.disturbance_m), ("offset_start_s", args.offset_start_s))
-             if v is not None}
+    sizes = disturbance_sizes(args)
     if args.expert_track_target and args.planner != "expert":
         raise HvpError(f"--expert-track-target is how the scripted expert moves: --planner {args.planner} is not it")
-    if sizes and args.disturbance == "none":
-        raise HvpError("--disturbance-m and --offset-start-s say how plants move: give --disturbance too")
-    if args.offset_start_s is not None and "offset" not in args.disturbance:
-        raise HvpError(f"--offset-start-s is when the target drifts: --disturbance {args.disturbance} moves no target")
     if args.ros:
         if args.ablate or args.disturbance != "none" or stop_overrides:
             raise HvpError("--ablate, --disturbance and the stop-rule overrides are in-process only "

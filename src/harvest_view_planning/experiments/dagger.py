@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..episodes.dataset import write_episode
+from ..errors import HvpError
 from ..common.geometry import invert_transform, rotation_angle, se3_log
 from ..arm.motion import clamp_twist
 from .noise import CommandNoise
@@ -134,6 +135,8 @@ class DaggerJob:
     with at least two labelled observations, the episode to write and its labels."""
 
     def __init__(self, spec, checkpoint: str):
+        if spec.track_target:  # the labeller reads the path as planned (DaggerLabeller.label)
+            raise HvpError("--track-target is not built for --dagger: its labels follow the expert's path as planned")
         self.spec, self.checkpoint = spec, checkpoint
 
     def open(self):
@@ -146,7 +149,7 @@ class DaggerJob:
         policy = ActPlanner(load_checkpoint(self.checkpoint), stop=False)
         runner = EpisodeRunner.in_new_simulator(RunnerConfig(max_steps=self.spec.max_steps, stop_on_success=False,
                                                              image_size=observation_size(policy)))
-        expert = ScriptedExpert(ExpertConfig(goal_depth=self.spec.goal_depth, track_target=self.spec.track_target))
+        expert = ScriptedExpert(ExpertConfig(goal_depth=self.spec.goal_depth))
         labeller = DaggerLabeller(policy, expert, noise=self.spec.noise, seed=self.spec.seed)
         return runner, labeller
 
