@@ -180,6 +180,22 @@ def image_size_arg(text: str) -> tuple[int, int]:
     return w, h
 
 
+def offset_start_arg(text: str):
+    """--offset-start-s: S (seconds) or LO:HI (each scene draws its start in [LO, HI] from its seed)."""
+    from .world.disturbance import offset_start_problem
+    try:
+        parts = [float(v) for v in text.split(":")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds (1.0) or a range LO:HI (0.1:1.5), got {text!r}") from None
+    if len(parts) > 2:
+        raise argparse.ArgumentTypeError(f"expected seconds (1.0) or a range LO:HI (0.1:1.5), got {text!r}")
+    value = parts[0] if len(parts) == 1 else tuple(parts)
+    problem = offset_start_problem(value)
+    if problem:
+        raise argparse.ArgumentTypeError(f"{text!r}: {problem}")
+    return value
+
+
 def disturbance_sizes(args) -> dict:
     """--disturbance-m and --offset-start-s as given (hvp collect and hvp evaluate), refused where
     they would say nothing: without --disturbance, or a drift's start where no target drifts."""
@@ -566,8 +582,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "answer a drift when it happens, not only at the path's end")
     c.add_argument("--disturbance-m", type=float, default=None, metavar="M",
                    help="with --disturbance: how far the plants move (default 0.03; as hvp evaluate)")
-    c.add_argument("--offset-start-s", type=float, default=None, metavar="S",
-                   help="with --disturbance offset or sway+offset: when the target starts to drift (default 0.1 s)")
+    c.add_argument("--offset-start-s", type=offset_start_arg, default=None, metavar="S|LO:HI",
+                   help="with --disturbance offset or sway+offset: when the target starts to drift (default 0.1 s); "
+                        "LO:HI: each scene draws its start in that range from its seed (drifts at any time)")
     c.add_argument("--image-size", type=image_size_arg, default=None, metavar="WxH",
                    help="record the images at this size (e.g. 192x144) for a policy of that input size "
                         "(act.image_width x act.image_height; default: config/sim.yaml's camera policy_width x "
@@ -670,10 +687,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--disturbance-m", type=float, default=None, metavar="M",
                    help="with --disturbance: how far the plants move, the target's drift and the leaves' amplitude "
                         "(default 0.03; at most 0.2)")
-    e.add_argument("--offset-start-s", type=float, default=None, metavar="S",
+    e.add_argument("--offset-start-s", type=offset_start_arg, default=None, metavar="S|LO:HI",
                    help="with --disturbance offset or sway+offset: when the target starts to drift, in simulated "
                         "seconds after the episode began (default 0.1: right after the first frame; later, when the "
-                        "arm is on its way, only a policy that watches sees it)")
+                        "arm is on its way, only a policy that watches sees it); LO:HI: each scene draws its start "
+                        "in that range from its seed")
     e.add_argument("--expert-track-target", action="store_true",
                    help="--planner expert: its path follows the target as it moves (hvp collect --track-target)")
     e.add_argument("--ros", action="store_true",

@@ -389,4 +389,13 @@ MUTATIONS = [
                "        if not self.config.track_target or self.plan is None or self.plan.target is None:",
                "        if True:"),),
              ("test/unit/test_expert.py::test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit_drifts",)),
+    Mutation("drift_start_range_collapsed", "a range of drift starts gives every scene its low end: hvp collect "
+             "--offset-start-s 0.1:1.5 records drifts at 0.1 s only",
+             (("src/harvest_view_planning/world/disturbance.py",
+               "np.random.default_rng([int(scene_seed), 0x57A27]).uniform(lo, hi)", "lo"),),
+             ("test/unit/test_closed_loop.py::test_a_range_of_drift_starts_gives_each_scene_its_own_from_its_seed",)),
+    Mutation("moving_plants_unrecorded", "an episode's files do not say how its plants moved: a data set of "
+             "moving plants reads as a static one",
+             (("src/harvest_view_planning/episodes/episode.py", "            **moving_metadata(scene.config),\n", ""),),
+             ("test/unit/test_closed_loop.py::test_an_episode_on_moving_plants_records_how_they_moved",)),
 ]

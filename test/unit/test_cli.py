@@ -119,6 +119,16 @@ def test_evaluate_refuses_disturbance_sizes_that_say_nothing_or_too_much(args, w
     assert why in capsys.readouterr().err
 
 
+def test_offset_start_reads_seconds_or_a_range_and_refuses_what_is_neither(capsys):
+    from harvest_view_planning.cli import offset_start_arg
+    assert offset_start_arg("1") == 1.0 and offset_start_arg("0.1:1.5") == (0.1, 1.5)
+    for text, why in (("1.5:0.1", "0 <= lo <= hi <= 10 s"), ("soon", "expected seconds (1.0) or a range LO:HI"),
+                      ("0.1:0.5:0.9", "expected seconds (1.0) or a range LO:HI"), ("11", "must be in [0, 10] s")):
+        with pytest.raises(SystemExit) as exit_:  # a usage error (argparse)
+            main(["evaluate", "--planner", "random", "--scenes", "1", "--disturbance", "offset", "--offset-start-s", text])
+        assert exit_.value.code == 2 and why in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("override", [["--done-threshold", "0.7"], ["--done-patience", "3"], ["--done-max-twist", "0.05"],
                                       ["--done-run-on", "2"], ["--refusal-backoff", "0.5"], ["--refusal-hold", "3"],
                                       ["--creep-floor", "0.01"],

@@ -466,6 +466,37 @@ def test_a_scene_plan_gives_every_episode_its_disturbance_size_and_refuses_one_o
             ScenePlan(3, 0, "pepper", "mixed", "val", "offset", **bad)
 
 
+def test_a_range_of_drift_starts_gives_each_scene_its_own_from_its_seed():
+    from harvest_view_planning.errors import HvpError
+    from harvest_view_planning.world.sceneplan import ScenePlan
+    plan = ScenePlan(40, 0, "pepper", "mixed", "val", "offset", 0.06, (0.1, 1.5))
+    starts = [plan.episode(i)[1].offset_start_s for i in range(40)]
+    assert all(0.1 <= t <= 1.5 for t in starts) and len(set(starts)) > 20  # drawn per scene, spread over the range
+    assert min(starts) < 0.5 and max(starts) > 1.1
+    again = ScenePlan(40, 0, "pepper", "mixed", "val", "offset", 0.06, [0.1, 1.5])  # a list (JSON) reads alike
+    assert [again.episode(i)[1].offset_start_s for i in range(40)] == starts and again.offset_start_s == (0.1, 1.5)
+    # a scene's start depends on its seed alone, not on where it sits in the plan
+    later = ScenePlan(10, 30, "pepper", "mixed", "val", "offset", 0.06, (0.1, 1.5))
+    assert [later.episode(i)[1].offset_start_s for i in range(10)] == starts[30:]
+    assert ScenePlan(3, 0, "pepper", "mixed", "val", "offset", 0.06, (0.7, 0.7)).episode(1)[1].offset_start_s == 0.7
+    for bad in ((1.5, 0.1), (0.1, 11.0), (0.1,), (0.1, 0.5, 0.9)):
+        with pytest.raises(HvpError, match="lo <= hi"):
+            ScenePlan(3, 0, "pepper", "mixed", "val", "offset", offset_start_s=bad)
+
+
+def test_an_episode_on_moving_plants_records_how_they_moved(sim):
+    from harvest_view_planning.world.sceneplan import ScenePlan
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(max_steps=2))
+    seed, cfg, vp = ScenePlan(1, 0, "pepper", "light", "val", "sway+offset", 0.05, (0.2, 1.2)).episode(0)
+    meta = runner.run(ScriptedExpert(), seed, cfg, vp).metadata
+    assert (meta["disturbance"], meta["sway_amplitude_m"], meta["target_offset_m"]) == ("sway+offset", 0.05, 0.05)
+    assert meta["offset_start_s"] == cfg.offset_start_s and 0.2 <= meta["offset_start_s"] <= 1.2
+    sway = runner.run(ScriptedExpert(), seed, SceneConfig.moving("pepper", "light", "sway"), vp).metadata
+    assert sway["disturbance"] == "sway" and "offset_start_s" not in sway and "target_offset_m" not in sway
+    still = runner.run(ScriptedExpert(), seed, SceneConfig(crop="pepper", occlusion="light"), vp).metadata
+    assert not {"disturbance", "sway_amplitude_m", "target_offset_m", "offset_start_s"} & set(still)
+
+
 def test_an_unknown_disturbance_is_refused():
     from harvest_view_planning.errors import ConfigError
     with pytest.raises(ConfigError, match="disturbance"):

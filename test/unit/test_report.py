@@ -74,7 +74,8 @@ def test_a_crop_evaluated_with_and_without_the_temporal_ensemble_gets_a_row_each
 def test_plants_that_move_further_or_later_are_named_rerun_and_kept_apart(tmp_path):
     from harvest_view_planning.experiments.report import ablation_table, commands, run_label
     runs = {}
-    for name, sizes in (("default", {}), ("far_late", dict(disturbance_m=0.06, offset_start_s=1.0))):
+    for name, sizes in (("default", {}), ("far_late", dict(disturbance_m=0.06, offset_start_s=1.0)),
+                        ("any_time", dict(offset_start_s=(0.1, 1.5)))):
         evaluate(EvalSpec(planner="expert", scenes=1, max_steps=3, split="val", disturbance="offset",
                           out=tmp_path / name, **sizes), progress=False)
         runs[name] = load_run(tmp_path / name)
@@ -84,7 +85,10 @@ def test_plants_that_move_further_or_later_are_named_rerun_and_kept_apart(tmp_pa
     lines = commands(list(runs.values())).splitlines()
     assert "--disturbance offset --out" in lines[1] and "--disturbance-m" not in lines[1]
     assert "--disturbance offset --disturbance-m 0.06 --offset-start-s 1 --out" in lines[2]
-    assert len(ablation_table(list(runs.values())).splitlines()) == 4  # a row each: not one policy's two modes
+    assert run_label(runs["any_time"]).endswith("plants: offset (drifting from a seeded time in 0.1–1.5 s)")
+    assert runs["any_time"].summary["scenes"]["offset_start_s"] == [0.1, 1.5]
+    assert "--disturbance offset --offset-start-s 0.1:1.5 --out" in lines[3]
+    assert len(ablation_table(list(runs.values())).splitlines()) == 5  # a row each: not one policy's modes
     evaluate(EvalSpec(planner="expert", scenes=1, max_steps=3, split="val", disturbance="offset",
                       expert_track_target=True, out=tmp_path / "track"), progress=False)
     track = load_run(tmp_path / "track")

@@ -186,6 +186,19 @@ class _Log:
     time_s: list = field(default_factory=list)
 
 
+def moving_metadata(config: SceneConfig) -> dict:
+    """How an episode's plants moved, for its metadata (HDF5 attributes): nothing for a scene that
+    stays put, else the disturbance, the leaves' amplitude where they sway, and where the target
+    drifts how far and when the drift began (a range's draw: each file says what it saw)."""
+    if config.disturbance == "none":
+        return {}
+    kind = config.disturbance
+    return {"disturbance": kind,
+            **({"sway_amplitude_m": float(config.sway_amplitude_m)} if "sway" in kind else {}),
+            **({"target_offset_m": float(config.target_offset_m), "offset_start_s": float(config.offset_start_s)}
+               if "offset" in kind else {})}
+
+
 def sim_config_for(image_size: tuple[int, int] | None):
     """The default SimConfig, its policy-size render at ``(width, height)`` (None: unchanged)."""
     from dataclasses import replace
@@ -316,6 +329,7 @@ class EpisodeRunner:
             "compute_overflow_s": float(compute_overflow),
             "image_width": int(sim.config.camera.policy_width), "image_height": int(sim.config.camera.policy_height),
             "scene_attempt": int(scene.attempt),
+            **moving_metadata(scene.config),
         }
         meta.update(extra_metadata or {})
         h, w = sim.config.camera.policy_height, sim.config.camera.policy_width

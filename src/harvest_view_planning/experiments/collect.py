@@ -46,7 +46,7 @@ class CollectSpec:
     takeover_max_step: int = 25  # --recovery: the expert takes over at a seeded step in 3..this
     disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
     disturbance_m: float = DISTURBANCE_M  # how far they move (ScenePlan.disturbance_m)
-    offset_start_s: float = OFFSET_START_S  # offset: when the target starts to drift
+    offset_start_s: float | tuple = OFFSET_START_S  # offset: when the target starts to drift (or a range: ScenePlan)
     track_target: bool = False  # ExpertConfig.track_target: the expert's path follows a target that moves
     image_size: tuple[int, int] | None = None  # (width, height) of the recorded images; None: the camera config's
 

@@ -166,7 +166,7 @@ class EvalSpec:
     run_on: bool | None = None  # run on after the first ideal step (None: all but rvp)
     disturbance: str = "none"  # plants that move during the episode (disturbance.DISTURBANCES)
     disturbance_m: float = DISTURBANCE_M  # how far they move: the target's drift, the leaves' amplitude
-    offset_start_s: float = OFFSET_START_S  # offset: when the target starts to drift
+    offset_start_s: float | tuple = OFFSET_START_S  # offset: when the target starts to drift (or a range: ScenePlan)
     expert_track_target: bool = False  # expert: its path follows a target that moves (ExpertConfig.track_target)
     stop_overrides: dict = field(default_factory=dict)  # act: ACTConfig stop-rule fields to override
     record_images: bool = False  # keep each episode's camera images (for on_episode: hvp demo --in-process)

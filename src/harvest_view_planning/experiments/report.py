@@ -117,18 +117,27 @@ STOP_FLAGS = {"done_threshold": "--done-threshold", "done_patience": "--done-pat
 
 
 def _sizes(s: dict) -> tuple:
-    """(how far the plants move, when the target starts to drift) of a summary, each None where it
-    is the default (older summaries record neither)."""
+    """(how far the plants move, when the target starts to drift: seconds or a (lo, hi) range) of a
+    summary, each None where it is the default (older summaries record neither)."""
     sc = s.get("scenes", {})
-    size, start = float(sc.get("disturbance_m", DISTURBANCE_M)), float(sc.get("offset_start_s", OFFSET_START_S))
-    return (None if abs(size - DISTURBANCE_M) < 1e-9 else size), (None if abs(start - OFFSET_START_S) < 1e-9 else start)
+    size, start = float(sc.get("disturbance_m", DISTURBANCE_M)), sc.get("offset_start_s", OFFSET_START_S)
+    start = tuple(float(v) for v in start) if isinstance(start, (list, tuple)) else float(start)
+    return ((None if abs(size - DISTURBANCE_M) < 1e-9 else size),
+            (None if isinstance(start, float) and abs(start - OFFSET_START_S) < 1e-9 else start))
+
+
+def _start_flag(start) -> str:
+    """--offset-start-s's value for a start of _sizes: 1 or 0.1:1.5."""
+    return ":".join(f"{v:g}" for v in start) if isinstance(start, tuple) else f"{start:g}"
 
 
 def _plants(s: dict) -> str:
     """How the plants of a summary's scenes move: its disturbance, and its size where not the default."""
     kind, (size, start) = s.get("disturbance", "none"), _sizes(s)
-    extra = ([f"{size * 100:g} cm"] if size is not None else []) + (
-        [f"drifting from {start:g} s"] if "offset" in kind and start is not None else [])
+    drift = ([] if "offset" not in kind or start is None else
+             [f"drifting from a seeded time in {start[0]:g}–{start[1]:g} s"] if isinstance(start, tuple)
+             else [f"drifting from {start:g} s"])
+    extra = ([f"{size * 100:g} cm"] if size is not None else []) + drift
     return kind + (f" ({', '.join(extra)})" if extra else "")
 
 
@@ -182,10 +191,11 @@ def commands(runs: list[EvalRun]) -> str:
         ens = "" if s.get("temporal_ensemble") is None else f" --temporal-ensemble {'on' if s['temporal_ensemble'] else 'off'}"
         split = s.get("split", "test")
         offset = {"val": VAL_SEED_OFFSET}.get(split, TEST_SEED_OFFSET)
+        size, start = _sizes(s)
         extra = ((f" --split {split}" if split != "test" else "") + (f" --ablate {s['ablation']}" if s.get("ablation") else "")
                  + (f" --disturbance {s['disturbance']}" if s.get("disturbance", "none") != "none" else "")
-                 + "".join(f" {flag} {v:g}" for flag, v in zip(("--disturbance-m", "--offset-start-s"), _sizes(s))
-                           if v is not None)
+                 + (f" --disturbance-m {size:g}" if size is not None else "")
+                 + (f" --offset-start-s {_start_flag(start)}" if start is not None else "")
                  + (" --expert-track-target" if s.get("expert_track_target") else "")
                  + "".join(f" {STOP_FLAGS[k]} {v:g}" for k, v in s.get("stop_overrides", {}).items() if k in STOP_FLAGS))
         out.append(f"hvp evaluate --planner {s['planner']}{ckpt}{ens} --scenes {s['episodes']} "

@@ -15,7 +15,9 @@ stale; a closed-loop policy should notice from the image stream. A scene config'
   frame, distance) follows the moved fruit.
 
 Everything is drawn from ``(scene seed, "disturbance")``: the same seed gives the same motion,
-independent of the planner. The scene itself (and its validity check and initial viewpoints) is
+independent of the planner. A plan of scenes (:class:`~.sceneplan.ScenePlan`) may give the drift's
+start as a range ``(lo, hi)``: each scene then draws its own start from its seed
+(:func:`drift_start`), so one collection demonstrates drifts that come at any time. The scene itself (and its validity check and initial viewpoints) is
 the undisturbed one at t = 0.
 """
 from __future__ import annotations
@@ -29,6 +31,28 @@ DISTURBANCE_M = 0.03  # default: how far the target drifts (offset) and the leav
 OFFSET_START_S = 0.1  # default: when the target starts to drift, s after the episode began
 SWAYING_KINDS = ("leaf", "occluder")
 UPDATE_PERIOD_S = 0.02  # the world is moved at this interval of simulated time
+MAX_OFFSET_START_S = 10.0  # the latest a drift may start, s
+
+
+def offset_start_problem(start) -> str:
+    """Why ``start`` is not a drift start (a time in [0, 10] s, or a range (lo, hi) of them with
+    lo <= hi), '' when it is one."""
+    def is_time(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= MAX_OFFSET_START_S
+    if isinstance(start, (tuple, list)):
+        if len(start) == 2 and all(is_time(v) for v in start) and start[0] <= start[1]:
+            return ""
+        return f"a range of drift starts is (lo, hi) with 0 <= lo <= hi <= {MAX_OFFSET_START_S:g} s, got {start!r}"
+    return "" if is_time(start) else f"must be in [0, {MAX_OFFSET_START_S:g}] s, got {start!r}"
+
+
+def drift_start(scene_seed: int, start) -> float:
+    """The drift start of the scene of ``scene_seed``: ``start`` itself, or for a range (lo, hi) a
+    time drawn uniformly in it from the scene's seed (to 0.01 s; the same seed, the same start)."""
+    if isinstance(start, (tuple, list)):
+        lo, hi = (float(v) for v in start)
+        return round(float(np.random.default_rng([int(scene_seed), 0x57A27]).uniform(lo, hi)), 2)
+    return float(start)
 
 
 @dataclass

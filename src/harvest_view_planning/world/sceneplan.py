@@ -2,7 +2,8 @@
 
 Episode i of a plan uses scene ``scene_seed(split, seed + i)``, the crop given (or the nine in
 turn with ``all``), the occlusion level given (or light, medium, heavy in turn with ``mixed``),
-the disturbance given, and initial viewpoint ``i`` (wrapped modulo the scene's count).
+the disturbance given, and initial viewpoint ``i`` (wrapped modulo the scene's count). A drift's
+start given as a range (lo, hi) is drawn per scene from its seed (disturbance.drift_start).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from dataclasses import dataclass
 
 from .config import OCCLUSION_LEVELS, SceneConfig
 from .crops import CROP_NAMES
-from .disturbance import DISTURBANCE_M, OFFSET_START_S
+from .disturbance import DISTURBANCE_M, OFFSET_START_S, drift_start, offset_start_problem
 from ..errors import SceneError
 from .viewpoints import scene_seed
 
@@ -24,7 +25,8 @@ class ScenePlan:
     split: str = "train"
     disturbance: str = "none"  # plants that move (disturbance.DISTURBANCES)
     disturbance_m: float = DISTURBANCE_M  # how far: the target's drift (offset) and the leaves' amplitude (sway)
-    offset_start_s: float = OFFSET_START_S  # offset: when the drift begins
+    # offset: when the drift begins, or a range (lo, hi) each scene draws its start from
+    offset_start_s: float | tuple[float, float] = OFFSET_START_S
 
     def __post_init__(self):
         if self.count < 1:
@@ -38,8 +40,11 @@ class ScenePlan:
             raise SceneError(f"unknown disturbance {self.disturbance!r}; choose one of {', '.join(DISTURBANCES)}")
         if not (isinstance(self.disturbance_m, (int, float)) and 0 <= self.disturbance_m <= 0.2):
             raise SceneError(f"disturbance_m (--disturbance-m) must be in [0, 0.2] m, got {self.disturbance_m!r}")
-        if not (isinstance(self.offset_start_s, (int, float)) and 0 <= self.offset_start_s <= 10):
-            raise SceneError(f"offset_start_s (--offset-start-s) must be in [0, 10] s, got {self.offset_start_s!r}")
+        problem = offset_start_problem(self.offset_start_s)
+        if problem:
+            raise SceneError(f"offset_start_s (--offset-start-s) {problem}")
+        if isinstance(self.offset_start_s, list):
+            object.__setattr__(self, "offset_start_s", tuple(self.offset_start_s))
 
     def episode(self, i: int) -> tuple[int, SceneConfig, int]:
         """(scene seed, scene config, initial viewpoint index) of episode ``i``."""
@@ -49,8 +54,9 @@ class ScenePlan:
         # each crop meets every level (i % 3 alone gave crop k only level k % 3: 9 is a multiple of 3)
         turn = i // n if self.crop == "all" else i
         occ = OCCLUSION_LEVELS[turn % 3] if self.occlusion == "mixed" else self.occlusion
-        return scene_seed(self.split, self.seed + i), SceneConfig.moving(
-            crop, occ, self.disturbance, self.disturbance_m, self.offset_start_s), i
+        seed = scene_seed(self.split, self.seed + i)
+        return seed, SceneConfig.moving(crop, occ, self.disturbance, self.disturbance_m,
+                                        drift_start(seed, self.offset_start_s)), i
 
     def seeds(self) -> list[int]:
         return [self.episode(i)[0] for i in range(self.count)]
