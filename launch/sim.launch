@@ -15,7 +15,7 @@
   <arg name="viewpoint" default="0" doc="index of the occluded initial viewpoint; -1 = home pose"/>
   <arg name="disturbance" default="none" doc="plants that move in every scene: none, sway (leaves oscillate 1.5-3 cm), offset (the fruit drifts 3 cm after the first frame) or sway+offset; seeded per scene"/>
   <arg name="disturbance_m" default="0.03" doc="with a disturbance: how far the plants move (m), the fruit's drift and the leaves' amplitude; at most 0.2"/>
-  <arg name="offset_start_s" default="0.1" doc="with offset: when the fruit starts to drift, in simulated seconds after each reset (later: when the arm is on its way)"/>
+  <arg name="offset_start_s" default="0.1" doc="with offset: when the fruit starts to drift, in simulated seconds after each reset (later: when the arm is on its way); LO:HI: each scene draws its start in that range from its seed"/>
   <arg name="width" default="640" doc="published image width (px)"/>
   <arg name="height" default="480" doc="published image height (px)"/>
   <arg name="camera_rate" default="10.0" doc="camera frames per simulated second"/>

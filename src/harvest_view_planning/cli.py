@@ -182,18 +182,11 @@ def image_size_arg(text: str) -> tuple[int, int]:
 
 def offset_start_arg(text: str):
     """--offset-start-s: S (seconds) or LO:HI (each scene draws its start in [LO, HI] from its seed)."""
-    from .world.disturbance import offset_start_problem
+    from .world.disturbance import parse_offset_start
     try:
-        parts = [float(v) for v in text.split(":")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds (1.0) or a range LO:HI (0.1:1.5), got {text!r}") from None
-    if len(parts) > 2:
-        raise argparse.ArgumentTypeError(f"expected seconds (1.0) or a range LO:HI (0.1:1.5), got {text!r}")
-    value = parts[0] if len(parts) == 1 else tuple(parts)
-    problem = offset_start_problem(value)
-    if problem:
-        raise argparse.ArgumentTypeError(f"{text!r}: {problem}")
-    return value
+        return parse_offset_start(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def disturbance_sizes(args) -> dict:

@@ -46,7 +46,7 @@ from harvest_view_planning.srv import ResetScene, ResetSceneResponse
 
 from ..world.camera import intrinsics
 from ..world.config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
-from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S
+from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S, drift_start, offset_start_problem, parse_offset_start
 from ..errors import HvpError, SceneError
 from ..common.lograte import ReasonLog, reason_key
 from ..arm.robot import CAMERA_FRAME
@@ -71,7 +71,9 @@ class SimNodeConfig:
     density: int = 0  # 0 = from the viewpoint config
     disturbance: str = "none"  # plants that move in every scene: none, sway, offset, sway+offset
     disturbance_m: float = DISTURBANCE_M  # how far: the target's drift (offset), the leaves' amplitude (sway)
-    offset_start_s: float = OFFSET_START_S  # offset: when the target starts to drift (simulated s after a reset)
+    # offset: when the target starts to drift (simulated s after a reset), or "LO:HI" (a range each
+    # scene draws its start in from its seed, as hvp evaluate --offset-start-s LO:HI)
+    offset_start_s: float | str = OFFSET_START_S
     # A reset stops the clock while it builds the viewpoints (~13 ms each); above this it is refused.
     max_density: int = 200
     sim: SimConfig = field(default_factory=SimConfig)
@@ -83,13 +85,25 @@ class SimNodeConfig:
             raise ConfigError(f"joint_state_rate_hz must be in [1, 1000], got {self.joint_state_rate_hz}")
         if self.real_time_factor < 0:
             raise ConfigError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
-        self.scene_config(self.crop, self.occlusion)  # validates the names and sizes
+        if isinstance(self.offset_start_s, str):
+            try:
+                self.offset_start_s = parse_offset_start(self.offset_start_s)
+            except ValueError as err:
+                raise ConfigError(f"offset_start_s: {err}") from None
+        if isinstance(self.offset_start_s, list):
+            self.offset_start_s = tuple(self.offset_start_s)
+        problem = offset_start_problem(self.offset_start_s)
+        if problem:
+            raise ConfigError(f"offset_start_s {problem}")
+        self.scene_config(self.crop, self.occlusion, self.seed)  # validates the names and sizes
         if self.max_density < 1:
             raise ConfigError(f"max_density must be >= 1, got {self.max_density}")
 
-    def scene_config(self, crop: str, occlusion: str) -> SceneConfig:
-        """A scene of ``crop`` and ``occlusion`` whose plants move as this node's parameters say."""
-        return SceneConfig.moving(crop, occlusion, self.disturbance, self.disturbance_m, self.offset_start_s)
+    def scene_config(self, crop: str, occlusion: str, seed: int) -> SceneConfig:
+        """The scene of ``seed``, ``crop`` and ``occlusion`` whose plants move as this node's
+        parameters say (a range of drift starts: the seed's own start)."""
+        return SceneConfig.moving(crop, occlusion, self.disturbance, self.disturbance_m,
+                                  drift_start(seed, self.offset_start_s))
 
     @classmethod
     def from_params(cls, params: dict) -> "SimNodeConfig":
@@ -154,7 +168,7 @@ class SimNode:
             raise SceneError(f"density must be in 1..{self.config.max_density} (0 = the configured default); got "
                              f"{density}: a reset stops the simulation and /clock while it builds the viewpoints, "
                              f"about 13 ms each (sim_node's max_density caps it)")
-        scene_cfg = self.config.scene_config(crop, occlusion)
+        scene_cfg = self.config.scene_config(crop, occlusion, seed)
         res = self.sim.reset(seed, scene_cfg, None if viewpoint < 0 else viewpoint, density or None,
                              wrap_viewpoint=wrap)
         # Drop commands meant for the previous scene.

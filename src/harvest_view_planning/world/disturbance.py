@@ -46,6 +46,22 @@ def offset_start_problem(start) -> str:
     return "" if is_time(start) else f"must be in [0, {MAX_OFFSET_START_S:g}] s, got {start!r}"
 
 
+def parse_offset_start(text: str):
+    """A drift start written as seconds ("1.0") or a range "LO:HI" ("0.1:1.5"): a float or a
+    (lo, hi) tuple; ValueError saying why for anything else."""
+    try:
+        parts = [float(v) for v in str(text).split(":")]
+    except ValueError:
+        parts = []
+    if not 1 <= len(parts) <= 2:
+        raise ValueError(f"expected seconds (1.0) or a range LO:HI (0.1:1.5), got {text!r}")
+    value = parts[0] if len(parts) == 1 else tuple(parts)
+    problem = offset_start_problem(value)
+    if problem:
+        raise ValueError(f"{text!r}: {problem}")
+    return value
+
+
 def drift_start(scene_seed: int, start) -> float:
     """The drift start of the scene of ``scene_seed``: ``start`` itself, or for a range (lo, hi) a
     time drawn uniformly in it from the scene's seed (to 0.01 s; the same seed, the same start)."""
