@@ -389,6 +389,11 @@ MUTATIONS = [
                "        if not self.config.track_target or self.plan is None or self.plan.target is None:",
                "        if True:"),),
              ("test/unit/test_expert.py::test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit_drifts",)),
+    Mutation("track_tolerance_millimetre", "the tracking expert chases its moved goal to a millimetre: under DART "
+             "noise it never gets there, never searches again, and hvp collect --track-target records failures",
+             (("src/harvest_view_planning/planners/expert.py", "    track_tolerance_m: float = 0.005\n",
+               "    track_tolerance_m: float = 0.001\n"),),
+             ("test/unit/test_expert.py::test_a_tracking_expert_under_dart_noise_searches_again_when_the_moved_goal_is_no_ideal_view",)),
     Mutation("drift_start_range_collapsed", "a range of drift starts gives every scene its low end: hvp collect "
              "--offset-start-s 0.1:1.5 records drifts at 0.1 s only",
              (("src/harvest_view_planning/world/disturbance.py",

@@ -47,6 +47,23 @@ def test_smooth_trapezoid_starts_and_ends_at_rest():
     assert v[0] < 0.05 and v[-1] < 0.05 and v.max() == pytest.approx(1 / 1.7, rel=0.02)
 
 
+def test_a_tracking_expert_under_dart_noise_searches_again_when_the_moved_goal_is_no_ideal_view(sim):
+    """Noisy commands never bring the camera within a millimetre of the moved goal: the gap is
+    closed only while it is wider than track_tolerance_m, then the path's end is judged as the
+    plain expert's is. (With a millimetre, this episode of hvp collect --track-target --noise 1.5
+    chased its goal for all 50 steps and never found the ideal view; so did 5 of 6 such failures.)"""
+    from harvest_view_planning.experiments.collect import CollectSpec, NoisyExpert
+    from harvest_view_planning.planners.expert import ExpertConfig
+    spec = CollectSpec(episodes=100, seed=200, crop="pepper", noise=1.5, goal_depth=0.3, disturbance="sway+offset",
+                       track_target=True, out="unused")
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=spec.hold_steps,
+                                                                             max_steps=spec.max_steps))
+    seed, cfg, vp = spec.episode_plan(42)
+    expert = ScriptedExpert(ExpertConfig(goal_depth=0.3, track_target=True))
+    ep = runner.run(NoisyExpert(expert, 1.5, 200), seed, cfg, vp, spec.density, wrap_viewpoint=True)
+    assert ep.metadata["success"] and expert.replans >= 1, (ep.metadata["steps"], expert.replans)
+
+
 def test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit_drifts(sim):
     from harvest_view_planning.planners.expert import ExpertConfig
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=40))  # to the path's end

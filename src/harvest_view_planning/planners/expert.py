@@ -48,6 +48,11 @@ class ExpertConfig:
     # stays the view the camera gets. False: the path stays where the search put it, and a
     # moved target is met only by the search at the path's end (the demonstrations so far).
     track_target: bool = False
+    # track_target: at the path's end, the gap to the moved goal is closed while it is wider than
+    # this; within it the path's end is judged as the plain expert's is (an ideal view: hold; else
+    # search again). Commands perturbed by DART noise never bring the camera within a millimetre,
+    # so a closer tolerance would chase the goal for the whole episode and never search again.
+    track_tolerance_m: float = 0.005
 
     def __post_init__(self):
         if not 0 < self.max_cone_deg <= self.wide_cone_deg <= 120:
@@ -57,6 +62,8 @@ class ExpertConfig:
             raise ConfigError(f"expert azimuths must be >= 4 and ring_step_deg > 0, got {self.azimuths}, {self.ring_step_deg}")
         if not 0 <= self.goal_depth <= 1:
             raise ConfigError(f"goal_depth must be in [0, 1], got {self.goal_depth}")
+        if not 0 < self.track_tolerance_m <= 0.05:
+            raise ConfigError(f"track_tolerance_m must be in (0, 0.05] m, got {self.track_tolerance_m}")
         if not 0 < self.speed_fraction <= 1:
             raise ConfigError(f"speed_fraction must be in (0, 1], got {self.speed_fraction}")
         self.radius_offsets_m = tuple(float(v) for v in self.radius_offsets_m)
@@ -159,7 +166,7 @@ class ScriptedExpert:
                 return np.zeros(6)
         k = obs.step - self.plan.start_step
         if k >= len(self.plan.waypoints):
-            if self.config.track_target and not self._at_end():
+            if self._drifted_from_goal():
                 # the drift on top of the path met the speed limit: close the gap to the moved goal
                 current = self.sim.camera_pose_world()
                 return se3_log(invert_transform(current) @ self._followed(self.plan.goal)) / self.dt
@@ -192,11 +199,28 @@ class ScriptedExpert:
     # ------------------------------------------------------------------ internals
     def _followed(self, pose: np.ndarray) -> np.ndarray:
         """``pose`` of the plan, moved as the target has since it was planned (track_target)."""
-        if not self.config.track_target or self.plan is None or self.plan.target is None:
+        shift = self._target_shift()
+        if shift is None:
             return pose
         moved = pose.copy()
-        moved[:3, 3] += self.sim.world.scene.target_position - self.plan.target
+        moved[:3, 3] += shift
         return moved
+
+    def _target_shift(self) -> np.ndarray | None:
+        """How far the target has moved since the path was planned; None when the path does not
+        follow it (no track_target, or no plan)."""
+        if not self.config.track_target or self.plan is None or self.plan.target is None:
+            return None
+        return self.sim.world.scene.target_position - self.plan.target
+
+    def _drifted_from_goal(self) -> bool:
+        """track_target: the target has moved since the path was planned and the camera is further
+        than track_tolerance_m from where the moved goal is (a fruit that stays put: never)."""
+        shift = self._target_shift()
+        if shift is None or np.linalg.norm(shift) < 1e-9:
+            return False
+        gap = np.linalg.norm(self.sim.camera_pose_world()[:3, 3] - self._followed(self.plan.goal)[:3, 3])
+        return gap > self.config.track_tolerance_m
 
     def _at_end(self) -> bool:
         return self.plan is not None and np.linalg.norm(
