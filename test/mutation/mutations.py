@@ -394,6 +394,11 @@ MUTATIONS = [
              (("src/harvest_view_planning/planners/expert.py", "    track_tolerance_m: float = 0.005\n",
                "    track_tolerance_m: float = 0.001\n"),),
              ("test/unit/test_expert.py::test_a_tracking_expert_under_dart_noise_searches_again_when_the_moved_goal_is_no_ideal_view",)),
+    Mutation("tracking_done_asks_a_millimetre", "the tracking expert closes a moved goal's gap to 5 mm but is done "
+             "only within 1 mm: it holds an ideal view to the end of the episode without ever stopping",
+             (("src/harvest_view_planning/planners/expert.py", "(self._at_end() or self._near_moved_goal())",
+               "self._at_end()"),),
+             ("test/unit/test_expert.py::test_a_tracking_expert_declares_itself_done_as_near_the_moved_goal_as_it_closes_the_gap",)),
     Mutation("drift_start_range_collapsed", "a range of drift starts gives every scene its low end: hvp collect "
              "--offset-start-s 0.1:1.5 records drifts at 0.1 s only",
              (("src/harvest_view_planning/world/disturbance.py",

@@ -64,6 +64,18 @@ def test_a_tracking_expert_under_dart_noise_searches_again_when_the_moved_goal_i
     assert ep.metadata["success"] and expert.replans >= 1, (ep.metadata["steps"], expert.replans)
 
 
+def test_a_tracking_expert_declares_itself_done_as_near_the_moved_goal_as_it_closes_the_gap(sim):
+    """It closes the gap to a moved goal to track_tolerance_m, so that is as good as its path's end:
+    with done() still asking for a millimetre, this late-drift scene ran its 50 steps in an ideal
+    view without the expert ever stopping (as 17 of 92 such scenes did)."""
+    from harvest_view_planning.planners.expert import ExpertConfig
+    from harvest_view_planning.world.sceneplan import ScenePlan
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(stop_on_success=False))
+    seed, cfg, vp = ScenePlan(13, 0, "pepper", "mixed", "val", "offset", 0.06, 1.0).episode(12)
+    ep = runner.run(ScriptedExpert(ExpertConfig(track_target=True)), seed, cfg, vp, 72, wrap_viewpoint=True)
+    assert ep.metadata["success"] and ep.metadata["stopped_at_ideal"], ep.metadata["steps"]
+
+
 def test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit_drifts(sim):
     from harvest_view_planning.planners.expert import ExpertConfig
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=40))  # to the path's end

@@ -183,7 +183,7 @@ class ScriptedExpert:
         if self.failed:
             return True
         return self.plan is not None and self.sim is not None and self.sim.visibility().ideal_view and \
-            self._at_end()
+            (self._at_end() or self._near_moved_goal())
 
     def plan_from_here(self, step: int, ramp_up: bool) -> ExpertPlan | None:
         """A fresh search from the camera's current pose (DAgger labelling): the plan, or None
@@ -221,6 +221,12 @@ class ScriptedExpert:
             return False
         gap = np.linalg.norm(self.sim.camera_pose_world()[:3, 3] - self._followed(self.plan.goal)[:3, 3])
         return gap > self.config.track_tolerance_m
+
+    def _near_moved_goal(self) -> bool:
+        """track_target: the fruit has moved and the camera is within track_tolerance_m of where
+        the moved goal is: as far as the gap is closed (act), so as good as the path's end."""
+        shift = self._target_shift()
+        return shift is not None and np.linalg.norm(shift) >= 1e-9 and not self._drifted_from_goal()
 
     def _at_end(self) -> bool:
         return self.plan is not None and np.linalg.norm(
