@@ -213,24 +213,26 @@ class ScriptedExpert:
             return None
         return self.sim.world.scene.target_position - self.plan.target
 
-    def _drifted_from_goal(self) -> bool:
-        """track_target: the target has moved since the path was planned and the camera is further
-        than track_tolerance_m from where the moved goal is (a fruit that stays put: never)."""
+    def _fruit_moved(self) -> bool:
+        """track_target: the target has moved since the path was planned (a fruit that stays put: never)."""
         shift = self._target_shift()
-        if shift is None or np.linalg.norm(shift) < 1e-9:
-            return False
-        gap = np.linalg.norm(self.sim.camera_pose_world()[:3, 3] - self._followed(self.plan.goal)[:3, 3])
-        return gap > self.config.track_tolerance_m
+        return shift is not None and np.linalg.norm(shift) >= 1e-9
+
+    def _goal_gap(self) -> float:
+        """How far the camera is from the plan's goal (moved with the target under track_target), m."""
+        return float(np.linalg.norm(self.sim.camera_pose_world()[:3, 3] - self._followed(self.plan.goal)[:3, 3]))
+
+    def _drifted_from_goal(self) -> bool:
+        """The fruit has moved and the camera is further than track_tolerance_m from the moved goal."""
+        return self._fruit_moved() and self._goal_gap() > self.config.track_tolerance_m
 
     def _near_moved_goal(self) -> bool:
-        """track_target: the fruit has moved and the camera is within track_tolerance_m of where
-        the moved goal is: as far as the gap is closed (act), so as good as the path's end."""
-        shift = self._target_shift()
-        return shift is not None and np.linalg.norm(shift) >= 1e-9 and not self._drifted_from_goal()
+        """The fruit has moved and the camera is within track_tolerance_m of the moved goal: as far
+        as the gap is closed (act), so as good as the path's end."""
+        return self._fruit_moved() and self._goal_gap() <= self.config.track_tolerance_m
 
     def _at_end(self) -> bool:
-        return self.plan is not None and np.linalg.norm(
-            self.sim.camera_pose_world()[:3, 3] - self._followed(self.plan.goal)[:3, 3]) < 1e-3
+        return self.plan is not None and self._goal_gap() < 1e-3
 
     def _replan(self, step: int) -> None:
         self.replans += 1
