@@ -182,9 +182,9 @@ def image_size_arg(text: str) -> tuple[int, int]:
 
 def offset_start_arg(text: str):
     """--offset-start-s: S (seconds) or LO:HI (each scene draws its start in [LO, HI] from its seed)."""
-    from .world.disturbance import parse_offset_start
+    from .world.disturbance import as_offset_start
     try:
-        return parse_offset_start(text)
+        return as_offset_start(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
 
@@ -239,8 +239,8 @@ def cmd_collect(args) -> int:
             info(f"{line}; wrote {summary['out']} in {summary['wall_time_s']} s")
         return 0
     if args.ros:
-        if (args.disturbance != "none" or args.noise or args.goal_depth or args.image_size or args.track_target
-                or args.disturbance_m is not None or args.offset_start_s is not None):
+        # (--disturbance-m and --offset-start-s without --disturbance were refused by disturbance_sizes)
+        if args.disturbance != "none" or args.noise or args.goal_depth or args.image_size or args.track_target:
             raise HvpError("--disturbance (and its sizes), --noise, --goal-depth, --track-target and --image-size are "
                            "in-process only (hvp collect without --ros)")
         from .ros.collect_ros import collect_ros

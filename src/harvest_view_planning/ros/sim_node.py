@@ -46,7 +46,7 @@ from harvest_view_planning.srv import ResetScene, ResetSceneResponse
 
 from ..world.camera import intrinsics
 from ..world.config import CameraConfig, ConfigError, SceneConfig, SimConfig, ViewpointConfig, VisibilityConfig
-from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S, drift_start, offset_start_problem, parse_offset_start
+from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S, as_offset_start, drift_start
 from ..errors import HvpError, SceneError
 from ..common.lograte import ReasonLog, reason_key
 from ..arm.robot import CAMERA_FRAME
@@ -73,7 +73,7 @@ class SimNodeConfig:
     disturbance_m: float = DISTURBANCE_M  # how far: the target's drift (offset), the leaves' amplitude (sway)
     # offset: when the target starts to drift (simulated s after a reset), or "LO:HI" (a range each
     # scene draws its start in from its seed, as hvp evaluate --offset-start-s LO:HI)
-    offset_start_s: float | str = OFFSET_START_S
+    offset_start_s: float | str | tuple = OFFSET_START_S
     # A reset stops the clock while it builds the viewpoints (~13 ms each); above this it is refused.
     max_density: int = 200
     sim: SimConfig = field(default_factory=SimConfig)
@@ -85,16 +85,10 @@ class SimNodeConfig:
             raise ConfigError(f"joint_state_rate_hz must be in [1, 1000], got {self.joint_state_rate_hz}")
         if self.real_time_factor < 0:
             raise ConfigError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
-        if isinstance(self.offset_start_s, str):
-            try:
-                self.offset_start_s = parse_offset_start(self.offset_start_s)
-            except ValueError as err:
-                raise ConfigError(f"offset_start_s: {err}") from None
-        if isinstance(self.offset_start_s, list):
-            self.offset_start_s = tuple(self.offset_start_s)
-        problem = offset_start_problem(self.offset_start_s)
-        if problem:
-            raise ConfigError(f"offset_start_s {problem}")
+        try:
+            self.offset_start_s = as_offset_start(self.offset_start_s)
+        except ValueError as err:
+            raise ConfigError(f"offset_start_s {err}") from None
         self.scene_config(self.crop, self.occlusion, self.seed)  # validates the names and sizes
         if self.max_density < 1:
             raise ConfigError(f"max_density must be >= 1, got {self.max_density}")

@@ -46,19 +46,24 @@ def offset_start_problem(start) -> str:
     return "" if is_time(start) else f"must be in [0, {MAX_OFFSET_START_S:g}] s, got {start!r}"
 
 
-def parse_offset_start(text: str):
-    """A drift start written as seconds ("1.0") or a range "LO:HI" ("0.1:1.5"): a float or a
-    (lo, hi) tuple; ValueError saying why for anything else."""
-    try:
-        parts = [float(v) for v in str(text).split(":")]
-    except ValueError:
-        parts = []
-    if not 1 <= len(parts) <= 2:
-        raise ValueError(f"expected seconds (1.0) or a range LO:HI (0.1:1.5), got {text!r}")
-    value = parts[0] if len(parts) == 1 else tuple(parts)
+def as_offset_start(value):
+    """A drift start as given: seconds, a (lo, hi) pair (a list from JSON or YAML too), or text
+    "S" or "LO:HI" (the command line, roslaunch). Returns a float or a (lo, hi) tuple; ValueError
+    saying why for anything else."""
+    text = value if isinstance(value, str) else None
+    if text is not None:
+        try:
+            parts = [float(v) for v in text.split(":")]
+        except ValueError:
+            parts = []
+        if not 1 <= len(parts) <= 2:
+            raise ValueError(f"expected seconds (1.0) or a range LO:HI (0.1:1.5), got {text!r}")
+        value = parts[0] if len(parts) == 1 else tuple(parts)
+    elif isinstance(value, list):
+        value = tuple(value)
     problem = offset_start_problem(value)
     if problem:
-        raise ValueError(f"{text!r}: {problem}")
+        raise ValueError(f"{text!r}: {problem}" if text is not None else problem)
     return value
 
 

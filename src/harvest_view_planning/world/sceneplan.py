@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from .config import OCCLUSION_LEVELS, SceneConfig
 from .crops import CROP_NAMES
-from .disturbance import DISTURBANCE_M, OFFSET_START_S, drift_start, offset_start_problem
+from .disturbance import DISTURBANCE_M, OFFSET_START_S, as_offset_start, drift_start
 from ..errors import SceneError
 from .viewpoints import scene_seed
 
@@ -40,11 +40,10 @@ class ScenePlan:
             raise SceneError(f"unknown disturbance {self.disturbance!r}; choose one of {', '.join(DISTURBANCES)}")
         if not (isinstance(self.disturbance_m, (int, float)) and 0 <= self.disturbance_m <= 0.2):
             raise SceneError(f"disturbance_m (--disturbance-m) must be in [0, 0.2] m, got {self.disturbance_m!r}")
-        problem = offset_start_problem(self.offset_start_s)
-        if problem:
-            raise SceneError(f"offset_start_s (--offset-start-s) {problem}")
-        if isinstance(self.offset_start_s, list):
-            object.__setattr__(self, "offset_start_s", tuple(self.offset_start_s))
+        try:
+            object.__setattr__(self, "offset_start_s", as_offset_start(self.offset_start_s))
+        except ValueError as err:
+            raise SceneError(f"offset_start_s (--offset-start-s) {err}") from None
 
     def episode(self, i: int) -> tuple[int, SceneConfig, int]:
         """(scene seed, scene config, initial viewpoint index) of episode ``i``."""
