@@ -276,6 +276,24 @@ def cmd_dataset_info(args) -> int:
     return 0
 
 
+def cmd_dataset_annotate(args) -> int:
+    """Say how the plants of an older data set moved (episodes/targets.annotate_folder): exit
+    status 2 when a file already says otherwise (named; it is left as it is)."""
+    from .episodes.targets import annotate_folder
+    from .world.disturbance import DISTURBANCE_M, OFFSET_START_S
+    sizes = disturbance_sizes(args)  # refuses sizes that would say nothing
+    summary = annotate_folder(args.dir, args.disturbance, sizes.get("disturbance_m", DISTURBANCE_M),
+                              sizes.get("offset_start_s", OFFSET_START_S))
+    if args.json:
+        print_json(summary)
+    else:
+        info(f"{summary['folder']}: annotated {summary['annotated']} episodes as --disturbance {args.disturbance}, "
+             f"{summary['unchanged']} already said so, {len(summary['refused'])} refused")
+        for why in summary["refused"]:
+            info(f"refused: {why}")
+    return 2 if summary["refused"] else 0
+
+
 def cmd_dataset_convert(args) -> int:
     """Bags -> HDF5 episodes (ros/bags.convert_bags): a bad bag is reported by name and the
     others still converted; exit status 2 when none could be."""
@@ -595,6 +613,17 @@ def build_parser() -> argparse.ArgumentParser:
     di.add_argument("dir")
     di.add_argument("--json", action="store_true", help=JSON_HELP)
     di.set_defaults(func=cmd_dataset_info)
+    da = dsub.add_parser("annotate", help="say how the plants of a data set recorded before episodes carried it moved "
+                                          "(the target head's labels need it: act.target_weight)")
+    da.add_argument("dir")
+    da.add_argument("--disturbance", choices=DISTURBANCES, required=True,
+                    help="what moved in the collection (its hvp collect --disturbance; none: nothing)")
+    da.add_argument("--disturbance-m", type=float, default=None, metavar="M",
+                    help="its --disturbance-m (default 0.03)")
+    da.add_argument("--offset-start-s", type=offset_start_arg, default=None, metavar="S|LO:HI",
+                    help="its --offset-start-s (default 0.1 s; LO:HI is drawn per scene as collect drew it)")
+    da.add_argument("--json", action="store_true", help=JSON_HELP)
+    da.set_defaults(func=cmd_dataset_annotate)
     dc = dsub.add_parser("convert", help="recorded bags -> HDF5 training episodes (smoothed actions)")
     dc.add_argument("bags", help="folder of episode bags (a killed recorder's NAME.bag.active is converted from a "
                                  "reindexed copy, marked interrupted; the file itself is never modified)")

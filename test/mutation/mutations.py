@@ -408,4 +408,23 @@ MUTATIONS = [
              "moving plants reads as a static one",
              (("src/harvest_view_planning/episodes/episode.py", "            **moving_metadata(scene.config),\n", ""),),
              ("test/unit/test_closed_loop.py::test_an_episode_on_moving_plants_records_how_they_moved",)),
+    Mutation("target_labels_ignore_the_drift", "the target head's labels put the fruit where it was at rest: "
+             "on moving plants they teach the head where the target is not",
+             (("src/harvest_view_planning/episodes/targets.py", "rest + moving.target_shift(t) for t in times",
+               "rest for t in times"),),
+             ("test/unit/test_targets.py::test_the_label_is_where_the_simulated_world_moved_the_target",)),
+    Mutation("target_labels_in_world", "the target's place taken in world instead of base_link: every label "
+             "70 cm off",
+             (("src/harvest_view_planning/episodes/targets.py",
+               "    return world @ t_world_base[:3, :3] - t_world_base[:3, :3].T @ t_world_base[:3, 3]",
+               "    return world"),),
+             ("test/unit/test_targets.py::test_the_label_is_where_the_simulated_world_moved_the_target",)),
+    Mutation("target_loss_counts_unknown_rows", "samples whose scene is unknown (NaN labels) enter the target "
+             "head's loss: it turns NaN and the training with it",
+             (("src/harvest_view_planning/act/policy.py", "        known = torch.isfinite(label).all(dim=1)",
+               "        known = torch.ones(label.shape[0], dtype=torch.bool, device=label.device)"),),
+             ("test/unit/test_targets.py::test_the_target_loss_is_a_huber_loss_over_known_rows",)),
+    Mutation("annotate_overwrites", "hvp dataset annotate overwrites what a file already says about its plants",
+             (("src/harvest_view_planning/episodes/targets.py", "            if have:\n", "            if False:\n"),),
+             ("test/unit/test_targets.py::test_annotate_writes_what_collect_would_have_and_refuses_to_contradict_a_file",)),
 ]

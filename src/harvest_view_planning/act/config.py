@@ -86,6 +86,12 @@ class ACTConfig:
     # from the same image features as the done head, with this weight on its soft cross-entropy:
     # a graded signal near the ideal view's 0.95 that a binary label lacks. Not used at inference.
     visible_weight: float = 0.0
+    # > 0: an auxiliary head reads the transformer encoder's output (what the action decoder attends
+    # to) and regresses where the target is in the camera frame at this step, its image position
+    # and distance (episodes/targets.py; ground truth, training only), with this weight on its
+    # Huber loss: the features the decoder reads must carry where the fruit is now. Not used at
+    # inference.
+    target_weight: float = 0.0
     # False: DAgger episodes (hvp collect --dagger: the policy's own states, labelled by the
     # expert) train the done head only, on what the image shows in the states the policy reaches;
     # their action labels are masked out, so the motion is learnt from demonstrations alone
@@ -168,7 +174,7 @@ class ACTConfig:
                      "dagger_action_labels"):
             require(isinstance(getattr(self, name), bool), f"act.{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("ensemble_decay", "max_depth_m", "dropout", "kl_weight", "lr", "lr_backbone", "weight_decay",
-                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "creep_floor_mps", "done_weight", "done_threshold", "done_min_visible", "done_max_twist", "visible_weight",
+                     "grad_clip_norm", "val_fraction", "stop_threshold", "refusal_backoff", "creep_floor_mps", "done_weight", "done_threshold", "done_min_visible", "done_max_twist", "visible_weight", "target_weight",
                      "delta_pose_dropout", "delta_pose_noise", "augment_colour", "augment_depth_noise_m"):
             require(_is_num(getattr(self, name)), f"act.{name} must be a finite number, got {getattr(self, name)!r}")
         require(self.ensemble_decay >= 0, f"act.ensemble_decay must be >= 0, got {self.ensemble_decay!r}")
@@ -191,6 +197,7 @@ class ACTConfig:
         require(0 <= self.creep_floor_mps <= 1, f"act.creep_floor_mps must be in [0, 1], got {self.creep_floor_mps!r}")
         require(self.done_weight >= 0, f"act.done_weight must be >= 0, got {self.done_weight!r}")
         require(self.visible_weight >= 0, f"act.visible_weight must be >= 0, got {self.visible_weight!r}")
+        require(self.target_weight >= 0, f"act.target_weight must be >= 0, got {self.target_weight!r}")
         require(self.done_max_twist >= 0, f"act.done_max_twist must be >= 0, got {self.done_max_twist!r}")
         require(0 <= self.done_min_visible <= 1, f"act.done_min_visible must be in [0, 1], got {self.done_min_visible!r}")
         require(self.done_head_input in ("pool", "grid", "grid+layer3", "own"),

@@ -260,6 +260,11 @@ class ACT(nn.Module):
             self.done_head = image_head() if c.done_head else None
         # The target's visible fraction from the same features (training only: an auxiliary loss)
         self.visible_head = image_head() if c.visible_weight > 0 else None
+        # Where the target is (image position, distance: episodes/targets.py) from the encoder's
+        # output tokens, the decoder's memory (training only: an auxiliary loss)
+        n_memory = 2 + self.feature_size[0] * self.feature_size[1]
+        self.target_head = (nn.Sequential(nn.Linear(n_memory * d, d), nn.ReLU(inplace=True), nn.Linear(d, 3))
+                            if c.target_weight > 0 else None)
         # A buffer, not a cache filled lazily: a tensor first made under inference_mode could
         # not be used for training afterwards.
         self.register_buffer("image_pos", sine_positions_2d(*self.feature_size, d)[None], persistent=False)  # (1, h*w, D)
@@ -336,6 +341,14 @@ class ACT(nn.Module):
                      visible: bool = True) -> tuple[Tensor, Tensor | None, Tensor | None]:
         """:meth:`decode_with_done` plus the visible-fraction head's logit (B,) (None without
         one, or with ``visible`` false)."""
+        pred, done, seen, _ = self.decode_all(image, delta_pose, z, visible)
+        return pred, done, seen
+
+    def decode_all(self, image: Tensor, delta_pose: Tensor, z: Tensor, aux: bool = True
+                   ) -> tuple[Tensor, Tensor | None, Tensor | None, Tensor | None]:
+        """:meth:`decode_heads` plus the target head's (B, 3) (None without one, or with ``aux``
+        false); ``aux`` false skips both training-only heads."""
+        visible = aux
         b = image.shape[0]
         # Plain NCHW: a channels-last view (e.g. an HWC array's transpose) sends small convs to
         # kernels that corrupted the heap in backward (torch 2.14.1 CPU, widths 4 and 8).
@@ -363,7 +376,10 @@ class ACT(nn.Module):
         memory = self.encoder(tokens, pos)  # (B, 2 + h*w, D)
         queries = self.query_pos.expand(b, -1, -1)  # (B, k, D)
         out = self.decoder(torch.zeros_like(queries), queries, memory, pos)  # (B, k, D)
-        return self.head(out), done, seen  # (B, k, 6), (B,) or None, (B,) or None
+        where = None
+        if aux and self.target_head is not None and memory[0].numel() == self.target_head[0].in_features:
+            where = self.target_head(memory.flatten(1))  # (B, 3); not at another input size than the config's
+        return self.head(out), done, seen, where  # (B, k, 6), (B,) or None, (B,) or None, (B, 3) or None
 
     forward = decode  # nn.Module's call: explicit z, no mode switch
 
@@ -379,10 +395,15 @@ class ACT(nn.Module):
     def forward_train_heads(self, image: Tensor, delta_pose: Tensor, actions: Tensor,
                             is_pad: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None, Tensor | None]:
         """:meth:`forward_train` plus the visible-fraction logit (B,) or None."""
+        return self.forward_train_all(image, delta_pose, actions, is_pad)[:5]
+
+    def forward_train_all(self, image: Tensor, delta_pose: Tensor, actions: Tensor, is_pad: Tensor
+                          ) -> tuple[Tensor, Tensor, Tensor, Tensor | None, Tensor | None, Tensor | None]:
+        """:meth:`forward_train_heads` plus the target head's (B, 3) or None."""
         mu, logvar = self.encode_latent(delta_pose, actions, is_pad)
         z = mu + torch.exp(0.5 * logvar) * torch.randn_like(mu)  # (B, latent)
-        pred, done, seen = self.decode_heads(image, delta_pose, z)
-        return pred, mu, logvar, done, seen
+        pred, done, seen, where = self.decode_all(image, delta_pose, z)
+        return pred, mu, logvar, done, seen, where
 
     def forward_inference(self, image: Tensor, delta_pose: Tensor) -> Tensor:
         """Inference pass: z = 0 (the prior's mean). Returns (B, k, 6)."""

@@ -107,7 +107,8 @@ def _check_delta_pose(delta_pose) -> np.ndarray:
 def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: Tensor,
              kl_weight: float, done_logit: Tensor | None = None, done_target: Tensor | None = None,
              done_weight: float = 0.0, visible_logit: Tensor | None = None,
-             visible_target: Tensor | None = None, visible_weight: float = 0.0) -> tuple[Tensor, dict[str, float]]:
+             visible_target: Tensor | None = None, visible_weight: float = 0.0, where: Tensor | None = None,
+             where_target: Tensor | None = None, target_weight: float = 0.0) -> tuple[Tensor, dict[str, float]]:
     """L1 over the real (unpadded) chunk entries + ``kl_weight`` * KL(q(z) || N(0, I)).
 
     Args:
@@ -118,7 +119,9 @@ def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: T
         loss (scalar tensor) and {"l1", "kl", "loss"} as floats (and "done", the done head's
         binary cross-entropy, when ``done_logit`` is given; "visible", the visible-fraction head's
         soft cross-entropy over the samples whose fraction is known, when ``visible_logit`` is
-        given: the target is the fraction itself, in [0, 1]). L1 is the mean over real entries;
+        given: the target is the fraction itself, in [0, 1]; "target", the target head's Huber
+        loss over the samples whose target position is known, when ``where`` (B, 3) is given,
+        against ``where_target`` (B, 3), NaN rows unknown). L1 is the mean over real entries;
         KL is summed over z's dimensions and averaged over the batch.
     """
     valid = (~is_pad.bool()).to(pred.dtype)[..., None]  # (B, k, 1)
@@ -138,6 +141,13 @@ def act_loss(pred: Tensor, target: Tensor, is_pad: Tensor, mu: Tensor, logvar: T
         soft = soft / known.sum().clamp_min(1)
         loss = loss + visible_weight * soft
         parts["visible"] = float(soft.detach())
+    if where is not None and where_target is not None:
+        label = where_target.to(where.dtype)
+        known = torch.isfinite(label).all(dim=1)  # (B,) episodes whose scene is not known: NaN
+        huber = nn.functional.smooth_l1_loss(where[known], label[known], reduction="sum")
+        huber = huber / (known.sum() * label.shape[1]).clamp_min(1)
+        loss = loss + target_weight * huber
+        parts["target"] = float(huber.detach())
     parts["loss"] = float(loss.detach())
     return loss, parts
 
@@ -231,17 +241,19 @@ class ACTPolicy(nn.Module):
         Args:
             batch: ``image`` (B, 4, H, W), ``delta_pose`` (B, 6), ``action`` (B, k, 6),
                 ``action_is_pad`` (B, k) bool; ``visible`` (B,) (the target's visible fraction,
-                NaN where unknown) for the visible-fraction head; with a done head also ``done`` (B,) (1 = the
-                view of this sample is ideal).
+                NaN where unknown) for the visible-fraction head; ``target`` (B, 3) (where the
+                target is, scaled; NaN rows unknown) for the target head; with a done head also
+                ``done`` (B,) (1 = the view of this sample is ideal).
         Returns:
-            loss and its parts {"loss", "l1", "kl"} (and "done", "visible").
+            loss and its parts {"loss", "l1", "kl"} (and "done", "visible", "target").
         """
         dp = self._norm_delta_pose(self._delta_pose_input(batch["delta_pose"]))  # (B, 6)
         target = self._norm_action(batch["action"])  # (B, k, 6)
         is_pad = batch["action_is_pad"]  # (B, k)
-        pred, mu, logvar, done, seen = self.model.forward_train_heads(batch["image"], dp, target, is_pad)  # (B, k, 6), (B, L) x2, (B,) x2
+        pred, mu, logvar, done, seen, where = self.model.forward_train_all(batch["image"], dp, target, is_pad)  # (B, k, 6), (B, L) x2, (B,) x2, (B, 3)
         return act_loss(pred, target, is_pad, mu, logvar, self.config.kl_weight, done, batch.get("done"),
-                        self.config.done_weight, seen, batch.get("visible"), self.config.visible_weight)
+                        self.config.done_weight, seen, batch.get("visible"), self.config.visible_weight,
+                        where, batch.get("target"), self.config.target_weight)
 
     def _delta_pose_input(self, dp: Tensor) -> Tensor:
         """Δp as the network sees it: zero when the config does not use it."""

@@ -65,7 +65,10 @@ class ChunkDataset:
         ``dagger_action_labels`` is off: it then trains the done head only); done (N,) float32, 1 where the observed view is
         ideal (ground truth; 0 for episodes recorded without it) and, with ``done_min_visible``,
         at least that visible; visible (N,) float32, the target's visible fraction (NaN for
-        episodes recorded without it); episode (N,) and step (N,) indices; previous (N,), the index of the
+        episodes recorded without it); target (N, 3) float32, where the target is (episodes/targets.py,
+        with ``target_weight``; NaN rows where the scene cannot be generated again; none without it)
+        and target_scale (3,), the scale of its columns that :meth:`batch` divides by (their std over
+        this set's known rows: a validation set takes the training set's); episode (N,) and step (N,) indices; previous (N,), the index of the
         sample one step before in the same episode (the sample itself at an episode's first step).
     """
 
@@ -73,7 +76,7 @@ class ChunkDataset:
         self.config = config
         k = config.chunk_size
         cw, ch = config.image_width, config.image_height
-        images, dps, actions, pads, ep_idx, steps, dones, seens = [], [], [], [], [], [], [], []
+        images, dps, actions, pads, ep_idx, steps, dones, seens, wheres = [], [], [], [], [], [], [], [], []
         for i, ep in enumerate(episodes):
             t_len = ep.length
             imgs = ep.images
@@ -101,6 +104,8 @@ class ChunkDataset:
             dones.append(done.astype(np.float32))
             seens.append(np.full(t_len, np.nan, np.float32) if ep.visible_fraction is None
                          else np.asarray(ep.visible_fraction, np.float32))
+            if config.target_weight > 0:
+                wheres.append(_target_rows(ep))
         empty = len(episodes) == 0
         self.images = np.zeros((0, ch, cw, 4), np.uint16) if empty else np.concatenate(images)
         self.delta_pose = np.zeros((0, 6), np.float32) if empty else np.concatenate(dps)
@@ -111,6 +116,9 @@ class ChunkDataset:
         self.previous = np.arange(len(self.step)) - (self.step > 0)  # one row back, except at step 0
         self.done = np.zeros(0, np.float32) if empty else np.concatenate(dones)
         self.visible = np.zeros(0, np.float32) if empty else np.concatenate(seens)
+        self.target = np.zeros((0, 3), np.float32) if not wheres else np.concatenate(wheres)
+        known = self.target[np.isfinite(self.target).all(axis=1)]
+        self.target_scale = known.std(axis=0).clip(1e-3) if len(known) > 1 else np.ones(3)
 
     def __len__(self) -> int:
         return len(self.delta_pose)
@@ -135,7 +143,21 @@ class ChunkDataset:
             "action_is_pad": torch.from_numpy(self.is_pad[idx]).to(device),  # (B, k)
             "done": torch.from_numpy(self.done[idx]).to(device),  # (B,)
             "visible": torch.from_numpy(self.visible[idx]).to(device),  # (B,), NaN where unknown
+            **({"target": torch.from_numpy((self.target[idx] / self.target_scale).astype(np.float32)).to(device)}
+               if len(self.target) else {}),  # (B, 3), NaN rows where unknown
         }
+
+
+def _target_rows(ep: EpisodeData) -> np.ndarray:
+    """(T, 3) the target head's labels of one episode (episodes/targets.py), NaN where its scene
+    or poses are not in the file."""
+    from ..episodes.targets import TargetLabelError, target_labels
+    if ep.camera_pose is None or ep.time_s is None:
+        return np.full((ep.length, 3), np.nan, np.float32)
+    try:
+        return target_labels(ep.metadata, ep.camera_pose, ep.time_s)
+    except TargetLabelError:
+        return np.full((ep.length, 3), np.nan, np.float32)
 
 
 def augment_images(x: np.ndarray, config: ACTConfig, rng: np.random.Generator) -> np.ndarray:
@@ -279,7 +301,7 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
     was_training = policy.training
     policy.eval()
     devices = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
-    sums = {"l1": 0.0, "kl": 0.0, "l1_infer": 0.0, "done": 0.0, "visible": 0.0}
+    sums = {"l1": 0.0, "kl": 0.0, "l1_infer": 0.0, "done": 0.0, "visible": 0.0, "target": 0.0}
     n_valid, n = 0.0, 0
     with torch.random.fork_rng(devices=devices), torch.no_grad():
         torch.manual_seed(seed)
@@ -293,6 +315,7 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
             sums["kl"] += parts["kl"] * len(idx)
             sums["done"] += parts.get("done", 0.0) * len(idx)
             sums["visible"] += parts.get("visible", 0.0) * len(idx)
+            sums["target"] += parts.get("target", 0.0) * len(idx)
             n_valid += valid
             n += len(idx)
     policy.train(was_training)
@@ -304,6 +327,9 @@ def evaluate(policy: ACTPolicy, data: ChunkDataset, batch_size: int, seed: int,
     if policy.config.visible_weight > 0:
         out["visible"] = sums["visible"] / n
         out["loss"] += policy.config.visible_weight * out["visible"]
+    if policy.config.target_weight > 0:
+        out["target"] = sums["target"] / n
+        out["loss"] += policy.config.target_weight * out["target"]
     return out
 
 
@@ -463,6 +489,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     train_eps = [episodes[i] for i in train_idx]
     val_eps = [episodes[i] for i in val_idx]
     train_set, val_set = ChunkDataset(train_eps, config), ChunkDataset(val_eps, config)
+    val_set.target_scale = train_set.target_scale  # the validation loss on the training set's scale
     stats = compute_stats(np.concatenate([e.delta_pose for e in train_eps]),
                           np.concatenate([e.action for e in train_eps]))
     start = None
@@ -487,7 +514,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     counts = {"loaded": len(loaded), "successful": len(episodes), "train": len(train_eps), "val": len(val_eps)}
     del loaded, episodes, train_eps, val_eps  # the samples hold their own copy of the images
 
-    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "done": [], "visible": [], "lr": [], "val": []}
+    history: dict = {"step": [], "loss": [], "l1": [], "kl": [], "done": [], "visible": [], "target": [], "lr": [], "val": []}
     best = {"loss": float("inf"), "step": None}
     with _deterministic():
         torch.manual_seed(config.seed)
@@ -557,6 +584,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
                 history[key].append(parts[key])
             history["done"].append(parts.get("done", float("nan")))
             history["visible"].append(parts.get("visible", float("nan")))
+            history["target"].append(parts.get("target", float("nan")))
             if lead and len(val_set) and (step % config.val_every == 0 or step == config.steps):
                 val = evaluate(kept, val_set, config.batch_size, config.seed + 1, dev)
                 history["val"].append({"step": step, **val})
@@ -585,7 +613,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
                                                                   **split_info})
 
     tail = max(1, min(50, len(history["l1"]) // 10 or 1))
-    final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done", "visible")}
+    final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done", "visible", "target")}
     title = (f"ACT: {counts['train']} train / {counts['val']} val episodes, {config.steps} steps"
              + (f", best val {best['loss']:.4f} at step {best['step']}" if best["step"] is not None else ""))
     plot_path = plot_losses(out_dir / LOSS_PLOT_NAME, history, title)

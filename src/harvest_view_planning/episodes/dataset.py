@@ -184,6 +184,8 @@ class EpisodeData:
     metadata: dict
     ideal_view: np.ndarray | None = None  # (T,) bool ground truth (labels the done head)
     visible_fraction: np.ndarray | None = None  # (T,) ground truth
+    camera_pose: np.ndarray | None = None  # (T, 4, 4) as recorded (labels the target head: episodes/targets.py)
+    time_s: np.ndarray | None = None  # (T,)
 
     @property
     def length(self) -> int:
@@ -214,7 +216,9 @@ def load_episode(path: str | Path) -> EpisodeData:
                                    f"action {action.shape} (image_width x image_height {size[1]}x{size[0]})")
             ideal = f["observations/ideal_view"][()].astype(bool) if "observations/ideal_view" in f else None
             vis = f["observations/visible_fraction"][()] if "observations/visible_fraction" in f else None
-            data = EpisodeData(path, images[()], dps[()], action[()], meta, ideal, vis)
+            poses = f["observations/camera_pose"][()] if "observations/camera_pose" in f else None
+            times = f["time_s"][()] if "time_s" in f else None
+            data = EpisodeData(path, images[()], dps[()], action[()], meta, ideal, vis, poses, times)
     except DatasetError:
         raise
     except _READ_ERRORS as err:
