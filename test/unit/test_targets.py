@@ -127,3 +127,16 @@ def test_an_episode_without_its_scene_gives_unknown_rows(tmp_path):
     write_episode(tmp_path / "episode_0000.hdf5", make_episode(5, seed=0))  # no occlusion attribute
     data = ChunkDataset(load_dataset(tmp_path), tiny(target_weight=1.0))
     assert data.target.shape == (5, 3) and np.isnan(data.target).all()
+
+
+def test_training_says_how_many_samples_the_target_head_knew_and_their_scale(tmp_path):
+    from harvest_view_planning.act.train import train
+    for i in range(3):
+        ep = make_episode(6, seed=i)
+        if i < 2:  # the third episode's scene is not in its attributes
+            ep.metadata.update(seed=SEED, occlusion="light", scene_attempt=0)
+        write_episode(tmp_path / "data" / f"episode_{i:04d}.hdf5", ep)
+    metrics = train(tmp_path / "data", tmp_path / "run", tiny(target_weight=1.0, val_fraction=0.0), steps=2,
+                    progress=False)
+    assert metrics["target_known"] == 12 and len(metrics["target_scale"]) == 3
+    assert all(v > 0 for v in metrics["target_scale"])

@@ -634,6 +634,9 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         "final_val": history["val"][-1] if history["val"] else None,
         "episodes": counts,
         "samples": {"train": len(train_set), "val": len(val_set)},
+        # the target head's labels (episodes/targets.py) were divided by these; how many it knew
+        **({"target_scale": [float(v) for v in train_set.target_scale],
+            "target_known": int(np.isfinite(train_set.target).all(axis=1).sum())} if config.target_weight > 0 else {}),
         "batch_size": sampler.batch_size,
         "world_size": ranks.world, "distributed_backend": ranks.backend,
         "parameters": policy.n_parameters,
