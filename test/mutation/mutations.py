@@ -427,4 +427,9 @@ MUTATIONS = [
     Mutation("annotate_overwrites", "hvp dataset annotate overwrites what a file already says about its plants",
              (("src/harvest_view_planning/episodes/targets.py", "            if have:\n", "            if False:\n"),),
              ("test/unit/test_targets.py::test_annotate_writes_what_collect_would_have_and_refuses_to_contradict_a_file",)),
+    Mutation("target_labels_guess_static", "an episode file that does not say how its plants moved is labelled "
+             "as a static scene: an older data set of moving plants teaches the target head the fruit's rest",
+             (("src/harvest_view_planning/episodes/targets.py", '    if "disturbance" not in meta:\n',
+               '    if False:\n'),),
+             ("test/unit/test_targets.py::test_a_file_that_does_not_say_how_its_plants_moved_has_no_label_until_annotated",)),
 ]

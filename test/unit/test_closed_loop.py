@@ -494,7 +494,7 @@ def test_an_episode_on_moving_plants_records_how_they_moved(sim):
     sway = runner.run(ScriptedExpert(), seed, SceneConfig.moving("pepper", "light", "sway"), vp).metadata
     assert sway["disturbance"] == "sway" and "offset_start_s" not in sway and "target_offset_m" not in sway
     still = runner.run(ScriptedExpert(), seed, SceneConfig(crop="pepper", occlusion="light"), vp).metadata
-    assert not {"disturbance", "sway_amplitude_m", "target_offset_m", "offset_start_s"} & set(still)
+    assert still["disturbance"] == "none" and not {"sway_amplitude_m", "target_offset_m", "offset_start_s"} & set(still)
 
 
 def test_an_unknown_disturbance_is_refused():

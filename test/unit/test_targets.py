@@ -15,7 +15,7 @@ from harvest_view_planning.cli import main
 from harvest_view_planning.common.geometry import invert_transform
 from harvest_view_planning.episodes.dataset import load_dataset, write_episode
 from harvest_view_planning.episodes.episode import moving_metadata
-from harvest_view_planning.episodes.targets import annotate_folder, target_labels
+from harvest_view_planning.episodes.targets import TargetLabelError, annotate_folder, target_labels
 from harvest_view_planning.world.camera import intrinsics
 from harvest_view_planning.world.config import SceneConfig
 from harvest_view_planning.world.disturbance import drift_start
@@ -59,12 +59,19 @@ def test_the_label_is_where_the_simulated_world_moved_the_target(moved):
     assert label[0] == pytest.approx((u - 63.5) / 64, abs=0.02) and label[1] == pytest.approx((v - 47.5) / 48, abs=0.02)
 
 
-def test_without_its_disturbance_the_label_is_the_target_at_rest_centimetres_away(moved):
+def test_read_as_static_the_label_is_the_target_at_rest_centimetres_away(moved):
     meta, cam_base, t, truth, vfov = moved
-    still = {k: v for k, v in meta.items() if k not in ("disturbance", "target_offset_m", "offset_start_s",
-                                                        "sway_amplitude_m")}
+    still = {**{k: v for k, v in meta.items() if k not in ("target_offset_m", "offset_start_s", "sway_amplitude_m")},
+             "disturbance": "none"}
     label = target_labels(still, cam_base[None], np.array([t]))[0]
     assert np.linalg.norm(label_to_camera(label, vfov, 128 / 96) - truth) > 0.04  # the 5 cm drift is missed
+
+
+def test_a_file_that_does_not_say_how_its_plants_moved_has_no_label_until_annotated(moved):
+    meta, cam_base, t, _, _ = moved
+    older = {k: v for k, v in meta.items() if k != "disturbance"}
+    with pytest.raises(TargetLabelError, match="hvp dataset annotate"):
+        target_labels(older, cam_base[None], np.array([t]))
 
 
 def test_annotate_writes_what_collect_would_have_and_refuses_to_contradict_a_file(tmp_path):
@@ -96,7 +103,7 @@ def test_the_target_loss_is_a_huber_loss_over_known_rows():
 def test_the_target_head_reads_the_encoder_output_and_stays_out_of_inference(tmp_path):
     for i in range(2):
         ep = make_episode(6, seed=i)
-        ep.metadata.update(seed=SEED, occlusion="light", scene_attempt=0)
+        ep.metadata.update(seed=SEED, occlusion="light", scene_attempt=0, disturbance="none")
         write_episode(tmp_path / f"episode_{i:04d}.hdf5", ep)
     episodes = load_dataset(tmp_path)
     cfg = tiny(target_weight=1.0, done_head=True)
@@ -133,10 +140,11 @@ def test_training_says_how_many_samples_the_target_head_knew_and_their_scale(tmp
     from harvest_view_planning.act.train import train
     for i in range(3):
         ep = make_episode(6, seed=i)
-        if i < 2:  # the third episode's scene is not in its attributes
-            ep.metadata.update(seed=SEED, occlusion="light", scene_attempt=0)
+        if i < 2:  # the third episode does not say how its plants moved
+            ep.metadata.update(seed=SEED, occlusion="light", scene_attempt=0, disturbance="none")
         write_episode(tmp_path / "data" / f"episode_{i:04d}.hdf5", ep)
     metrics = train(tmp_path / "data", tmp_path / "run", tiny(target_weight=1.0, val_fraction=0.0), steps=2,
                     progress=False)
     assert metrics["target_known"] == 12 and len(metrics["target_scale"]) == 3
+    assert metrics["target_unlabelled_folders"] == [str(tmp_path / "data")]
     assert all(v > 0 for v in metrics["target_scale"])

@@ -489,6 +489,12 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
     train_eps = [episodes[i] for i in train_idx]
     val_eps = [episodes[i] for i in val_idx]
     train_set, val_set = ChunkDataset(train_eps, config), ChunkDataset(val_eps, config)
+    unlabelled = sorted({str(e.path.parent) for e in episodes if "disturbance" not in e.metadata}) \
+        if config.target_weight > 0 else []
+    for folder in unlabelled if lead else ():
+        print(f"note: {folder} does not say how its plants moved (recorded before episodes carried it): the target "
+              f"head does not learn from it; hvp dataset annotate {folder} --disturbance KIND says it",
+              file=sys.stderr, flush=True)
     val_set.target_scale = train_set.target_scale  # the validation loss on the training set's scale
     stats = compute_stats(np.concatenate([e.delta_pose for e in train_eps]),
                           np.concatenate([e.action for e in train_eps]))
@@ -636,7 +642,8 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         "samples": {"train": len(train_set), "val": len(val_set)},
         # the target head's labels (episodes/targets.py) were divided by these; how many it knew
         **({"target_scale": [float(v) for v in train_set.target_scale],
-            "target_known": int(np.isfinite(train_set.target).all(axis=1).sum())} if config.target_weight > 0 else {}),
+            "target_known": int(np.isfinite(train_set.target).all(axis=1).sum()),
+            "target_unlabelled_folders": unlabelled} if config.target_weight > 0 else {}),
         "batch_size": sampler.batch_size,
         "world_size": ranks.world, "distributed_backend": ranks.backend,
         "parameters": policy.n_parameters,

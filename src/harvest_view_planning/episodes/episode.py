@@ -187,11 +187,12 @@ class _Log:
 
 
 def moving_metadata(config: SceneConfig) -> dict:
-    """How an episode's plants moved, for its metadata (HDF5 attributes): nothing for a scene that
-    stays put, else the disturbance, the leaves' amplitude where they sway, and where the target
-    drifts how far and when the drift began (a range's draw: each file says what it saw)."""
+    """How an episode's plants moved, for its metadata (HDF5 attributes): ``disturbance`` (none for
+    a scene that stays put: a file without it predates the attribute and may hold moving plants),
+    the leaves' amplitude where they sway, and where the target drifts how far and when the drift
+    began (a range's draw: each file says what it saw)."""
     if config.disturbance == "none":
-        return {}
+        return {"disturbance": "none"}
     kind = config.disturbance
     return {"disturbance": kind,
             **({"sway_amplitude_m": float(config.sway_amplitude_m)} if "sway" in kind else {}),

@@ -6,8 +6,9 @@ An episode file holds the scene it was played in (seed, crop, occlusion, ``scene
 its plants moved (``disturbance``, ``target_offset_m``, ``offset_start_s``: see
 :func:`~.episode.moving_metadata`), so the scene is generated again (no rendering, no physics) and
 the target's centre at ``time_s`` is put into the frame of the recorded camera pose. A file without
-a ``disturbance`` attribute is a scene that stayed put: data sets of moving plants recorded before
-the attribute existed (``git log -S moving_metadata``) say so once with ``hvp dataset annotate``.
+a ``disturbance`` attribute was recorded before episodes carried it and may hold moving plants: its
+labels are unknown (NaN: the head does not learn from them) until ``hvp dataset annotate`` says once
+how the data set was collected.
 
 The label is three numbers, scaled so that each is about [-1, 1] over what the camera sees:
 ``x / z / tan(hfov / 2)``, ``y / z / tan(vfov / 2)`` (the image position: -1 and 1 at the image's
@@ -36,6 +37,9 @@ def scene_config_of(meta: dict):
     """The SceneConfig an episode was played in, from its attributes."""
     from ..world.config import SceneConfig
     from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S
+    if "disturbance" not in meta:
+        raise TargetLabelError("the episode does not say how its plants moved (recorded before episodes carried "
+                               "it): hvp dataset annotate DIR --disturbance KIND says it for its data set")
     try:
         return SceneConfig(crop=str(meta["crop"]), occlusion=str(meta["occlusion"]),
                            disturbance=str(meta.get("disturbance", "none")),
@@ -110,7 +114,6 @@ def annotate_folder(folder: str | Path, disturbance: str, disturbance_m: float, 
             seed = int(f.attrs["seed"])
             want = moving_metadata(SceneConfig.moving(str(f.attrs["crop"]), str(f.attrs["occlusion"]), disturbance,
                                                       disturbance_m, drift_start(seed, start)))
-            want.setdefault("disturbance", "none")
             have = {k: f.attrs[k] for k in MOVING_KEYS if k in f.attrs}
             if have:
                 same = set(have) <= set(want) and all(
