@@ -416,7 +416,7 @@ MUTATIONS = [
     Mutation("target_labels_in_world", "the target's place taken in world instead of base_link: every label "
              "70 cm off",
              (("src/harvest_view_planning/episodes/targets.py",
-               "    return world @ t_world_base[:3, :3] - t_world_base[:3, :3].T @ t_world_base[:3, 3]",
+               "    return world @ t_bw[:3, :3].T + t_bw[:3, 3]",
                "    return world"),),
              ("test/unit/test_targets.py::test_the_label_is_where_the_simulated_world_moved_the_target",)),
     Mutation("target_loss_counts_unknown_rows", "samples whose scene is unknown (NaN labels) enter the target "

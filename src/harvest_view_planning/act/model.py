@@ -348,7 +348,6 @@ class ACT(nn.Module):
                    ) -> tuple[Tensor, Tensor | None, Tensor | None, Tensor | None]:
         """:meth:`decode_heads` plus the target head's (B, 3) (None without one, or with ``aux``
         false); ``aux`` false skips both training-only heads."""
-        visible = aux
         b = image.shape[0]
         # Plain NCHW: a channels-last view (e.g. an HWC array's transpose) sends small convs to
         # kernels that corrupted the heap in backward (torch 2.14.1 CPU, widths 4 and 8).
@@ -358,13 +357,13 @@ class ACT(nn.Module):
         done = seen = None
         if source == "own" and self.done_head is not None:
             done = self.done_head(image)[:, 0]  # (B,)
-        elif self.done_head is not None or (visible and self.visible_head is not None):
+        elif self.done_head is not None or (aux and self.visible_head is not None):
             pooled = fmap.mean(dim=(2, 3)) if source == "pool" else fmap.flatten(1)
             if source == "grid+layer3":
                 pooled = torch.cat([pooled, f3.flatten(1)], dim=1)
             if self.done_head is not None:
                 done = self.done_head(pooled)[:, 0]  # (B,)
-            if visible and self.visible_head is not None:
+            if aux and self.visible_head is not None:
                 seen = self.visible_head(pooled)[:, 0]  # (B,)
         feat = self.image_proj(fmap)  # (B, D, h, w)
         h, w = feat.shape[-2:]

@@ -17,6 +17,7 @@ along the optical axis, 0 at the demonstrations' goal depth).
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,7 @@ def scene_config_of(meta: dict):
                                "it): hvp dataset annotate DIR --disturbance KIND says it for its data set")
     try:
         return SceneConfig(crop=str(meta["crop"]), occlusion=str(meta["occlusion"]),
-                           disturbance=str(meta.get("disturbance", "none")),
+                           disturbance=str(meta["disturbance"]),
                            sway_amplitude_m=float(meta.get("sway_amplitude_m", DISTURBANCE_M)),
                            target_offset_m=float(meta.get("target_offset_m", DISTURBANCE_M)),
                            offset_start_s=float(meta.get("offset_start_s", OFFSET_START_S)))
@@ -50,9 +51,15 @@ def scene_config_of(meta: dict):
         raise TargetLabelError(f"the episode's scene is not in its attributes ({type(err).__name__}: {err})") from None
 
 
+@lru_cache(maxsize=1)
+def _t_base_world() -> np.ndarray:
+    """world -> base_link (4x4), fixed by the arm's mount: computed once, not per episode."""
+    from ..arm.robot import BASE_FRAME, default_robot
+    return invert_transform(default_robot().fk(np.zeros(6), BASE_FRAME, base="world"))
+
+
 def target_world_track(meta: dict, time_s: np.ndarray) -> np.ndarray:
     """(T, 3) the target's centre in base_link at each ``time_s`` (s since the episode began)."""
-    from ..arm.robot import BASE_FRAME, default_robot
     from ..world.disturbance import UPDATE_PERIOD_S, Disturbance
     from ..world.scene import generate_scene
     try:
@@ -70,8 +77,8 @@ def target_world_track(meta: dict, time_s: np.ndarray) -> np.ndarray:
     # the world is moved on a UPDATE_PERIOD_S grid (Disturbance.apply): the same quantisation
     times = np.floor(np.asarray(time_s, float) / UPDATE_PERIOD_S + 1e-9) * UPDATE_PERIOD_S
     world = np.array([rest + moving.target_shift(t) for t in times]).reshape(-1, 3)
-    t_world_base = default_robot().fk(np.zeros(6), BASE_FRAME, base="world")  # fixed: the arm's mount
-    return world @ t_world_base[:3, :3] - t_world_base[:3, :3].T @ t_world_base[:3, 3]
+    t_bw = _t_base_world()
+    return world @ t_bw[:3, :3].T + t_bw[:3, 3]
 
 
 def target_labels(meta: dict, camera_pose: np.ndarray, time_s: np.ndarray, vfov_deg: float | None = None) -> np.ndarray:
