@@ -432,4 +432,12 @@ MUTATIONS = [
              (("src/harvest_view_planning/episodes/targets.py", '    if "disturbance" not in meta:\n',
                '    if False:\n'),),
              ("test/unit/test_targets.py::test_a_file_that_does_not_say_how_its_plants_moved_has_no_label_until_annotated",)),
+    Mutation("base_from_world_not_inverted", "the arm's mount handed out the wrong way round (base_link -> world): "
+             "viewpoints, the expert's reach checks, the report's and the demo's fruit and the target labels "
+             "all land 1.4 m off",
+             (("src/harvest_view_planning/arm/robot.py",
+               "        return invert_transform(self.fk(np.zeros(len(ARM_JOINTS)), BASE_FRAME, base=world))",
+               "        return self.fk(np.zeros(len(ARM_JOINTS)), BASE_FRAME, base=world)"),),
+             ("test/unit/test_robot.py::test_base_from_world_puts_world_points_in_base_link_at_any_joint_position",
+              "test/unit/test_targets.py::test_the_label_is_where_the_simulated_world_moved_the_target")),
 ]

@@ -21,6 +21,17 @@ def test_base_link_is_dh_base_rotated_by_pi_as_ur_description():
     np.testing.assert_allclose(t[:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=1e-12)
 
 
+def test_base_from_world_puts_world_points_in_base_link_at_any_joint_position():
+    robot = default_robot()
+    t_bw = robot.base_from_world()
+    np.testing.assert_allclose(t_bw[:3, 3], [0.0, 0.0, -0.70], atol=1e-12)  # the 0.70 m pedestal
+    # a camera pose in base_link and the same pose in world agree through it, whatever the joints
+    q = np.random.default_rng(1).uniform(*robot.limits())
+    np.testing.assert_allclose(t_bw @ robot.fk(q, CAMERA_FRAME, base="world"), robot.fk(q, CAMERA_FRAME), atol=1e-12)
+    with pytest.raises(UrdfError, match="shoulder_pan_joint.*not fixed"):
+        robot.base_from_world(TOOL_FRAME)  # the arm lies between: no fixed mount
+
+
 def test_joint_limits_and_velocities_match_the_ur5e():
     robot = default_robot()
     lower, upper = robot.limits()

@@ -127,6 +127,18 @@ class RobotModel:
             t_tip = self._chain_transform(self.chain(self.root, tip), joint_positions)
             return invert_transform(t_base) @ t_tip
 
+    def base_from_world(self, world: str = "world") -> np.ndarray:
+        """world -> base_link (4x4): the arm's mount, the same for every joint position (no actuated
+        joint lies between the two frames). ``base_from_world() @ p`` puts a world point in base_link."""
+        up, down = self.chain(self.root, world), self.chain(self.root, BASE_FRAME)
+        shared = 0
+        while shared < min(len(up), len(down)) and up[shared] is down[shared]:
+            shared += 1
+        moving = [j.name for j in up[shared:] + down[shared:] if j.actuated]
+        if moving:
+            raise UrdfError(f"{', '.join(moving)} lie between {world!r} and {BASE_FRAME!r}: the arm's mount is not fixed")
+        return invert_transform(self.fk(np.zeros(len(ARM_JOINTS)), BASE_FRAME, base=world))
+
     @staticmethod
     def _chain_transform(chain: list[Joint], joint_positions: dict[str, float]) -> np.ndarray:
         t = np.eye(4)

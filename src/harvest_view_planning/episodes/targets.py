@@ -54,8 +54,8 @@ def scene_config_of(meta: dict):
 @lru_cache(maxsize=1)
 def _t_base_world() -> np.ndarray:
     """world -> base_link (4x4), fixed by the arm's mount: computed once, not per episode."""
-    from ..arm.robot import BASE_FRAME, default_robot
-    return invert_transform(default_robot().fk(np.zeros(6), BASE_FRAME, base="world"))
+    from ..arm.robot import default_robot
+    return default_robot().base_from_world()
 
 
 def target_world_track(meta: dict, time_s: np.ndarray) -> np.ndarray:

@@ -30,6 +30,7 @@ from ..world.config import SceneConfig
 from ..world.sceneplan import ScenePlan
 from ..episodes.episode import Episode, EpisodeRules
 from ..errors import ConfigError
+from ..common.geometry import invert_transform
 
 
 @dataclass
@@ -220,14 +221,14 @@ def _act_episodes(out: Path, n: int) -> list[dict]:
 
     def picture(ep, sim) -> None:
         row = episode_row(ep)
-        t_wb = sim.robot.fk(np.zeros(6), "base_link", base="world")  # camera poses are in base_link
+        t_bw = sim.robot.base_from_world()  # camera poses are in base_link
         target = np.append(sim.world.scene.target_position, 1.0)
         radius = sim.world.scene.crop.radius_m
 
         def circle(k: int):
             img = ep.rgb[k]
             kk = intrinsics(img.shape[1], img.shape[0], sim.config.camera.vfov_deg).k
-            return target_circle(kk, (np.linalg.inv(t_wb @ ep.camera_pose[k]) @ target)[:3], radius)
+            return target_circle(kk, (invert_transform(ep.camera_pose[k]) @ t_bw @ target)[:3], radius)
         pic = before_after_picture(ep.rgb[0], ep.rgb[-1], row, target_before=circle(0), target_after=circle(-1))
         row["picture"] = str(write_png(out / f"episode_{len(rows):02d}_scene_{row['seed']}.png", pic))
         rows.append(row)

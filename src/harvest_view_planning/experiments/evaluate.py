@@ -217,7 +217,7 @@ class EvalJob:
         if spec.ablation:
             from ..episodes.ablation import AblatedPlanner
             acting = AblatedPlanner(planner, spec.ablation)
-        t_bw = np.linalg.inv(runner.sim.robot.fk(np.zeros(6), "base_link", base="world"))  # world -> base_link
+        t_bw = runner.sim.robot.base_from_world()
         hook_state = self.hook.open() if self.hook is not None else None
         wrap = getattr(self.hook, "wrap", None)  # a hook that watches every step (hvp tune-stop's recorder)
         if wrap is not None:

@@ -18,7 +18,6 @@ import numpy as np
 from ..errors import ConfigError
 from ..common.geometry import axis_angle_to_matrix, invert_transform, look_at, rotation_angle, se3_log
 from ..arm.motion import MotionLimits
-from ..arm.robot import BASE_FRAME
 
 
 @dataclass
@@ -286,7 +285,7 @@ class ScriptedExpert:
         d0 = start[:3, 3] - target
         r0 = float(np.linalg.norm(d0))
         d0 /= r0
-        t_bw = invert_transform(world.robot.fk(np.zeros(6), BASE_FRAME, base="world"))
+        t_bw = world.robot.base_from_world()
         cfg = self.config
         evaluated = 0
         for cost, d, r, alpha, axis in self._candidates(d0, r0, cone_deg, offsets, coarse):

@@ -18,9 +18,8 @@ import numpy as np
 
 from .config import TEST_SEED_OFFSET, VAL_SEED_OFFSET, ViewpointConfig
 from ..errors import SceneError
-from ..common.geometry import axis_angle_to_matrix, invert_transform, look_at
+from ..common.geometry import axis_angle_to_matrix, look_at
 from ..arm.kinematics import Kinematics
-from ..arm.robot import BASE_FRAME
 from .world import HarvestWorld
 
 SPLITS = ("train", "val", "test")
@@ -100,7 +99,7 @@ def generate_viewpoints(world: HarvestWorld, kin: Kinematics, home_joints, confi
     dirs = cap_directions(density, scene.cap_axis, config.cap_half_angle_deg)
     rng = np.random.default_rng([scene.seed, density, 17])
     radii = rng.uniform(config.min_radius_m, config.max_radius_m, density)
-    t_base_world = invert_transform(world.robot.fk(np.zeros(6), BASE_FRAME, base="world"))
+    t_base_world = world.robot.base_from_world()
     home = np.asarray(home_joints, dtype=float)
     out: list[Viewpoint] = []
     for k, (d, r) in enumerate(zip(dirs, radii)):
@@ -147,7 +146,7 @@ def check_scene(world: HarvestWorld, kin: Kinematics, home_joints, config: Viewp
     target = scene.target_position
     dirs = cap_directions(PROBE_DENSITY, scene.cap_axis, config.cap_half_angle_deg + 5.0)
     radius = 0.5 * (config.min_radius_m + config.max_radius_m)
-    t_base_world = invert_transform(world.robot.fk(np.zeros(6), BASE_FRAME, base="world"))
+    t_base_world = world.robot.base_from_world()
     occluded = ideal = 0
     ideal_dirs = []
     for d in dirs:
