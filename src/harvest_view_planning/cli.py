@@ -333,6 +333,20 @@ def cmd_train(args) -> int:
     return run_train_command(args)
 
 
+def cmd_probe(args) -> int:
+    from .act.probe import describe, probe_checkpoint
+    if args.fit_episodes < 1:
+        raise HvpError(f"--fit-episodes must be at least 1, got {args.fit_episodes}")
+    out = probe_checkpoint(args.checkpoint, args.data, args.fit_episodes)
+    if args.json:
+        print_json(out)
+    else:
+        info(f"{out['checkpoint']}: {out['val_episodes']} held-out episodes, Δp fit on {out['fit_episodes']} "
+             "training episodes")
+        print(describe(out["demo_fit"]))
+    return 0
+
+
 def ros_image_size(args) -> tuple[int, int]:
     """``hvp evaluate --ros``'s published image size: --width/--height, else the in-process
     runner's for this planner (an ACT policy larger than 128x96 at its own size, as
@@ -659,6 +673,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "it, train on the rest and list it in metrics.json's skipped_files)")
     t.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
     t.set_defaults(func=cmd_train)  # torch is imported only when training runs
+
+    pr = sub.add_parser("probe", help="what the live image is worth to a checkpoint on its held-out demonstrations "
+                                      "(offline, seconds): L1 with the live frame, the first frame, Δp zero, "
+                                      "against a linear fit on Δp alone")
+    pr.add_argument("checkpoint", help="an ACT checkpoint hvp train wrote (it names its held-out episodes)")
+    pr.add_argument("--data", action="append", default=None,
+                    help="a folder of its episodes (repeat; default: the folders it was trained on)")
+    pr.add_argument("--fit-episodes", type=int, default=300,
+                    help="training episodes the Δp-only fit is made on (seeded choice; default 300)")
+    pr.add_argument("--json", action="store_true", help="print the figures as one JSON object on stdout")
+    pr.set_defaults(func=cmd_probe)
 
     e = sub.add_parser("evaluate", help="success rate and timing on unseen test scenes")
     e.add_argument("--planner", choices=("act", "rvp", "random", "expert"), default="act",

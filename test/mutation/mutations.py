@@ -432,6 +432,22 @@ MUTATIONS = [
              (("src/harvest_view_planning/episodes/targets.py", '    if "disturbance" not in meta:\n',
                '    if False:\n'),),
              ("test/unit/test_targets.py::test_a_file_that_does_not_say_how_its_plants_moved_has_no_label_until_annotated",)),
+    Mutation("probe_first_frame_is_live", "hvp probe's first-frame figure given the live frames: the stream's "
+             "worth on the demonstrations always reads zero",
+             (("src/harvest_view_planning/act/probe.py",
+               '"first_frame": _first_actions(policy, val_set, first, scored, False, batch_size)',
+               '"first_frame": _first_actions(policy, val_set, scored, scored, False, batch_size)'),),
+             ("test/unit/test_probe.py::test_scores_samples_from_step_3_against_the_label_with_live_and_first_frames",)),
+    Mutation("probe_dp_fit_on_the_scored_samples", "hvp probe's Δp-only fit made on the held-out samples it "
+             "scores: the yardstick flatters the shortcut",
+             (("src/harvest_view_planning/act/probe.py",
+               "    rows = np.arange(len(fit_set))\n", "    rows, fit_set = scored, val_set\n"),),
+             ("test/unit/test_probe.py::test_the_dp_fit_is_exact_on_labels_linear_in_dp_and_is_made_on_the_fit_set",)),
+    Mutation("probe_scores_step_0", "hvp probe scores the first steps too, where the first frame is the live one "
+             "and the difference is diluted",
+             (("src/harvest_view_planning/act/probe.py",
+               "np.flatnonzero(np.asarray(val_set.step) >= from_step)", "np.flatnonzero(np.asarray(val_set.step) >= 0)"),),
+             ("test/unit/test_probe.py::test_scores_samples_from_step_3_against_the_label_with_live_and_first_frames",)),
     Mutation("base_from_world_not_inverted", "the arm's mount handed out the wrong way round (base_link -> world): "
              "viewpoints, the expert's reach checks, the report's and the demo's fruit and the target labels "
              "all land 1.4 m off",

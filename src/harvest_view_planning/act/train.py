@@ -35,6 +35,7 @@ from ..errors import ConfigError
 from ..common.jsonio import info, print_json
 from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
+from .probe import demo_fit, describe
 
 LOSS_PLOT_NAME = "loss.png"
 LAST_CHECKPOINT_NAME = "policy_last.pt"
@@ -618,6 +619,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
                                                                   "weights": "the last step's, not their average",
                                                                   **split_info})
 
+    fit = demo_fit(kept, val_set, train_set) if len(val_set) else None  # what the stream is worth, offline
     tail = max(1, min(50, len(history["l1"]) // 10 or 1))
     final_train = {key: float(np.mean(history[key][-tail:])) for key in ("loss", "l1", "kl", "done", "visible", "target")}
     title = (f"ACT: {counts['train']} train / {counts['val']} val episodes, {config.steps} steps"
@@ -638,6 +640,7 @@ def train(data_dir: str | Path | list, out_dir: str | Path, config: ACTConfig | 
         "best_step": best["step"],
         "final_train": final_train,
         "final_val": history["val"][-1] if history["val"] else None,
+        "demo_fit": fit,  # act/probe.py: held-out L1 with the live frame, the first frame, Δp zero; Δp-linear
         "episodes": counts,
         "samples": {"train": len(train_set), "val": len(val_set)},
         # the target head's labels (episodes/targets.py) were divided by these; how many it knew
@@ -686,6 +689,8 @@ def run_train_command(args: argparse.Namespace) -> int:
              + (f" x {metrics['world_size']} ranks ({metrics['distributed_backend']})" if metrics["world_size"] > 1 else "")
              + f"; final train L1 {metrics['final_train']['l1']:.4f}, KL {metrics['final_train']['kl']:.4f}"
              + (f"; best val loss {best:.4f} at step {metrics['best_step']}" if best is not None else ""))
+        if metrics["demo_fit"] is not None:
+            info(describe(metrics["demo_fit"]))
         info(f"wrote {metrics['checkpoint']} ({metrics['checkpoint_mb']:.1f} MB), {metrics['loss_plot']}, "
              f"{Path(args.out) / METRICS_NAME}")
     return 0
