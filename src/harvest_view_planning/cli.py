@@ -334,7 +334,8 @@ def cmd_train(args) -> int:
 
 
 def cmd_probe(args) -> int:
-    from .act.probe import describe, probe_checkpoint
+    from .act.probe import describe
+    from .act.train import probe_checkpoint
     if args.fit_episodes < 1:
         raise HvpError(f"--fit-episodes must be at least 1, got {args.fit_episodes}")
     out = probe_checkpoint(args.checkpoint, args.data, args.fit_episodes)

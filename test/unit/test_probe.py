@@ -91,7 +91,7 @@ def test_hvp_train_records_it_and_hvp_probe_says_the_same_of_the_checkpoint(tmp_
 
 
 def test_hvp_probe_names_missing_episodes_and_a_bad_count(tmp_path, capsys):
-    from harvest_view_planning.act.probe import probe_checkpoint
+    from harvest_view_planning.act.train import probe_checkpoint
     from harvest_view_planning.cli import main
     data = write_dataset(tmp_path / "data", [8, 9, 7])
     train(data, tmp_path / "run", tiny(val_fraction=0.34, steps=2, val_every=2), progress=False)

@@ -31,7 +31,7 @@ import torch
 
 from ..world.config import load_config
 from ..episodes.dataset import DatasetError, EpisodeData, check_one_resolution, load_episodes, trainable
-from ..errors import ConfigError
+from ..errors import ConfigError, HvpError
 from ..common.jsonio import info, print_json
 from .config import ACTConfig, CHECKPOINT_NAME
 from .policy import ACTPolicy, compute_stats, images_to_input, save_checkpoint
@@ -669,6 +669,46 @@ def _leave_ranks(ranks: Ranks, result: dict) -> dict:
         dist.barrier()
         dist.destroy_process_group()
     return result
+
+
+# --------------------------------------------------------------------------- hvp probe
+def _resolve(names: list[str], folders: list[Path]) -> list[Path]:
+    """Episode names as a checkpoint records them (``folder_name/file``) -> paths under ``folders``."""
+    by_name = {f.name: f for f in folders}
+    out, missing = [], []
+    for name in names:
+        folder, _, file = str(name).rpartition("/")
+        path = by_name[folder] / file if folder in by_name else None
+        (out if path is not None and path.is_file() else missing).append(path or name)
+    if missing:
+        raise HvpError(f"{len(missing)} of the checkpoint's episodes are not found under "
+                       f"{', '.join(str(f) for f in folders)} (first: {missing[0]}): give their folders with --data")
+    return out
+
+
+def probe_checkpoint(checkpoint: str | Path, data: list[str] | None = None, fit_episodes: int = 300,
+                     seed: int = 0) -> dict:
+    """:func:`probe.demo_fit` for a trained checkpoint on the held-out episodes it records (its run's
+    validation split), the Δp fit on ``fit_episodes`` of its training episodes (seeded). ``data``:
+    the folders that hold them (default: those it was trained on)."""
+    from ..episodes.dataset import load_episode
+    from .policy import load_checkpoint
+    policy = load_checkpoint(checkpoint)
+    extra = policy.extra
+    if not extra.get("val_episodes"):
+        raise HvpError(f"{checkpoint}: the checkpoint records no held-out episodes (trained without a validation "
+                       "split, or before checkpoints named them)")
+    folders = [Path(d.strip()) for d in (data or str(extra.get("data_dir", "")).split(","))]
+    val_paths = _resolve(extra["val_episodes"], folders)
+    names = list(extra.get("train_episodes", []))
+    rng = np.random.default_rng(seed)
+    picked = sorted(rng.choice(len(names), min(fit_episodes, len(names)), replace=False)) if names else []
+    fit_paths = _resolve([names[i] for i in picked], folders)
+    val_set = ChunkDataset([load_episode(p) for p in val_paths], policy.config)
+    fit_set = ChunkDataset([load_episode(p) for p in fit_paths], policy.config)
+    fit = demo_fit(policy, val_set, fit_set)
+    return {"checkpoint": str(checkpoint), "val_episodes": len(val_paths), "fit_episodes": len(fit_paths),
+            "demo_fit": fit}
 
 
 # --------------------------------------------------------------------------- hvp train
