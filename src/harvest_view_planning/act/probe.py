@@ -41,7 +41,7 @@ def _first_actions(policy, dataset, image_rows: np.ndarray, dp_rows: np.ndarray,
     out = []
     for s in range(0, len(image_rows), batch_size):
         image = dataset.batch(image_rows[s:s + batch_size], device)["image"]
-        dp = dataset.batch(dp_rows[s:s + batch_size], device)["delta_pose"]
+        dp = torch.from_numpy(dataset.delta_pose[dp_rows[s:s + batch_size]]).to(device)  # as batch() gives it
         dp = policy._norm_delta_pose(policy._delta_pose_input(torch.zeros_like(dp) if zero_dp else dp))
         z = torch.zeros(len(dp), policy.config.latent_dim, device=device)
         out.append(policy.model.decode_all(image, dp, z, aux=False)[0][:, 0].cpu().numpy())
