@@ -208,7 +208,7 @@ def cmd_collect(args) -> int:
                        density=args.density, out=Path(args.out), bags=args.bags, noise=args.noise,
                        goal_depth=args.goal_depth, takeover_max_step=args.takeover_max_step,
                        disturbance=args.disturbance, image_size=args.image_size, track_target=args.track_target,
-                       **disturbance_sizes(args))
+                       expert=args.expert, **disturbance_sizes(args))
     if args.recovery and args.dagger:
         raise HvpError("choose one of --recovery and --dagger")
     if args.image_size and (args.recovery or args.dagger):
@@ -219,6 +219,8 @@ def cmd_collect(args) -> int:
         raise HvpError("--ros drives one live graph: no --workers or --ray-address")
     if args.dagger or args.recovery:
         name = "--dagger" if args.dagger else "--recovery"
+        if args.expert != "path":
+            raise HvpError(f"{name} labels with the path expert's own rules: no --expert {args.expert}")
         if args.ros or args.bags:
             raise HvpError(f"{name} runs its episodes here or on --workers and writes HDF5 only (no --ros, no --bags)")
         if args.dagger:
@@ -240,9 +242,10 @@ def cmd_collect(args) -> int:
         return 0
     if args.ros:
         # (--disturbance-m and --offset-start-s without --disturbance were refused by disturbance_sizes)
-        if args.disturbance != "none" or args.noise or args.goal_depth or args.image_size or args.track_target:
-            raise HvpError("--disturbance (and its sizes), --noise, --goal-depth, --track-target and --image-size are "
-                           "in-process only (hvp collect without --ros)")
+        if (args.disturbance != "none" or args.noise or args.goal_depth or args.image_size or args.track_target
+                or args.expert != "path"):
+            raise HvpError("--disturbance (and its sizes), --noise, --goal-depth, --track-target, --expert and "
+                           "--image-size are in-process only (hvp collect without --ros)")
         from .ros.collect_ros import collect_ros
         summary = collect_ros(spec)
     else:
@@ -606,6 +609,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--track-target", action="store_true",
                    help="the expert's path follows the target as it moves (plants that move): demonstrations that "
                         "answer a drift when it happens, not only at the path's end")
+    c.add_argument("--expert", choices=("path", "feedback"), default="path",
+                   help="path: the scripted expert follows the path it planned from the first pose (under --noise "
+                        "it pulls the camera back to where the path is at that time); feedback: each command is "
+                        "a function of the current pose, the last step's motion and the goal (labels a single "
+                        "frame can explain)")
     c.add_argument("--disturbance-m", type=float, default=None, metavar="M",
                    help="with --disturbance: how far the plants move (default 0.03; as hvp evaluate)")
     c.add_argument("--offset-start-s", type=offset_start_arg, default=None, metavar="S|LO:HI",

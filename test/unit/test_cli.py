@@ -146,3 +146,16 @@ def test_only_the_expert_tracks_a_target_and_only_in_process(capsys):
     assert "in-process only" in capsys.readouterr().err
     assert main(["collect", "--dagger", "a.pt", "--episodes", "1", "--track-target", "--out", "/tmp/never_written"]) == 1
     assert "not built for --dagger" in capsys.readouterr().err
+
+
+def test_the_feedback_expert_is_for_in_process_demonstrations_only(tmp_path, capsys):
+    out = tmp_path / "never_written"
+
+    def refused(args, why):
+        assert main(["collect", *args, "--episodes", "1", "--expert", "feedback", "--out", str(out)]) == 1
+        assert why in capsys.readouterr().err
+    refused(["--ros"], "in-process only")
+    refused(["--dagger", "a.pt"], "--dagger labels with the path expert's own rules: no --expert feedback")
+    refused(["--recovery", "a.pt"], "--recovery labels with the path expert's own rules")
+    refused(["--track-target"], "--expert feedback always heads for the target where it is now")
+    assert not out.exists()

@@ -222,6 +222,21 @@ def test_hvp_collect_records_plants_that_drift_late_and_an_expert_that_follows_t
     assert not np.allclose(tracked.action[:n], plain.action[:n])
 
 
+def test_hvp_collect_expert_feedback_says_so_in_each_episode(tmp_path):
+    from harvest_view_planning.episodes.dataset import load_dataset
+    from harvest_view_planning.experiments.collect import CollectSpec, collect
+    spec = dict(episodes=1, seed=0, crop="pepper", noise=1.5, goal_depth=0.3)
+    collect(CollectSpec(**spec, expert="feedback", out=tmp_path / "f"), progress=False)
+    collect(CollectSpec(**spec, out=tmp_path / "p"), progress=False)
+    (feedback,), (path,) = load_dataset(tmp_path / "f"), load_dataset(tmp_path / "p")
+    assert feedback.metadata["expert"] == "feedback" and "expert" not in path.metadata
+    assert feedback.metadata["dart_episode_scale"] == path.metadata["dart_episode_scale"]  # the same noise draw
+    n = min(len(feedback.action), len(path.action))
+    assert not np.allclose(feedback.action[:n], path.action[:n])
+    with pytest.raises(SceneError, match="--expert must be one of path, feedback"):
+        CollectSpec(**spec, expert="oracle")
+
+
 def test_deeper_goals_end_further_inside_the_ideal_region(sim):
     seed, cfg = 3, SceneConfig(crop="pepper", occlusion="heavy")
     runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))

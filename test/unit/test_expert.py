@@ -100,3 +100,84 @@ def test_an_expert_that_tracks_the_target_keeps_the_view_it_chose_when_the_fruit
     still = [runner.run(ScriptedExpert(ExpertConfig(track_target=t)), 513, SceneConfig(crop="pepper"), viewpoint=0,
                         wrap_viewpoint=True).command for t in (False, True)]
     assert np.array_equal(*still)
+
+
+# --------------------------------------------------------------------------- the feedback expert
+def _feedback(goal_depth=0.3):
+    from harvest_view_planning.planners.expert import ExpertConfig, FeedbackExpert
+    return FeedbackExpert(ScriptedExpert(ExpertConfig(goal_depth=goal_depth)))
+
+
+def _labels_at(sim, expert, scene_seed, joints_before, joints_now, steps):
+    """``expert``'s commands (clamped as NoisyExpert records them) in a fresh episode of the scene
+    with the arm put where ``joints_now`` has it, having just come from ``joints_before``, asked at
+    each of ``steps``: the state alone, without the way there."""
+    from harvest_view_planning.arm.motion import clamp_twist
+    from harvest_view_planning.episodes.episode import Observation
+    reset = sim.reset(scene_seed, SceneConfig(crop="pepper"), 0, wrap_viewpoint=True)
+    expert.reset(sim, reset)
+    sim.world.set_joints(joints_before)
+    before = sim.camera_pose_world()
+    sim.world.set_joints(joints_now)
+    frame = np.zeros((1, 1, 3), np.uint8)
+    out = []
+    for step in steps:
+        if hasattr(expert, "last_pose"):
+            expert.last_pose = before
+        obs = Observation(frame, np.zeros((1, 1), np.float32), np.zeros(6), step, step * 0.1)
+        out.append(clamp_twist(expert.act(obs), expert.limits))
+    return out
+
+
+def test_a_feedback_experts_label_is_a_function_of_the_state_not_of_the_clock_or_the_way_there(sim):
+    """Under DART noise the path expert's label pulls the camera back to where its path is at
+    that step, which no frame shows; the feedback expert's label at a state (pose, last motion,
+    goal) is the same whatever step it is and however the camera got there."""
+    from harvest_view_planning.experiments.collect import NoisyExpert
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))
+    noisy = NoisyExpert(_feedback(), scale=2.0, seed=5)
+    ep = runner.run(noisy, 7, SceneConfig(crop="pepper"), 0, wrap_viewpoint=True)
+    labels = noisy.episode_labels(ep.length)
+    assert ep.success
+    for k in (3, 12):
+        assert np.linalg.norm(labels[k, :3]) > 0.02  # moving, off its clean course
+        for again in _labels_at(sim, _feedback(), 7, ep.joints[k - 1], ep.joints[k], (0, k, 40)):
+            np.testing.assert_allclose(again, labels[k], atol=1e-9)
+    # The path expert at the same state answers by the clock: its label there is not one function of it.
+    early, late = _labels_at(sim, ScriptedExpert(), 7, ep.joints[7], ep.joints[8], (2, 8))
+    assert np.linalg.norm(early[:3] - late[:3]) > 0.01
+
+
+def test_a_feedback_expert_under_dart_noise_ramps_up_brakes_and_holds_in_an_ideal_view(sim):
+    from harvest_view_planning.experiments.collect import NoisyExpert
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=3))
+    lim = MotionLimits()
+    ok = 0
+    for i in range(6):
+        noisy = NoisyExpert(_feedback(), scale=1.5, seed=i)
+        ep = runner.run(noisy, 600 + i, SceneConfig(crop="pepper", occlusion=OCCLUSION_LEVELS[i % 3]), i,
+                        wrap_viewpoint=True)
+        labels = noisy.episode_labels(ep.length)
+        ok += ep.success
+        v = np.linalg.norm(labels[:, :3], axis=1)
+        assert v.max() <= lim.max_linear_speed_mps + 1e-9
+        assert np.linalg.norm(labels[:, 3:], axis=1).max() <= lim.max_angular_speed_rad_s + 1e-9
+        # from rest a third of the plateau speed at most (ramp_s 0.3 s at 10 Hz), never a jump to full speed
+        assert v[0] <= 0.34 * 0.095 + 1e-9
+        if ep.success:
+            assert not np.any(labels[-3:]) and ep.ideal_view[-1]  # it holds still, in an ideal view
+            moving = np.flatnonzero(v > 0)
+            assert v[moving[-1]] < 0.8 * 0.095  # it brakes onto its goal
+    assert ok >= 5
+
+
+def test_a_feedback_expert_heads_for_its_goal_where_the_drifting_fruit_has_taken_it(sim):
+    runner = EpisodeRunner(sim, MotionExecutor(sim.kinematics), RunnerConfig(hold_steps=40))  # to its hold
+    cfg = SceneConfig(crop="pepper", occlusion="medium", disturbance="offset", target_offset_m=0.06,
+                      offset_start_s=0.3)
+    expert = _feedback(goal_depth=0.0)
+    ep = runner.run(expert, 513, cfg, viewpoint=0, wrap_viewpoint=True)
+    plan, target = expert.expert.plan, sim.world.scene.target_position
+    assert np.linalg.norm(target - plan.target) == pytest.approx(0.06, abs=1e-6)  # it drifted after the plan
+    seen_from, chosen = sim.camera_pose_world()[:3, 3] - target, plan.goal[:3, 3] - plan.target
+    assert np.linalg.norm(seen_from - chosen) < 0.0095 and ep.ideal_view[-1] and expert.done()

@@ -12,6 +12,11 @@ closed loop corrects it, and the training label of each step is the expert's own
 speed-limited) command in the state actually reached. The pose change Δp then shows the noisy
 motion, not the label, so a learner cannot copy its last motion; the correction can only be read
 from the image. ``--goal-depth`` makes the expert end its paths deeper inside the ideal region.
+
+``--expert feedback`` demonstrates with :class:`~.planners.expert.FeedbackExpert`: each command a
+function of the current pose, the last step's motion and the goal, instead of a pull back to the
+waypoint of a path planned at the start (what the path expert's DART labels ask, and no single
+frame shows).
 """
 from __future__ import annotations
 
@@ -27,6 +32,9 @@ from ..errors import HvpError, SceneError
 from ..world.disturbance import DISTURBANCE_M, OFFSET_START_S
 from ..world.sceneplan import ScenePlan
 from .noise import CommandNoise
+
+
+EXPERTS = ("path", "feedback")
 
 
 @dataclass
@@ -49,6 +57,7 @@ class CollectSpec:
     offset_start_s: float | tuple = OFFSET_START_S  # offset: when the target starts to drift (or a range: ScenePlan)
     track_target: bool = False  # ExpertConfig.track_target: the expert's path follows a target that moves
     image_size: tuple[int, int] | None = None  # (width, height) of the recorded images; None: the camera config's
+    expert: str = "path"  # "path": ScriptedExpert follows the path it planned; "feedback": FeedbackExpert
 
     def __post_init__(self):
         if self.episodes < 1:
@@ -61,6 +70,11 @@ class CollectSpec:
             raise SceneError(f"--takeover-max-step must be in 3..500, got {self.takeover_max_step}")
         if not 0 <= self.goal_depth <= 1:
             raise SceneError(f"--goal-depth must be in [0, 1], got {self.goal_depth}")
+        if self.expert not in EXPERTS:
+            raise SceneError(f"--expert must be one of {', '.join(EXPERTS)}, got {self.expert!r}")
+        if self.expert == "feedback" and self.track_target:
+            raise SceneError("--track-target is how the path expert follows a moving target: --expert feedback "
+                             "always heads for the target where it is now")
         self.out = Path(self.out)
 
     def episode_plan(self, i: int) -> tuple[int, SceneConfig, int]:
@@ -116,11 +130,13 @@ class CollectJob:
 
     def open(self):
         from ..episodes.episode import EpisodeRunner, RunnerConfig
-        from ..planners.expert import ExpertConfig, ScriptedExpert
+        from ..planners.expert import ExpertConfig, FeedbackExpert, ScriptedExpert
         spec = self.spec
         runner = EpisodeRunner.in_new_simulator(RunnerConfig(hold_steps=spec.hold_steps, max_steps=spec.max_steps,
                                                              image_size=spec.image_size))
         expert = ScriptedExpert(ExpertConfig(goal_depth=spec.goal_depth, track_target=spec.track_target))
+        if spec.expert == "feedback":
+            expert = FeedbackExpert(expert)
         noisy = NoisyExpert(expert, spec.noise, spec.seed) if spec.noise > 0 else None
         return runner, expert, noisy
 
@@ -129,7 +145,8 @@ class CollectJob:
         spec = self.spec
         seed, scene_cfg, vp = spec.episode_plan(i)
         extra = {"dart_noise": spec.noise, "goal_depth": spec.goal_depth,
-                 **({"track_target": True} if spec.track_target else {})}
+                 **({"track_target": True} if spec.track_target else {}),
+                 **({"expert": spec.expert} if spec.expert != "path" else {})}
         ep = runner.run(noisy or expert, seed, scene_cfg, vp, spec.density, demonstrator="expert",
                         wrap_viewpoint=True, extra_metadata=extra)
         if noisy is None:

@@ -156,13 +156,18 @@ class ScriptedExpert:
         self.evaluated = 0
         self.plan = self._search(0)
 
-    def act(self, obs) -> np.ndarray:
+    def has_plan(self, obs) -> bool:
+        """Whether there is a path to follow at ``obs``: searched again first when the last action
+        was refused or there is none; False when the expert has failed or finds none."""
         if self.failed:
-            return np.zeros(6)
+            return False
         if self.plan is None or not obs.last_action_ok:
             self._replan(obs.step)
-            if self.plan is None:
-                return np.zeros(6)
+        return self.plan is not None
+
+    def act(self, obs) -> np.ndarray:
+        if not self.has_plan(obs):
+            return np.zeros(6)
         k = obs.step - self.plan.start_step
         if k >= len(self.plan.waypoints):
             if self._drifted_from_goal():
@@ -335,3 +340,117 @@ class ScriptedExpert:
             pos = target + (r0 + s * (r1 - r0)) * slerp(d0, d1, float(s))
             poses.append(look_at(pos, target))
         return poses
+
+
+class FeedbackExpert:
+    """The scripted expert as a feedback law of the current state (``hvp collect --expert
+    feedback``): its command at every step is a function of where the camera is now, how fast it
+    moved last step and the goal, not of a path planned at the start and of the time since.
+
+    The goal is the expert's search's (from the episode's first pose; searched again after a
+    refused action, or when the camera is at the goal and the view is not ideal), moved with the
+    target when the target moves. Each step the camera heads along the orbit from its current
+    pose to the goal (re-aimed at the target, as the expert's paths are) at a normalised speed
+    ``u = min(1, u_last + dt / ramp_s, u_brake(T))``: ``u_last`` is the speed of the motion last
+    executed (the pose change Δp a learner observes), ``T`` the time the rest of the orbit takes at
+    the plateau speed (``speed_fraction`` of the limits) and ``u_brake`` the fastest speed from
+    which the camera still stops there shedding ``dt / ramp_s`` a step; so it ramps up from rest,
+    cruises and brakes onto the goal as the path expert's profile does. At the goal (``T`` within
+    one step) it holds still when the view is ideal.
+
+    Under DART noise the path expert pulls the camera back to the waypoint the clock says, a
+    correction that depends on the episode's first pose and on time, neither of which the frame in
+    view shows; this expert's label depends only on the current view's geometry and Δp."""
+
+    name = "expert"
+
+    def __init__(self, expert: ScriptedExpert):
+        self.expert = expert
+        self.limits, self.dt = expert.limits, expert.dt
+        self.accel = self.dt / expert.config.ramp_s  # normalised speed gained or shed per step
+        # at the goal: within one step at the plateau speed (9.5 mm, 2.7 deg). DART noise of scale
+        # 1.5 moves the camera about 5 mm and 2 deg a step: half that tolerance kept it chasing the
+        # goal to the end of the episode.
+        self.at_goal_s = self.dt
+        self.sim = None
+
+    def _braking_speed(self, remaining: float) -> float:
+        """The fastest normalised speed from which steps shedding ``accel`` each still stop within
+        ``remaining`` (plateau time): the largest u with u² / (2 accel) + u / 2 <= remaining / dt."""
+        a = self.accel
+        return float(a * (np.sqrt(0.25 + 2 * remaining / (a * self.dt)) - 0.5))
+
+    def reset(self, sim, reset) -> None:
+        self.expert.reset(sim, reset)
+        self.sim = sim
+        self.last_pose = sim.camera_pose_world()
+
+    @property
+    def failed(self) -> bool:
+        return self.expert.failed
+
+    def _goal(self) -> np.ndarray:
+        """The plan's goal, moved as the target has since it was planned."""
+        plan = self.expert.plan
+        goal = plan.goal.copy()
+        goal[:3, 3] += self.sim.world.scene.target_position - plan.target
+        return goal
+
+    def _remaining(self, current: np.ndarray, goal: np.ndarray) -> tuple[float, bool]:
+        """(plateau time of the orbit from ``current`` to ``goal``, s; whether its translation
+        rather than its rotation sets that time)."""
+        cfg, lim = self.expert.config, self.limits
+        target = self.sim.world.scene.target_position
+        d0, d1 = current[:3, 3] - target, goal[:3, 3] - target
+        r0, r1 = float(np.linalg.norm(d0)), float(np.linalg.norm(d1))
+        travel = max(r0, r1) * np.arccos(np.clip((d0 / r0) @ (d1 / r1), -1, 1)) + abs(r1 - r0)
+        turn = rotation_angle(current[:3, :3].T @ goal[:3, :3])
+        t_lin = travel / (lim.max_linear_speed_mps * cfg.speed_fraction)
+        t_ang = turn / (lim.max_angular_speed_rad_s * cfg.speed_fraction)
+        return max(t_lin, t_ang), t_lin >= t_ang
+
+    def _last_speed(self, last: np.ndarray, current: np.ndarray, linear: bool) -> float:
+        """The motion executed last step (``last`` to ``current``) as a fraction of the plateau
+        speed, in [0, 1]: of the linear speed when translation sets the orbit's time, else of the
+        angular speed."""
+        moved = se3_log(invert_transform(last) @ current) / self.dt
+        cfg, lim = self.expert.config, self.limits
+        if linear:
+            u = np.linalg.norm(moved[:3]) / (lim.max_linear_speed_mps * cfg.speed_fraction)
+        else:
+            u = np.linalg.norm(moved[3:]) / (lim.max_angular_speed_rad_s * cfg.speed_fraction)
+        return float(min(1.0, u))
+
+    def act(self, obs) -> np.ndarray:
+        e = self.expert
+        current = self.sim.camera_pose_world()
+        last, self.last_pose = self.last_pose, current
+        if not e.has_plan(obs):
+            return np.zeros(6)
+        goal = self._goal()
+        remaining, linear = self._remaining(current, goal)
+        if remaining <= self.at_goal_s:
+            if self.sim.visibility().ideal_view:
+                return np.zeros(6)
+            e._replan(obs.step)  # at the goal and the view is not ideal (the plant moved)
+            if e.plan is None:
+                return np.zeros(6)
+            goal = self._goal()
+            remaining, linear = self._remaining(current, goal)
+        u_last = self._last_speed(last, current, linear)
+        u = min(1.0, u_last + self.accel, self._braking_speed(remaining))
+        frac = min(1.0, u * self.dt / remaining)
+        target = self.sim.world.scene.target_position
+        d0, d1 = current[:3, 3] - target, goal[:3, 3] - target
+        r0, r1 = float(np.linalg.norm(d0)), float(np.linalg.norm(d1))
+        pos = target + (r0 + frac * (r1 - r0)) * slerp(d0 / r0, d1 / r1, frac)
+        return se3_log(invert_transform(current) @ look_at(pos, target)) / self.dt
+
+    def done(self) -> bool:
+        e = self.expert
+        if e.failed:
+            return True
+        if e.plan is None or self.sim is None:
+            return False
+        return self._remaining(self.sim.camera_pose_world(), self._goal())[0] <= self.at_goal_s and \
+            self.sim.visibility().ideal_view
