@@ -111,6 +111,18 @@ def path_schedule(travel_m: float, turn_rad: float, limits: MotionLimits, speed_
     return smooth_trapezoid(n * dt, ramp_s, dt * np.arange(1, n + 1), ramp_up)
 
 
+def orbit_travel(d0: np.ndarray, r0: float, d1: np.ndarray, r1: float) -> float:
+    """Path length of the camera centre on the orbit from direction ``d0`` (unit, from the target)
+    at radius ``r0`` to ``d1`` at ``r1``: arc plus radial change (the chord overestimates neither by
+    much at these angles)."""
+    return max(r0, r1) * np.arccos(np.clip(d0 @ d1, -1, 1)) + abs(r1 - r0)
+
+
+def orbit_pose(target: np.ndarray, d0: np.ndarray, r0: float, d1: np.ndarray, r1: float, s: float) -> np.ndarray:
+    """The camera a fraction ``s`` along that orbit, aimed at the target."""
+    return look_at(target + (r0 + s * (r1 - r0)) * slerp(d0, d1, float(s)), target)
+
+
 def trackable(kinematics, path, joints: np.ndarray, limits: MotionLimits) -> bool:
     """Every waypoint of ``path`` (base_link -> camera poses) solvable by ``kinematics`` from the
     previous one, starting at ``joints``, within the per-step swing bound with a margin (0.8 of
@@ -329,17 +341,11 @@ class ScriptedExpert:
         """Orbit from the start to (d1, r1), re-aimed at the target all along, on a smooth
         trapezoidal schedule whose plateau speed is inside the motion limits."""
         goal = look_at(target + r1 * d1, target)
-        # Path length of the camera centre (arc + radial) and of its rotation; the orbit's
-        # chord overestimates neither by much at these angles.
-        travel = max(r0, r1) * np.arccos(np.clip(d0 @ d1, -1, 1)) + abs(r1 - r0)
+        travel = orbit_travel(d0, r0, d1, r1)
         turn = rotation_angle(start[:3, :3].T @ goal[:3, :3])
         s_k = path_schedule(travel, turn, self.limits, self.config.speed_fraction, self.config.ramp_s, self.dt,
                             self.config.ramp_up)
-        poses = []
-        for s in s_k:
-            pos = target + (r0 + s * (r1 - r0)) * slerp(d0, d1, float(s))
-            poses.append(look_at(pos, target))
-        return poses
+        return [orbit_pose(target, d0, r0, d1, r1, s) for s in s_k]
 
 
 class FeedbackExpert:
@@ -385,10 +391,6 @@ class FeedbackExpert:
         self.sim = sim
         self.last_pose = sim.camera_pose_world()
 
-    @property
-    def failed(self) -> bool:
-        return self.expert.failed
-
     def _goal(self) -> np.ndarray:
         """The plan's goal, moved as the target has since it was planned."""
         plan = self.expert.plan
@@ -396,18 +398,18 @@ class FeedbackExpert:
         goal[:3, 3] += self.sim.world.scene.target_position - plan.target
         return goal
 
-    def _remaining(self, current: np.ndarray, goal: np.ndarray) -> tuple[float, bool]:
-        """(plateau time of the orbit from ``current`` to ``goal``, s; whether its translation
-        rather than its rotation sets that time)."""
+    def _orbit(self, current: np.ndarray) -> tuple[tuple, float, bool]:
+        """The orbit from ``current`` to the goal, ``((d0, r0, d1, r1), T, linear)``: directions
+        from the target (unit) and radii, its plateau time ``T`` in s, and whether its translation
+        rather than its rotation sets that time."""
         cfg, lim = self.expert.config, self.limits
-        target = self.sim.world.scene.target_position
+        target, goal = self.sim.world.scene.target_position, self._goal()
         d0, d1 = current[:3, 3] - target, goal[:3, 3] - target
         r0, r1 = float(np.linalg.norm(d0)), float(np.linalg.norm(d1))
-        travel = max(r0, r1) * np.arccos(np.clip((d0 / r0) @ (d1 / r1), -1, 1)) + abs(r1 - r0)
-        turn = rotation_angle(current[:3, :3].T @ goal[:3, :3])
-        t_lin = travel / (lim.max_linear_speed_mps * cfg.speed_fraction)
-        t_ang = turn / (lim.max_angular_speed_rad_s * cfg.speed_fraction)
-        return max(t_lin, t_ang), t_lin >= t_ang
+        orbit = (d0 / r0, r0, d1 / r1, r1)
+        t_lin = orbit_travel(*orbit) / (lim.max_linear_speed_mps * cfg.speed_fraction)
+        t_ang = rotation_angle(current[:3, :3].T @ goal[:3, :3]) / (lim.max_angular_speed_rad_s * cfg.speed_fraction)
+        return orbit, max(t_lin, t_ang), t_lin >= t_ang
 
     def _last_speed(self, last: np.ndarray, current: np.ndarray, linear: bool) -> float:
         """The motion executed last step (``last`` to ``current``) as a fraction of the plateau
@@ -427,24 +429,19 @@ class FeedbackExpert:
         last, self.last_pose = self.last_pose, current
         if not e.has_plan(obs):
             return np.zeros(6)
-        goal = self._goal()
-        remaining, linear = self._remaining(current, goal)
+        orbit, remaining, linear = self._orbit(current)
         if remaining <= self.at_goal_s:
             if self.sim.visibility().ideal_view:
                 return np.zeros(6)
             e._replan(obs.step)  # at the goal and the view is not ideal (the plant moved)
             if e.plan is None:
                 return np.zeros(6)
-            goal = self._goal()
-            remaining, linear = self._remaining(current, goal)
+            orbit, remaining, linear = self._orbit(current)
         u_last = self._last_speed(last, current, linear)
         u = min(1.0, u_last + self.accel, self._braking_speed(remaining))
         frac = min(1.0, u * self.dt / remaining)
-        target = self.sim.world.scene.target_position
-        d0, d1 = current[:3, 3] - target, goal[:3, 3] - target
-        r0, r1 = float(np.linalg.norm(d0)), float(np.linalg.norm(d1))
-        pos = target + (r0 + frac * (r1 - r0)) * slerp(d0 / r0, d1 / r1, frac)
-        return se3_log(invert_transform(current) @ look_at(pos, target)) / self.dt
+        step_to = orbit_pose(self.sim.world.scene.target_position, *orbit, frac)
+        return se3_log(invert_transform(current) @ step_to) / self.dt
 
     def done(self) -> bool:
         e = self.expert
@@ -452,5 +449,5 @@ class FeedbackExpert:
             return True
         if e.plan is None or self.sim is None:
             return False
-        return self._remaining(self.sim.camera_pose_world(), self._goal())[0] <= self.at_goal_s and \
+        return self._orbit(self.sim.camera_pose_world())[1] <= self.at_goal_s and \
             self.sim.visibility().ideal_view
